@@ -1,0 +1,800 @@
+"""scikit-learn estimators for simultaneous action and motion forecasting, built on skorch.
+
+:class:`GMoERegressorClassifier` is the paper's Guided Mixture of Experts;
+:class:`LSTMRegressorClassifier` is the paper's comparison model with the same interface.
+Both take frames (one row per time step, rows in time order) and per-frame action labels, and
+learn to forecast, from the last ``window`` frames, the actions and the target channels of the
+next ``horizon`` frames.
+"""
+
+import numbers
+
+import numpy as np
+import pandas as pd
+import torch
+from skorch import NeuralNet
+from skorch.callbacks import EarlyStopping, LRScheduler, PassthroughScoring
+from sklearn.base import BaseEstimator
+from sklearn.preprocessing import LabelEncoder, StandardScaler
+from sklearn.utils._param_validation import Interval, validate_parameter_constraints
+from sklearn.utils.validation import check_is_fitted, check_random_state, validate_data
+
+from .network import GMoENetwork, GuidedLoss, LSTMNetwork
+from .preprocessing import SlidingWindows, _resolve_channels
+
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier"]
+
+# Frames per forward pass at prediction time: bounds memory on long recordings.
+_PREDICT_CHUNK = 2048
+
+# The per-epoch metrics recorded in ``history_`` besides skorch's train_loss and valid_loss,
+# with whether lower is better.
+_EPOCH_METRICS = {"action_loss": True, "motion_loss": True, "accuracy": False, "mae": True}
+
+
+class _WindowDataset(torch.utils.data.Dataset):
+    """Input windows with their future actions and motion, as tensors."""
+
+    def __init__(self, windows, actions, motion):
+        self.windows = torch.as_tensor(windows, dtype=torch.float32)
+        self.actions = torch.as_tensor(actions, dtype=torch.int64)
+        self.motion = torch.as_tensor(motion, dtype=torch.float32)
+
+    def __len__(self):
+        return len(self.windows)
+
+    def __getitem__(self, i):
+        return self.windows[i], (self.actions[i], self.motion[i])
+
+
+class _ForecastNet(NeuralNet):
+    """What the two estimators share: data checks, windowing, training loop and predictions.
+
+    Subclasses define ``module``, ``_network_params`` and their ``__init__``.
+    """
+
+    _parameter_constraints = {
+        "window": [Interval(numbers.Integral, 1, None, closed="left")],
+        "horizon": [Interval(numbers.Integral, 1, None, closed="left")],
+        "targets": [list, tuple, np.ndarray, pd.Index, None],
+        "b1": [Interval(numbers.Real, 0, None, closed="left")],
+        "b2": [Interval(numbers.Real, 0, None, closed="left")],
+        "l1": [Interval(numbers.Real, 0, None, closed="left")],
+        "l2": [Interval(numbers.Real, 0, None, closed="left")],
+        "validation_fraction": [Interval(numbers.Real, 0, 1, closed="left")],
+        "patience": [Interval(numbers.Integral, 1, None, closed="left")],
+        "max_epochs": [Interval(numbers.Integral, 1, None, closed="left")],
+        "batch_size": [Interval(numbers.Integral, 1, None, closed="left")],
+        "lr": [Interval(numbers.Real, 0, None, closed="neither")],
+        "random_state": ["random_state"],
+    }
+
+    def _network_params(self):
+        """Keyword arguments of the network, besides those of the data."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ skorch hooks
+    def initialize_module(self):
+        """Build the network for the channels, classes and targets seen in :meth:`fit`."""
+        kwargs = {
+            "n_channels": self.n_features_in_,
+            "n_classes": len(self.classes_),
+            "n_targets": len(self.target_indices_),
+            "window": self.window,
+            "horizon": self.horizon,
+            **self._network_params(),
+            **self.get_params_for("module"),
+        }
+        self.module_ = self.initialized_instance(self.module, kwargs)
+        return self
+
+    def initialize_criterion(self):
+        """Build the loss ``b1 * L1 + b2 * L2`` with this estimator's gains."""
+        kwargs = {"b1": self.b1, "b2": self.b2, **self.get_params_for("criterion")}
+        self.criterion_ = self.initialized_instance(self.criterion, kwargs)
+        return self
+
+    def get_params_for_optimizer(self, prefix, named_parameters):
+        """Optimizer arguments; Adam-like optimizers run fused on CPU unless told otherwise."""
+        args, kwargs = super().get_params_for_optimizer(prefix, named_parameters)
+        if prefix == "optimizer" and self.optimizer in (torch.optim.Adam, torch.optim.AdamW):
+            # Same update as the default implementation, about 1.5x faster per epoch on CPU.
+            kwargs.setdefault("fused", True)
+        return args, kwargs
+
+    def get_default_callbacks(self):
+        """skorch's defaults, the paper's per-epoch metrics, learning-rate decay, early stopping."""
+        callbacks = list(super().get_default_callbacks())
+        for name, lower_is_better in _EPOCH_METRICS.items():
+            for prefix in ("train", "valid"):
+                callbacks.append(
+                    (
+                        f"{prefix}_{name}",
+                        PassthroughScoring(
+                            f"{prefix}_{name}",
+                            lower_is_better=lower_is_better,
+                            on_train=prefix == "train",
+                        ),
+                    )
+                )
+        callbacks.append(
+            ("lr_decay", LRScheduler(torch.optim.lr_scheduler.StepLR, step_size=5, gamma=0.9))
+        )
+        if self.validation_fraction > 0:
+            callbacks.append(
+                (
+                    "early_stopping",
+                    EarlyStopping(
+                        monitor="valid_loss",
+                        patience=self.patience,
+                        threshold=0.01,
+                        threshold_mode="abs",
+                        load_best=True,
+                    ),
+                )
+            )
+        return callbacks
+
+    def get_split_datasets(self, X, y=None, **fit_params):
+        """:meth:`fit` hands over the (training, validation) datasets it split in time order."""
+        return X
+
+    def get_loss(self, y_pred, y_true, X=None, training=False):
+        """The paper's total loss: ``b1 * L1 + b2 * L2`` plus the l1/l2 weight penalties.
+
+        The action and motion losses, accuracy and MAE of each batch go to ``history_``.
+        """
+        actions, motion = (t.to(self.device) for t in y_true)
+        total, action_loss, motion_loss = self.criterion_(y_pred, (actions, motion))
+        total = total + self._penalty()
+        prefix = "train" if training else "valid"
+        with torch.no_grad():
+            batch = {
+                "action_loss": action_loss,
+                "motion_loss": motion_loss,
+                "accuracy": (y_pred[0].argmax(-1) == actions).float().mean(),
+                "mae": (y_pred[1] - motion).abs().mean(),
+            }
+        for name, value in batch.items():
+            self.history.record_batch(f"{prefix}_{name}", value.item())
+        return total
+
+    def _penalty(self):
+        """l1 and l2 penalties on the weight matrices (not on biases or normalization)."""
+        if not (self.l1 or self.l2):
+            return 0.0
+        penalty = 0.0
+        for name, param in self.module_.named_parameters():
+            if param.dim() >= 2 and name.rsplit(".", 1)[-1].startswith("weight"):
+                if self.l1:
+                    penalty = penalty + self.l1 * param.abs().sum()
+                if self.l2:
+                    penalty = penalty + self.l2 * param.pow(2).sum()
+        return penalty
+
+    def get_metadata_routing(self):
+        """Metadata routing as for any scikit-learn estimator: ``fit`` and friends take ``groups``.
+
+        skorch's default routes to an internal validation splitter, which these estimators do not
+        use: validation is always the last part of the training frames.
+        """
+        return BaseEstimator.get_metadata_routing(self)
+
+    # ------------------------------------------------------------------ data checks
+    def _check_params(self):
+        params = {name: getattr(self, name) for name in self._parameter_constraints}
+        validate_parameter_constraints(
+            self._parameter_constraints, params, caller_name=type(self).__name__
+        )
+
+    def _check_frames(self, X, reset):
+        """Validate frames: numeric, finite, and the channels seen in fit (by name and number)."""
+        if isinstance(X, pd.DataFrame):
+            non_numeric = [c for c in X.columns if not pd.api.types.is_numeric_dtype(X[c])]
+            if non_numeric:
+                raise ValueError(
+                    f"X has non-numeric channels {non_numeric[:5]}: every channel must be numeric "
+                    f"(encode the action labels in y, not in X)."
+                )
+        index = X.index if isinstance(X, pd.DataFrame) else None
+        values = validate_data(
+            self, X, reset=reset, dtype=np.float64, ensure_all_finite=False, ensure_min_samples=1
+        )
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            names = getattr(self, "feature_names_in_", None)
+            column = names[col] if names is not None else f"column {col}"
+            label = f"row {row}" + (f" (index {index[row]!r})" if index is not None else "")
+            raise ValueError(
+                f"X contains {values[row, col]} in channel {column!r} at {label}; "
+                f"{int(bad.sum())} non-finite values in all. Interpolate or drop them first."
+            )
+        return values
+
+    def _check_labels(self, y, n_frames):
+        if y is None:
+            raise ValueError("y (the action label of each frame) is required.")
+        labels = np.asarray(y.to_numpy() if isinstance(y, pd.Series) else y)
+        if labels.ndim != 1:
+            raise ValueError(f"y must be 1-D, one action label per frame; got shape {labels.shape}.")
+        if len(labels) != n_frames:
+            raise ValueError(f"y has {len(labels)} labels but X has {n_frames} frames.")
+        missing = pd.isna(labels)
+        if missing.any():
+            raise ValueError(
+                f"y has a missing label at row {int(np.flatnonzero(missing)[0])}. The label "
+                f"'None' is a class; read files with pandas keep_default_na=False."
+            )
+        return labels
+
+    def _check_groups(self, groups, n_frames):
+        if groups is None:
+            return None
+        groups = np.asarray(groups)
+        if groups.shape != (n_frames,):
+            raise ValueError(
+                f"groups must give the recording of each frame: expected {n_frames} values, "
+                f"got shape {groups.shape}."
+            )
+        return groups
+
+    def _standardize(self, X, reset=False):
+        values = self._check_frames(X, reset=reset)
+        return self.scaler_.transform(values).astype(np.float32)
+
+    # ------------------------------------------------------------------ windows
+    def _windows(self):
+        past = SlidingWindows(self.window)
+        future = SlidingWindows(self.horizon, direction="future")
+        return past, future
+
+    def _samples(self, n_frames, groups):
+        """Past and future rows of each frame, and which frames have both complete."""
+        past, future = self._windows()
+        past_rows, past_complete = past.window_indices(n_frames, groups)
+        future_rows, future_complete = future.window_indices(n_frames, groups)
+        return past_rows, future_rows, past_complete & future_complete
+
+    def _targets(self, Xs, codes, future_rows, samples):
+        motion = Xs[:, self.target_indices_][future_rows[samples]]
+        return codes[future_rows[samples]], motion
+
+    # ------------------------------------------------------------------ public API
+    def fit(self, X, y, groups=None):
+        """Train the network on the frames of one or several recordings.
+
+        The last ``validation_fraction`` of the frames (in row order) is held out for early
+        stopping; channels are standardized with statistics of the other, training frames.
+        Training uses every frame with a full window of history and a full horizon of future
+        within its recording.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        y : array-like of shape (n_frames,)
+            Action label of each frame (any hashable labels; the string ``"None"`` is a class).
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame. Windows and targets never cross from one recording
+            into another.
+
+        Returns
+        -------
+        self
+            The fitted estimator.
+        """
+        self._check_params()
+        values = self._check_frames(X, reset=True)
+        labels = self._check_labels(y, len(values))
+        groups = self._check_groups(groups, len(values))
+        names = getattr(self, "feature_names_in_", None)
+        self.target_indices_ = _resolve_channels(self.targets, names, values.shape[1], "targets")
+        self.target_names_ = (
+            names[self.target_indices_]
+            if names is not None
+            else np.array([f"x{i}" for i in self.target_indices_], dtype=object)
+        )
+        encoder = LabelEncoder().fit(labels)
+        self.classes_ = encoder.classes_
+        codes = encoder.transform(labels)
+
+        n_frames = len(values)
+        validation = np.arange(n_frames) >= round(n_frames * (1 - self.validation_fraction))
+        # The validation part is a recording of its own: no training window reaches into it.
+        recording = pd.factorize(groups)[0] if groups is not None else np.zeros(n_frames, int)
+        past_rows, future_rows, samples = self._samples(n_frames, 2 * recording + validation)
+        train, valid = samples & ~validation, samples & validation
+        if not train.any():
+            shortest = np.bincount(recording[~validation]).min()
+            raise ValueError(
+                f"No training window: each recording needs at least window + horizon = "
+                f"{self.window + self.horizon} frames in its training part, the shortest has "
+                f"{shortest} (of {n_frames} frames, validation_fraction={self.validation_fraction})."
+            )
+        if self.validation_fraction > 0 and not valid.any():
+            raise ValueError(
+                f"The validation part ({int(validation.sum())} frames, the last "
+                f"validation_fraction={self.validation_fraction} of X) is shorter than "
+                f"window + horizon = {self.window + self.horizon}: use more frames or a larger "
+                f"validation_fraction."
+            )
+        self.scaler_ = StandardScaler().fit(values[~validation])
+        Xs = self.scaler_.transform(values).astype(np.float32)
+
+        def dataset(mask):
+            actions, motion = self._targets(Xs, codes, future_rows, mask)
+            return _WindowDataset(Xs[past_rows[mask]], actions, motion)
+
+        datasets = (dataset(train), dataset(valid) if valid.any() else None)
+        seed = None
+        if self.random_state is not None:
+            seed = int(check_random_state(self.random_state).randint(np.iinfo(np.int32).max))
+        with torch.random.fork_rng(devices=[]):
+            if seed is not None:
+                torch.manual_seed(seed)
+            super().fit(datasets, None)
+        return self
+
+    def _log_proba_and_motion(self, X, groups=None):
+        """Network outputs for every frame: action log-probabilities and standardized motion."""
+        check_is_fitted(self)
+        Xs = self._standardize(X)
+        groups = self._check_groups(groups, len(Xs))
+        rows, _ = self._windows()[0].window_indices(len(Xs), groups)
+        return self._forward(Xs[rows])
+
+    def _forward(self, windows):
+        module = self.module_
+        module.eval()
+        log_proba, motion = [], []
+        with torch.inference_mode():
+            for start in range(0, len(windows), _PREDICT_CHUNK):
+                batch = torch.from_numpy(windows[start : start + _PREDICT_CHUNK]).to(self.device)
+                chunk_log_proba, chunk_motion = module(batch)
+                log_proba.append(chunk_log_proba.cpu().numpy())
+                motion.append(chunk_motion.cpu().numpy())
+        return np.concatenate(log_proba), np.concatenate(motion)
+
+    def _to_units(self, motion):
+        """Standardized motion back to the units of X."""
+        scale = self.scaler_.scale_[self.target_indices_]
+        mean = self.scaler_.mean_[self.target_indices_]
+        return motion.astype(np.float64) * scale + mean
+
+    def predict(self, X, groups=None):
+        """Forecast the target channels of the next ``horizon`` frames after each frame.
+
+        Row ``t`` is predicted from frames ``t - window + 1 ... t``; frames without a full
+        history (the first ``window - 1`` of each recording) use a window padded with the
+        recording's earliest frame.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order, with the channels seen in :meth:`fit`.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+
+        Returns
+        -------
+        motion : ndarray of shape (n_frames, horizon, n_targets)
+            ``motion[t, k]`` forecasts frame ``t + k + 1``, in the units of X.
+        """
+        return self._to_units(self._log_proba_and_motion(X, groups)[1])
+
+    def predict_action_proba(self, X, groups=None):
+        """Probabilities of the actions at each of the next ``horizon`` frames.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+
+        Returns
+        -------
+        proba : ndarray of shape (n_frames, horizon, n_classes)
+            Columns in the order of ``classes_``; each ``proba[t, k]`` sums to 1.
+        """
+        return np.exp(self._log_proba_and_motion(X, groups)[0].astype(np.float64))
+
+    def predict_proba(self, X, groups=None):
+        """Probabilities of the next frame's action, ``P(a_{t+1} | frames t-window+1..t)``.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+
+        Returns
+        -------
+        proba : ndarray of shape (n_frames, n_classes)
+            Rows sum to 1; columns in the order of ``classes_``.
+        """
+        return self.predict_action_proba(X, groups)[:, 0]
+
+    def predict_action(self, X, groups=None):
+        """Most likely action at each of the next ``horizon`` frames.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+
+        Returns
+        -------
+        actions : ndarray of shape (n_frames, horizon)
+            Labels from ``classes_``.
+        """
+        return self.classes_[self._log_proba_and_motion(X, groups)[0].argmax(-1)]
+
+    def evaluate(self, X, y, groups=None, per_step=False):
+        """The paper's test metrics (Table I) on labelled frames.
+
+        Computed on every frame with a full window of history and a full horizon of future
+        within its recording, against the frames and labels that follow it.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        y : array-like of shape (n_frames,)
+            Action label of each frame.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+        per_step : bool, default=False
+            Return each metric per horizon step, arrays of shape (horizon,), instead of the mean.
+
+        Returns
+        -------
+        metrics : dict
+            ``total_loss`` (``b1 * action_loss + b2 * motion_loss`` plus the weight penalties,
+            as the paper reports it), ``action_loss`` (cross-entropy), ``motion_loss`` (MSE),
+            ``accuracy`` (of the actions over the horizon steps) and ``mae`` (over targets and
+            horizon steps), the errors in standardized units.
+        """
+        check_is_fitted(self)
+        Xs = self._standardize(X)
+        labels = self._check_labels(y, len(Xs))
+        groups = self._check_groups(groups, len(Xs))
+        unknown = ~np.isin(labels, self.classes_)
+        if unknown.any():
+            raise ValueError(
+                f"y has labels not seen in fit: {sorted(set(labels[unknown].tolist()))[:5]}; "
+                f"known classes: {list(self.classes_)}."
+            )
+        codes = np.searchsorted(self.classes_, labels)
+        past_rows, future_rows, samples = self._samples(len(Xs), groups)
+        if not samples.any():
+            raise ValueError(
+                f"No frame has a full window of history and horizon of future: each recording "
+                f"needs at least window + horizon = {self.window + self.horizon} frames."
+            )
+        actions, motion = self._targets(Xs, codes, future_rows, samples)
+        log_proba, predicted = self._forward(Xs[past_rows[samples]])
+        axis = 0 if per_step else None
+        step_log_proba = np.take_along_axis(log_proba, actions[..., None], axis=-1)[..., 0]
+        action_loss = -step_log_proba.mean(axis=axis)
+        motion_loss = ((predicted - motion) ** 2).mean(axis=(0, 2) if per_step else None)
+        mae = np.abs(predicted - motion).mean(axis=(0, 2) if per_step else None)
+        with torch.no_grad():
+            penalty = float(self._penalty())
+        metrics = {
+            "total_loss": self.b1 * action_loss + self.b2 * motion_loss + penalty,
+            "action_loss": action_loss,
+            "motion_loss": motion_loss,
+            "accuracy": (log_proba.argmax(-1) == actions).mean(axis=axis),
+            "mae": mae,
+        }
+        return {
+            name: np.asarray(value, dtype=np.float64) if per_step else float(value)
+            for name, value in metrics.items()
+        }
+
+    def score(self, X, y, groups=None):
+        """Accuracy of the next frame's action (the first horizon step of :meth:`evaluate`).
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        y : array-like of shape (n_frames,)
+            Action label of each frame.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+
+        Returns
+        -------
+        accuracy : float
+        """
+        return float(self.evaluate(X, y, groups=groups, per_step=True)["accuracy"][0])
+
+    @property
+    def n_parameters_(self):
+        """Number of trainable parameters of the fitted network."""
+        check_is_fitted(self)
+        return sum(p.numel() for p in self.module_.parameters() if p.requires_grad)
+
+
+_COMMON_PARAMETERS = """
+    window : int, default=5
+        Past frames the network sees (``N = 5`` in the paper: 0.2 s at 25 Hz).
+    horizon : int, default=25
+        Future frames to forecast (``T = 25``: 1 s at 25 Hz).
+    targets : list of str or int, or None, default=None
+        Channels to forecast, by name (X a DataFrame) or position; None forecasts every channel.
+    b1 : float, default=1.0
+        Gain of the action loss ``L1`` (cross-entropy) in ``L = b1 L1 + b2 L2``.
+    b2 : float, default=0.2
+        Gain of the motion loss ``L2`` (mean squared error, standardized units).
+"""
+
+_TRAINING_PARAMETERS = """
+    l1, l2 : float, default=0.0
+        Penalties on the sum of absolute and squared weights of every weight matrix, added to
+        the loss. The paper used 1e-2 each; see the user guide for what that does here.
+    validation_fraction : float, default=0.2
+        Last part of the training frames held out, in time order, for early stopping on the
+        validation total loss (best weights kept). 0 trains for ``max_epochs`` without it.
+    patience : int, default=5
+        Epochs without an improvement of at least 0.01 before training stops
+        (``callbacks__early_stopping__threshold`` sets the 0.01).
+    random_state : int, RandomState instance or None, default=None
+        Seeds weight initialization, dropout and batch shuffling; the same seed gives identical
+        results. None draws from torch's global generator.
+    optimizer : torch optimizer class, default=torch.optim.Adam
+        Its arguments go by ``optimizer__<name>``. The learning rate decays by 0.9 every 5 epochs
+        (``callbacks__lr_decay__gamma``, ``callbacks__lr_decay__step_size``).
+    lr : float, default=1e-3
+        Initial learning rate.
+    max_epochs : int, default=40
+        Most epochs to train.
+    batch_size : int, default=32
+        Windows per mini-batch; mini-batches are shuffled within the training part.
+    callbacks : list of (name, callback) or None, default=None
+        Extra skorch callbacks.
+    verbose : int, default=0
+        1 prints skorch's table of epochs.
+    device : str, default="cpu"
+        Torch device.
+    **kwargs
+        Other skorch parameters, routed by prefix: ``module__``, ``optimizer__``,
+        ``iterator_train__``, ``callbacks__<name>__``.
+"""
+
+_ATTRIBUTES = """
+    classes_ : ndarray of shape (n_classes,)
+        Action labels, sorted; the columns of the probabilities.
+    n_features_in_ : int
+        Channels per frame.
+    feature_names_in_ : ndarray of shape (n_features_in_,)
+        Channel names, when X was a DataFrame with string column names.
+    target_indices_ : ndarray of int
+        Positions of the forecast channels.
+    target_names_ : ndarray of str
+        Names of the forecast channels (``x<i>`` without column names).
+    scaler_ : sklearn.preprocessing.StandardScaler
+        Standardization of the channels, fitted on the training frames.
+    module_ : torch.nn.Module
+        The trained network.
+    history_ : skorch.History
+        Per epoch: ``train_loss`` / ``valid_loss`` (total loss), ``train_action_loss``,
+        ``train_motion_loss``, ``train_accuracy``, ``train_mae`` and their ``valid_`` twins,
+        ``event_lr`` (learning rate) and ``dur`` (seconds).
+    n_parameters_ : int
+        Trainable parameters of the network.
+"""
+
+
+class GMoERegressorClassifier(_ForecastNet):
+    __doc__ = f"""Guided Mixture of Experts: forecast actions and motion together (the paper's GMoE).
+
+    From the last ``window`` frames the gate predicts, for every step of the horizon, the
+    probabilities of the actions; one expert per action forecasts the target channels; the
+    forecast is the mixture ``y = sum_i P(a_i | X) y_i``. The loss is ``b1 * L1 + b2 * L2``: the
+    gate learns from both terms, each expert only from the motion term.
+
+    The defaults are the paper's network: with 144 channels, 4 actions, 78 targets, window 5
+    and horizon 25 it has 2.21 M trainable parameters.
+
+    Parameters
+    ----------{_COMMON_PARAMETERS}    experts_per_action : int, default=1
+        Experts per action; the gate splits each action's probability among its experts.
+    gate_hidden : tuple of int, default=(1024, 512)
+        Units of the gate's dense layers (each ReLU, BatchNorm, Dropout).
+    expert_hidden : int, default=78
+        LSTM units of each expert (its last state goes through BatchNorm and a dense layer).
+    dropout : float, default=0.4
+        Dropout rate of the gate.{_TRAINING_PARAMETERS}
+    Attributes
+    ----------{_ATTRIBUTES}
+    See Also
+    --------
+    LSTMRegressorClassifier : The paper's comparison model.
+    sklearn_gmoe.online.OnlinePredictor : Frame-by-frame prediction.
+
+    Notes
+    -----
+    Darvish, Ivaldi and Pucci, "Simultaneous Action Recognition and Human Whole-Body Motion and
+    Dynamics Prediction from Wearable Sensors", IEEE-RAS Humanoids 2022.
+
+    Examples
+    --------
+    >>> from sklearn_gmoe import GMoERegressorClassifier
+    >>> from sklearn_gmoe.datasets import make_recording
+    >>> X, y = make_recording(duration=60.0, random_state=0)
+    >>> est = GMoERegressorClassifier(horizon=10, targets=["l_shoe_fz", "r_shoe_fz"],
+    ...                               max_epochs=2, random_state=0).fit(X, y)
+    >>> est.predict(X).shape
+    (1500, 10, 2)
+    >>> est.predict_proba(X).shape
+    (1500, 4)
+    >>> list(est.classes_)
+    ['none', 'rotating', 'standing', 'walking']
+    """
+
+    _parameter_constraints = {
+        **_ForecastNet._parameter_constraints,
+        "experts_per_action": [Interval(numbers.Integral, 1, None, closed="left")],
+        "gate_hidden": [tuple, list],
+        "expert_hidden": [Interval(numbers.Integral, 1, None, closed="left")],
+        "dropout": [Interval(numbers.Real, 0, 1, closed="left")],
+    }
+
+    def __init__(
+        self,
+        window=5,
+        horizon=25,
+        targets=None,
+        b1=1.0,
+        b2=0.2,
+        experts_per_action=1,
+        gate_hidden=(1024, 512),
+        expert_hidden=78,
+        dropout=0.4,
+        l1=0.0,
+        l2=0.0,
+        validation_fraction=0.2,
+        patience=5,
+        random_state=None,
+        *,
+        optimizer=torch.optim.Adam,
+        lr=1e-3,
+        max_epochs=40,
+        batch_size=32,
+        callbacks=None,
+        verbose=0,
+        device="cpu",
+        **kwargs,
+    ):
+        kwargs.setdefault("module", GMoENetwork)
+        kwargs.setdefault("criterion", GuidedLoss)
+        kwargs.setdefault("train_split", None)
+        super().__init__(
+            optimizer=optimizer,
+            lr=lr,
+            max_epochs=max_epochs,
+            batch_size=batch_size,
+            callbacks=callbacks,
+            verbose=verbose,
+            device=device,
+            **kwargs,
+        )
+        self.window = window
+        self.horizon = horizon
+        self.targets = targets
+        self.b1 = b1
+        self.b2 = b2
+        self.experts_per_action = experts_per_action
+        self.gate_hidden = gate_hidden
+        self.expert_hidden = expert_hidden
+        self.dropout = dropout
+        self.l1 = l1
+        self.l2 = l2
+        self.validation_fraction = validation_fraction
+        self.patience = patience
+        self.random_state = random_state
+
+    def _network_params(self):
+        return {
+            "gate_hidden": tuple(self.gate_hidden),
+            "expert_hidden": self.expert_hidden,
+            "experts_per_action": self.experts_per_action,
+            "dropout": self.dropout,
+        }
+
+
+class LSTMRegressorClassifier(_ForecastNet):
+    __doc__ = f"""The paper's comparison model: parallel LSTM stacks for actions and for motion.
+
+    Same interface, loss and training as :class:`GMoERegressorClassifier`; the action stack and
+    the motion stack share only the input (the paper's Fig. 1, top). The defaults are the paper's
+    network: 5.35 M trainable parameters with 144 channels, 4 actions, 78 targets, window 5 and
+    horizon 25.
+
+    Parameters
+    ----------{_COMMON_PARAMETERS}    action_hidden : tuple of int, default=(512, 256, 128, 16)
+        LSTM units of the action stack, each followed by BatchNorm.
+    motion_hidden : tuple of int, default=(512, 256, 128, 64)
+        LSTM units of the motion stack, each followed by BatchNorm.{_TRAINING_PARAMETERS}
+    Attributes
+    ----------{_ATTRIBUTES}
+    See Also
+    --------
+    GMoERegressorClassifier : The Guided Mixture of Experts.
+
+    Examples
+    --------
+    >>> from sklearn_gmoe import LSTMRegressorClassifier
+    >>> from sklearn_gmoe.datasets import make_recording
+    >>> X, y = make_recording(duration=60.0, random_state=0)
+    >>> est = LSTMRegressorClassifier(horizon=10, targets=["l_shoe_fz"], action_hidden=(32, 16),
+    ...                               motion_hidden=(32, 16), max_epochs=2, random_state=0)
+    >>> est.fit(X, y).predict_action(X).shape
+    (1500, 10)
+    """
+
+    _parameter_constraints = {
+        **_ForecastNet._parameter_constraints,
+        "action_hidden": [tuple, list],
+        "motion_hidden": [tuple, list],
+    }
+
+    def __init__(
+        self,
+        window=5,
+        horizon=25,
+        targets=None,
+        b1=1.0,
+        b2=0.2,
+        action_hidden=(512, 256, 128, 16),
+        motion_hidden=(512, 256, 128, 64),
+        l1=0.0,
+        l2=0.0,
+        validation_fraction=0.2,
+        patience=5,
+        random_state=None,
+        *,
+        optimizer=torch.optim.Adam,
+        lr=1e-3,
+        max_epochs=40,
+        batch_size=32,
+        callbacks=None,
+        verbose=0,
+        device="cpu",
+        **kwargs,
+    ):
+        kwargs.setdefault("module", LSTMNetwork)
+        kwargs.setdefault("criterion", GuidedLoss)
+        kwargs.setdefault("train_split", None)
+        super().__init__(
+            optimizer=optimizer,
+            lr=lr,
+            max_epochs=max_epochs,
+            batch_size=batch_size,
+            callbacks=callbacks,
+            verbose=verbose,
+            device=device,
+            **kwargs,
+        )
+        self.window = window
+        self.horizon = horizon
+        self.targets = targets
+        self.b1 = b1
+        self.b2 = b2
+        self.action_hidden = action_hidden
+        self.motion_hidden = motion_hidden
+        self.l1 = l1
+        self.l2 = l2
+        self.validation_fraction = validation_fraction
+        self.patience = patience
+        self.random_state = random_state
+
+    def _network_params(self):
+        return {"action_hidden": tuple(self.action_hidden), "motion_hidden": tuple(self.motion_hidden)}

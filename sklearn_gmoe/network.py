@@ -1,0 +1,284 @@
+"""PyTorch networks of the paper: the Guided Mixture of Experts and the LSTM baseline.
+
+Both networks map a window of standardized frames ``(batch, window, channels)`` to
+
+- action log-probabilities ``(batch, horizon, n_classes)``, and
+- a motion forecast ``(batch, horizon, n_targets)`` in standardized units.
+
+This module depends on ``torch`` only; data handling lives in the estimators.
+"""
+
+import math
+
+import torch
+from torch import nn
+
+__all__ = ["GMoENetwork", "LSTMNetwork", "GuidedLoss"]
+
+
+class _LSTM(nn.Module):
+    """A Keras-style LSTM layer (one bias vector, forget bias 1) run for several experts at once.
+
+    The paper's networks were written in Keras, whose LSTM has a single bias per gate; keeping
+    that makes the parameter counts the paper reports (2.21 M and 5.35 M) come out exactly.
+    ``n_experts`` independent LSTMs share the input and run as one batched computation, so the
+    mixture costs no Python loop over experts.
+    """
+
+    def __init__(self, input_size, hidden_size, n_experts=1):
+        super().__init__()
+        self.hidden_size = hidden_size
+        self.n_experts = n_experts
+        # The input kernels of all experts side by side: one matrix product projects the window.
+        self.weight_ih = nn.Parameter(torch.empty(input_size, n_experts * 4 * hidden_size))
+        self.weight_hh = nn.Parameter(torch.empty(n_experts, hidden_size, 4 * hidden_size))
+        self.bias = nn.Parameter(torch.empty(n_experts, 4 * hidden_size))
+        self.reset_parameters()
+
+    def reset_parameters(self):
+        # Keras defaults: Glorot-uniform input kernel, orthogonal recurrent kernel, forget bias 1.
+        hidden = self.hidden_size
+        limit = math.sqrt(6.0 / (self.weight_ih.shape[0] + 4 * hidden))
+        with torch.no_grad():
+            self.weight_ih.uniform_(-limit, limit)
+            for expert in self.weight_hh:
+                nn.init.orthogonal_(expert)
+            self.bias.zero_()
+            self.bias[:, hidden : 2 * hidden] = 1.0
+
+    def forward(self, x):
+        """Run the LSTMs over ``x``, ``(batch, steps, input)``, shared by all experts.
+
+        Returns the hidden states of every step, ``(experts, batch, steps, hidden)``.
+        """
+        batch, steps, _ = x.shape
+        projected = (x @ self.weight_ih).reshape(batch, steps, self.n_experts, -1)
+        projected = projected.permute(2, 0, 1, 3) + self.bias[:, None, None, :]
+        h = x.new_zeros(self.n_experts, batch, self.hidden_size)
+        c = torch.zeros_like(h)
+        states = []
+        for step in range(steps):
+            gates = torch.baddbmm(projected[:, :, step], h, self.weight_hh)
+            i, f, g, o = gates.chunk(4, dim=-1)
+            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+            h = torch.sigmoid(o) * torch.tanh(c)
+            states.append(h)
+        return torch.stack(states, dim=2)
+
+
+class _ExpertBatchNorm(nn.Module):
+    """Batch normalization of ``(experts, batch, features)``, with statistics per expert."""
+
+    def __init__(self, n_experts, n_features):
+        super().__init__()
+        self.norm = nn.BatchNorm1d(n_experts * n_features)
+
+    def forward(self, x):
+        n_experts, batch, n_features = x.shape
+        flat = x.permute(1, 0, 2).reshape(batch, n_experts * n_features)
+        return self.norm(flat).reshape(batch, n_experts, n_features).permute(1, 0, 2)
+
+
+class _ExpertLinear(nn.Module):
+    """``n_experts`` dense layers applied to ``(experts, batch, in)`` in one batched product."""
+
+    def __init__(self, n_experts, in_features, out_features):
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(n_experts, in_features, out_features))
+        self.bias = nn.Parameter(torch.zeros(n_experts, out_features))
+        limit = math.sqrt(6.0 / (in_features + out_features))
+        nn.init.uniform_(self.weight, -limit, limit)
+
+    def forward(self, x):
+        return torch.baddbmm(self.bias[:, None, :], x, self.weight)
+
+
+def _dense(in_features, out_features):
+    """A Glorot-initialized dense layer, as Keras builds them."""
+    layer = nn.Linear(in_features, out_features)
+    nn.init.xavier_uniform_(layer.weight)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+class GMoENetwork(nn.Module):
+    """Guided Mixture of Experts (the paper's Fig. 2).
+
+    The gate classifies the future actions; each expert forecasts the motion of one action;
+    the forecast is the gate-weighted sum of the experts, ``y = sum_i P(a_i | X) y_i``
+    (the paper's Eq. 6).
+
+    Parameters
+    ----------
+    n_channels : int
+        Channels per frame.
+    n_classes : int
+        Number of actions.
+    n_targets : int
+        Number of forecast channels.
+    window : int, default=5
+        Frames in the input window.
+    horizon : int, default=25
+        Future steps to forecast.
+    gate_hidden : sequence of int, default=(1024, 512)
+        Units of the gate's dense layers (each ReLU, BatchNorm, Dropout).
+    expert_hidden : int, default=78
+        LSTM units of each expert.
+    experts_per_action : int, default=1
+        Experts per action; the gate splits the action's probability among them.
+    dropout : float, default=0.4
+        Dropout rate of the gate.
+    """
+
+    def __init__(
+        self,
+        n_channels,
+        n_classes,
+        n_targets,
+        window=5,
+        horizon=25,
+        gate_hidden=(1024, 512),
+        expert_hidden=78,
+        experts_per_action=1,
+        dropout=0.4,
+    ):
+        super().__init__()
+        self.n_classes = n_classes
+        self.n_targets = n_targets
+        self.horizon = horizon
+        self.experts_per_action = experts_per_action
+        n_experts = n_classes * experts_per_action
+        self.n_experts = n_experts
+
+        layers = [nn.Flatten()]
+        width = window * n_channels
+        for units in gate_hidden:
+            layers += [_dense(width, units), nn.ReLU(), nn.BatchNorm1d(units), nn.Dropout(dropout)]
+            width = units
+        layers.append(_dense(width, horizon * n_experts))
+        self.gate = nn.Sequential(*layers)
+
+        self.expert_lstm = _LSTM(n_channels, expert_hidden, n_experts)
+        self.expert_norm = _ExpertBatchNorm(n_experts, expert_hidden)
+        self.expert_head = _ExpertLinear(n_experts, expert_hidden, horizon * n_targets)
+
+    def forward(self, x):
+        batch = x.shape[0]
+        gate_logits = self.gate(x).reshape(batch, self.horizon, self.n_experts)
+        weights = torch.softmax(gate_logits, dim=-1)  # (batch, horizon, experts)
+        # log P(action) = log of the summed probabilities of its experts
+        log_weights = torch.log_softmax(gate_logits, dim=-1)
+        action_log_proba = torch.logsumexp(
+            log_weights.reshape(batch, self.horizon, self.n_classes, self.experts_per_action),
+            dim=-1,
+        )
+        last_state = self.expert_lstm(x)[:, :, -1]  # (experts, batch, hidden)
+        experts = self.expert_head(self.expert_norm(last_state))
+        experts = experts.reshape(self.n_experts, batch, self.horizon, self.n_targets)
+        motion = (weights.permute(2, 0, 1).unsqueeze(-1) * experts).sum(dim=0)
+        return action_log_proba, motion
+
+
+class LSTMNetwork(nn.Module):
+    """The paper's comparison model: separate LSTM stacks for actions and for motion.
+
+    This is the "parallel" architecture of the paper's Fig. 1 (top): the action stack and the
+    motion stack share only the input.
+
+    Parameters
+    ----------
+    n_channels, n_classes, n_targets, window, horizon
+        As in :class:`GMoENetwork`.
+    action_hidden : sequence of int, default=(512, 256, 128, 16)
+        LSTM units of the action stack, each followed by BatchNorm; its last state feeds a dense
+        layer and a per-step softmax.
+    motion_hidden : sequence of int, default=(512, 256, 128, 64)
+        LSTM units of the motion stack, each followed by BatchNorm; the states of all window
+        steps are flattened into a dense layer to ``horizon x n_targets``.
+    """
+
+    def __init__(
+        self,
+        n_channels,
+        n_classes,
+        n_targets,
+        window=5,
+        horizon=25,
+        action_hidden=(512, 256, 128, 16),
+        motion_hidden=(512, 256, 128, 64),
+    ):
+        super().__init__()
+        self.n_classes = n_classes
+        self.n_targets = n_targets
+        self.horizon = horizon
+        self.action_stack = self._stack(n_channels, action_hidden)
+        self.action_head = _dense(action_hidden[-1], horizon * n_classes)
+        self.motion_stack = self._stack(n_channels, motion_hidden)
+        self.motion_head = _dense(window * motion_hidden[-1], horizon * n_targets)
+
+    @staticmethod
+    def _stack(n_channels, hidden):
+        layers = nn.ModuleList()
+        width = n_channels
+        for units in hidden:
+            layers.append(nn.ModuleList([_LSTM(width, units), _SequenceBatchNorm(units)]))
+            width = units
+        return layers
+
+    @staticmethod
+    def _run(stack, x):
+        for lstm, norm in stack:
+            x = norm(lstm(x)[0])  # (batch, steps, units)
+        return x
+
+    def forward(self, x):
+        batch = x.shape[0]
+        actions = self._run(self.action_stack, x)[:, -1]
+        logits = self.action_head(actions).reshape(batch, self.horizon, self.n_classes)
+        motion = self._run(self.motion_stack, x).flatten(1)
+        motion = self.motion_head(motion).reshape(batch, self.horizon, self.n_targets)
+        return torch.log_softmax(logits, dim=-1), motion
+
+
+class _SequenceBatchNorm(nn.Module):
+    """Batch normalization of ``(batch, steps, features)`` over batch and steps, as Keras does."""
+
+    def __init__(self, n_features):
+        super().__init__()
+        self.norm = nn.BatchNorm1d(n_features)
+
+    def forward(self, x):
+        return self.norm(x.transpose(1, 2)).transpose(1, 2)
+
+
+class GuidedLoss(nn.Module):
+    """The paper's loss (Eq. 7): ``L = b1 * L1 + b2 * L2``.
+
+    ``L1`` is the categorical cross-entropy of the actions, ``L2`` the mean squared error of the
+    motion, both averaged over samples and horizon steps (and targets for ``L2``). The gate of a
+    :class:`GMoENetwork` receives gradients from both terms, its experts only from ``L2``.
+
+    Parameters
+    ----------
+    b1 : float, default=1.0
+        Gain of the action loss.
+    b2 : float, default=0.2
+        Gain of the motion loss.
+    """
+
+    def __init__(self, b1=1.0, b2=0.2):
+        super().__init__()
+        self.b1 = b1
+        self.b2 = b2
+
+    def forward(self, y_pred, y_true):
+        """Return ``(total, action_loss, motion_loss)``.
+
+        ``y_pred`` is the network output ``(action_log_proba, motion)``; ``y_true`` is
+        ``(actions, motion)`` with actions as class indices ``(batch, horizon)``.
+        """
+        action_log_proba, motion = y_pred
+        actions, motion_true = y_true
+        action_loss = nn.functional.nll_loss(action_log_proba.flatten(0, 1), actions.flatten())
+        motion_loss = nn.functional.mse_loss(motion, motion_true)
+        return self.b1 * action_loss + self.b2 * motion_loss, action_loss, motion_loss
