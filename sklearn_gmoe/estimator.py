@@ -8,6 +8,7 @@ next ``horizon`` frames.
 """
 
 import numbers
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -463,13 +464,17 @@ class _ForecastNet(NeuralNet):
         Xs = self._standardize(X)
         labels = self._check_labels(y, len(Xs))
         groups = self._check_groups(groups, len(Xs))
-        unknown = ~np.isin(labels, self.classes_)
-        if unknown.any():
-            raise ValueError(
-                f"y has labels not seen in fit: {sorted(set(labels[unknown].tolist()))[:5]}; "
-                f"known classes: {list(self.classes_)}."
+        known = np.isin(labels, self.classes_)
+        if not known.all():
+            warnings.warn(
+                f"y has actions not seen in fit: {sorted(set(labels[~known].tolist()))[:5]} "
+                f"(known: {list(self.classes_)}). The network cannot predict them: they count as "
+                f"errors in the accuracy and are left out of the action loss.",
+                UserWarning,
+                stacklevel=2,
             )
-        codes = np.searchsorted(self.classes_, labels)
+        # unseen actions get code -1, which no prediction matches
+        codes = np.where(known, np.searchsorted(self.classes_, labels), -1)
         past_rows, future_rows, samples = self._samples(len(Xs), groups)
         if not samples.any():
             raise ValueError(
@@ -479,8 +484,9 @@ class _ForecastNet(NeuralNet):
         actions, motion = self._targets(Xs, codes, future_rows, samples)
         log_proba, predicted = self._forward(Xs[past_rows[samples]])
         axis = 0 if per_step else None
-        step_log_proba = np.take_along_axis(log_proba, actions[..., None], axis=-1)[..., 0]
-        action_loss = -step_log_proba.mean(axis=axis)
+        seen = actions >= 0
+        step_log_proba = np.take_along_axis(log_proba, np.maximum(actions, 0)[..., None], axis=-1)
+        action_loss = -(step_log_proba[..., 0] * seen).sum(axis=axis) / seen.sum(axis=axis)
         motion_loss = ((predicted - motion) ** 2).mean(axis=(0, 2) if per_step else None)
         mae = np.abs(predicted - motion).mean(axis=(0, 2) if per_step else None)
         with torch.no_grad():

@@ -217,6 +217,12 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         self.g = g
         self.columns = columns
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        # A gap stays a gap: NaN passes through, the estimator downstream reports where it is.
+        tags.input_tags.allow_nan = True
+        return tags
+
     def fit(self, X, y=None):
         """Find the wrench channels.
 
@@ -269,7 +275,9 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
     def _scale(self, X, factor):
         check_is_fitted(self)
         frame = X if isinstance(X, pd.DataFrame) else None
-        values = validate_data(self, X, reset=False, ensure_all_finite="allow-nan", copy=True)
+        values = validate_data(
+            self, X, reset=False, ensure_all_finite="allow-nan", dtype=(np.float64, np.float32), copy=True
+        )
         values[:, self.columns_] *= factor
         if frame is not None:
             return pd.DataFrame(values, columns=frame.columns, index=frame.index)

@@ -1,0 +1,325 @@
+"""The estimators' contract: shapes, units, groups, determinism, sklearn integration, errors."""
+
+import pickle
+
+import numpy as np
+import pandas as pd
+import pytest
+import sklearn
+from skorch.callbacks import Callback
+from sklearn.base import clone
+from sklearn.exceptions import NotFittedError
+from sklearn.model_selection import GridSearchCV, GroupKFold, TimeSeriesSplit, cross_validate
+from sklearn.pipeline import make_pipeline
+
+from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
+from sklearn_gmoe.datasets import make_recording
+from sklearn_gmoe.metrics import SCORERS, accuracy_scorer, neg_mae_scorer, neg_total_loss_scorer
+from sklearn_gmoe.preprocessing import BodyWeightNormalizer
+
+TARGETS = ["jRightKnee_roty_val", "jLeftHip_roty_val", "l_shoe_fz", "r_shoe_fz"]
+SMALL = dict(window=5, horizon=5, targets=TARGETS, max_epochs=2, random_state=0)
+SMALL_GMOE = dict(SMALL, gate_hidden=(16,), expert_hidden=8)
+SMALL_LSTM = dict(SMALL, action_hidden=(16, 8), motion_hidden=(16, 8))
+
+
+@pytest.fixture(scope="module")
+def recording():
+    return make_recording(duration=60.0, random_state=0)
+
+
+@pytest.fixture(scope="module")
+def fitted(recording):
+    X, y = recording
+    return GMoERegressorClassifier(**SMALL_GMOE).fit(X, y)
+
+
+def small(kind, **kwargs):
+    if kind == "gmoe":
+        return GMoERegressorClassifier(**{**SMALL_GMOE, **kwargs})
+    return LSTMRegressorClassifier(**{**SMALL_LSTM, **kwargs})
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_outputs_have_the_documented_shapes(recording, kind):
+    X, y = recording
+    est = small(kind).fit(X, y)
+    n = len(X)
+    assert est.predict(X).shape == (n, 5, len(TARGETS))
+    proba = est.predict_proba(X)
+    assert proba.shape == (n, len(est.classes_))
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0, rtol=1e-5)
+    steps = est.predict_action_proba(X)
+    assert steps.shape == (n, 5, len(est.classes_))
+    np.testing.assert_allclose(steps.sum(axis=2), 1.0, rtol=1e-5)
+    np.testing.assert_array_equal(steps[:, 0], proba)
+    np.testing.assert_array_equal(est.predict_action(X), est.classes_[steps.argmax(-1)])
+    assert list(est.target_names_) == TARGETS
+    assert list(est.feature_names_in_) == list(X.columns) and est.n_features_in_ == 144
+
+
+def test_string_labels_and_the_none_class(recording):
+    X, y = recording
+    labels = y.replace({"standing": "None"})
+    est = small("gmoe").fit(X, labels)
+    assert "None" in est.classes_ and list(est.classes_) == sorted(set(labels))
+    assert set(np.unique(est.predict_action(X))) <= set(est.classes_)
+
+
+def test_targets_by_index_and_all_channels(recording):
+    X, y = recording
+    by_index = small("gmoe", targets=[X.columns.get_loc(c) for c in TARGETS]).fit(X.to_numpy(), y)
+    np.testing.assert_allclose(by_index.predict(X.to_numpy()), small("gmoe").fit(X, y).predict(X), rtol=1e-5)
+    everything = small("gmoe", targets=None).fit(X, y)
+    assert everything.predict(X.iloc[:10]).shape == (10, 5, 144)
+
+
+def test_forecast_is_in_the_units_of_x(recording):
+    # Standardization makes the network blind to a channel's scale: scaling a target channel
+    # by 10 and shifting it must scale and shift its forecast the same way, and nothing else.
+    X, y = recording
+    base = small("gmoe").fit(X, y).predict(X)
+    X2 = X.copy()
+    X2["l_shoe_fz"] = 10 * X2["l_shoe_fz"] + 3.0
+    scaled = small("gmoe").fit(X2, y).predict(X2)
+    j = TARGETS.index("l_shoe_fz")
+    np.testing.assert_allclose(scaled[..., j], 10 * base[..., j] + 3.0, rtol=1e-4, atol=1e-3)
+    others = [i for i in range(len(TARGETS)) if i != j]
+    np.testing.assert_allclose(scaled[..., others], base[..., others], rtol=1e-4, atol=1e-5)
+
+
+def test_same_seed_same_results_other_seed_other_results(recording):
+    X, y = recording
+    first = small("gmoe").fit(X, y)
+    again = small("gmoe").fit(X, y)
+    np.testing.assert_array_equal(first.predict(X), again.predict(X))
+    assert first.history_[:, "train_loss"] == again.history_[:, "train_loss"]
+    other = small("gmoe", random_state=1).fit(X, y)
+    assert not np.allclose(first.predict(X), other.predict(X))
+
+
+def test_clone_get_set_params(fitted):
+    params = fitted.get_params(deep=False)
+    for name, value in SMALL_GMOE.items():
+        assert params[name] == value
+    copy = clone(fitted)
+    assert copy.get_params(deep=False)["expert_hidden"] == 8
+    assert not hasattr(copy, "classes_")
+    copy.set_params(b1=0.5, expert_hidden=12, optimizer__weight_decay=1e-4)
+    assert copy.b1 == 0.5 and copy.expert_hidden == 12
+
+
+def test_pickle_round_trip_predicts_the_same(recording, fitted):
+    X, _ = recording
+    restored = pickle.loads(pickle.dumps(fitted))
+    np.testing.assert_array_equal(restored.predict(X), fitted.predict(X))
+    np.testing.assert_array_equal(restored.predict_proba(X), fitted.predict_proba(X))
+
+
+def test_pipeline_and_grid_search(recording):
+    X, y = recording
+    pipe = make_pipeline(BodyWeightNormalizer(mass=79.0), small("gmoe", max_epochs=1))
+    search = GridSearchCV(
+        pipe,
+        {"gmoeregressorclassifier__b1": [0.5, 1.0], "gmoeregressorclassifier__expert_hidden": [4, 8]},
+        cv=TimeSeriesSplit(2),
+    ).fit(X, y)
+    assert len(search.cv_results_["params"]) == 4
+    assert np.all(np.isfinite(search.cv_results_["mean_test_score"]))
+    assert search.predict_proba(X).shape == (len(X), len(np.unique(y)))
+    # The forecast comes in the units of the final step's input: wrenches per body weight.
+    j = TARGETS.index("l_shoe_fz")
+    assert np.abs(search.predict(X)[..., j]).max() < 5
+
+
+def test_multi_metric_search_with_the_papers_scorers(recording):
+    X, y = recording
+    # two splits in time whose test parts hold only actions seen in training
+    cv = [(np.arange(0, 1000), np.arange(1000, 1500)), (np.arange(0, 1200), np.arange(1200, 1500))]
+    search = GridSearchCV(small("gmoe", max_epochs=1), {"b2": [0.1, 1.0]}, cv=cv, scoring=SCORERS, refit="neg_mae")
+    search.fit(X, y)
+    assert np.all(np.isfinite(search.cv_results_["mean_test_neg_mae"]))
+    best = np.argmax(search.cv_results_["mean_test_neg_mae"])
+    assert search.best_index_ == best
+    assert set(search.cv_results_) >= {"mean_test_accuracy", "mean_test_neg_total_loss"}
+
+
+def test_scorers_are_the_evaluate_metrics(recording, fitted):
+    X, y = recording
+    metrics = fitted.evaluate(X, y)
+    assert accuracy_scorer(fitted, X, y) == metrics["accuracy"]
+    assert neg_mae_scorer(fitted, X, y) == -metrics["mae"]
+    assert neg_total_loss_scorer(fitted, X, y) == -metrics["total_loss"]
+    pipe = make_pipeline(BodyWeightNormalizer(), small("gmoe", max_epochs=1)).fit(X, y)
+    Xt = pipe[0].transform(X)
+    assert accuracy_scorer(pipe, X, y) == pipe[-1].evaluate(Xt, y)["accuracy"]
+
+
+def test_evaluate_matches_a_hand_computed_accuracy_and_mae(recording, fitted):
+    X, y = recording
+    metrics = fitted.evaluate(X, y, per_step=True)
+    assert metrics["accuracy"].shape == (5,)
+    actions = fitted.predict_action(X)
+    motion = fitted.predict(X)
+    frames = np.arange(4, len(X) - 5)  # a full window behind, a full horizon ahead
+    future = frames[:, None] + np.arange(1, 6)
+    hand_accuracy = (actions[frames] == y.to_numpy()[future]).mean(axis=0)
+    np.testing.assert_allclose(metrics["accuracy"], hand_accuracy)
+    scale = fitted.scaler_.scale_[fitted.target_indices_]
+    truth = X[TARGETS].to_numpy()[future]
+    hand_mae = (np.abs(motion[frames] - truth) / scale).mean(axis=(0, 2))
+    np.testing.assert_allclose(metrics["mae"], hand_mae, rtol=1e-4)
+    assert fitted.score(X, y) == pytest.approx(hand_accuracy[0])
+    overall = fitted.evaluate(X, y)
+    assert overall["accuracy"] == pytest.approx(hand_accuracy.mean())
+    assert overall["total_loss"] == pytest.approx(overall["action_loss"] + 0.2 * overall["motion_loss"], rel=1e-5)
+
+
+class _DatasetSizes(Callback):
+    def on_train_begin(self, net, **kwargs):
+        self.sizes = None
+
+    def on_epoch_begin(self, net, dataset_train=None, dataset_valid=None, **kwargs):
+        self.sizes = (len(dataset_train), len(dataset_valid))
+
+
+def test_training_windows_stay_inside_recordings_and_before_validation(recording):
+    X, y = recording
+    X, y = X.iloc[:1000], y.iloc[:1000]
+    groups = np.repeat([0, 1], [300, 700])
+    sizes = _DatasetSizes()
+    small("gmoe", max_epochs=1, callbacks=[("sizes", sizes)]).fit(X, y, groups=groups)
+    # validation = last 200 frames; window 5 and horizon 5 need 9 frames beyond each start
+    assert sizes.sizes == ((300 - 9) + (500 - 9), 200 - 9)
+
+
+def test_groups_make_each_recording_predicted_on_its_own(recording, fitted):
+    X, _ = recording
+    first, second = X.iloc[:400], X.iloc[400:700]
+    both = pd.concat([first, second])
+    groups = np.repeat(["a", "b"], [400, 300])
+    np.testing.assert_allclose(fitted.predict(both, groups=groups)[400:], fitted.predict(second), rtol=1e-5)
+    # without groups, the first frames of the second recording see the end of the first
+    assert not np.allclose(fitted.predict(both)[400], fitted.predict(second)[0])
+
+
+def test_group_k_fold_over_recordings_through_metadata_routing(recording):
+    X, y = recording
+    groups = np.repeat([0, 1, 2], len(X) // 3)
+    with sklearn.config_context(enable_metadata_routing=True):
+        est = small("gmoe", max_epochs=1).set_fit_request(groups=True).set_score_request(groups=True)
+        result = cross_validate(est, X, y, cv=GroupKFold(3), params={"groups": groups})
+    assert result["test_score"].shape == (3,)
+    assert np.all((result["test_score"] >= 0) & (result["test_score"] <= 1))
+
+
+def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording):
+    X, y = recording
+    est = small("gmoe", max_epochs=6, validation_fraction=0.0).fit(X, y)
+    assert len(est.history_) == 6
+    for key in ["train_loss", "train_action_loss", "train_motion_loss", "train_accuracy", "train_mae"]:
+        assert all(np.isfinite(est.history_[:, key]))
+    np.testing.assert_allclose(est.history_[:, "event_lr"], [1e-3] * 5 + [9e-4])
+
+
+def test_early_stopping_keeps_the_best_validation_weights(recording):
+    X, y = recording
+    est = small("gmoe", max_epochs=8, patience=2, lr=0.05).fit(X, y)
+    cut = round(len(X) * 0.8)
+    best = min(est.history_[:, "valid_loss"])
+    assert est.evaluate(X.iloc[cut:], y.iloc[cut:])["total_loss"] == pytest.approx(best, rel=1e-4)
+    assert {"valid_action_loss", "valid_accuracy", "valid_mae"} <= set(est.history_[-1])
+
+
+def test_weight_penalties_enter_the_total_loss(recording):
+    X, y = recording
+    plain = small("gmoe", max_epochs=1).fit(X, y)
+    penalized = small("gmoe", max_epochs=1, l1=1e-3, l2=1e-3).fit(X, y)
+    metrics = penalized.evaluate(X, y)
+    assert metrics["total_loss"] > metrics["action_loss"] + 0.2 * metrics["motion_loss"]
+    plain_metrics = plain.evaluate(X, y)
+    assert plain_metrics["total_loss"] == pytest.approx(
+        plain_metrics["action_loss"] + 0.2 * plain_metrics["motion_loss"], rel=1e-5
+    )
+
+
+def test_experts_per_action_multiplies_the_experts(recording):
+    X, y = recording
+    one = small("gmoe", max_epochs=1).fit(X, y)
+    two = small("gmoe", max_epochs=1, experts_per_action=2).fit(X, y)
+    assert two.module_.n_experts == 2 * one.module_.n_experts == 2 * len(one.classes_)
+    np.testing.assert_allclose(two.predict_proba(X).sum(axis=1), 1.0, rtol=1e-5)
+
+
+def test_actions_unseen_in_fit_count_as_errors(recording, fitted):
+    X, y = recording
+    renamed = y.replace({"walking": "jumping"})
+    with pytest.warns(UserWarning, match=r"not seen in fit: \['jumping'\]"):
+        metrics = fitted.evaluate(X, renamed, per_step=True)
+    reference = fitted.evaluate(X, y, per_step=True)
+    frames = np.arange(4, len(X) - 5)
+    future = frames[:, None] + np.arange(1, 6)
+    walking = (y.to_numpy()[future] == "walking").mean(axis=0)
+    correct_walking = ((fitted.predict_action(X)[frames] == "walking") & (y.to_numpy()[future] == "walking")).mean(axis=0)
+    np.testing.assert_allclose(metrics["accuracy"], reference["accuracy"] - correct_walking)
+    assert np.all(np.isfinite(metrics["action_loss"])) and walking.min() > 0
+
+
+def test_predict_before_fit_raises_not_fitted(recording):
+    X, _ = recording
+    with pytest.raises(NotFittedError):
+        small("gmoe").predict(X)
+
+
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        ({"window": 0}, "window"),
+        ({"horizon": 0}, "horizon"),
+        ({"b1": -1.0}, "b1"),
+        ({"b2": -0.1}, "b2"),
+        ({"validation_fraction": 1.0}, "validation_fraction"),
+        ({"targets": ["no_such_channel"]}, r"not in the columns of X: \['no_such_channel'\]"),
+    ],
+)
+def test_invalid_hyperparameters_are_named(recording, params, match):
+    X, y = recording
+    with pytest.raises(ValueError, match=match):
+        small("gmoe", **params).fit(X.iloc[:200], y.iloc[:200])
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_frames_name_the_channel_and_row(recording, bad):
+    X, y = recording
+    X = X.copy()
+    X.iloc[17, 3] = bad
+    with pytest.raises(ValueError, match=rf"channel '{X.columns[3]}' at row 17"):
+        small("gmoe").fit(X, y)
+
+
+def test_bad_labels_and_lengths_are_explained(recording):
+    X, y = recording
+    with pytest.raises(ValueError, match="y has 99 labels but X has 100 frames"):
+        small("gmoe").fit(X.iloc[:100], y.iloc[:99])
+    labels = y.iloc[:200].astype(object).copy()
+    labels.iloc[7] = np.nan
+    with pytest.raises(ValueError, match="missing label at row 7.*keep_default_na"):
+        small("gmoe").fit(X.iloc[:200], labels)
+    with pytest.raises(ValueError, match="at least window \\+ horizon = 10 frames"):
+        small("gmoe", validation_fraction=0.0).fit(X.iloc[:8], y.iloc[:8])
+
+
+def test_non_numeric_channels_are_named(recording):
+    X, y = recording
+    X = X.iloc[:200].copy()
+    X["label"] = y.iloc[:200]
+    with pytest.raises(ValueError, match=r"non-numeric channels \['label'\]"):
+        small("gmoe").fit(X, y.iloc[:200])
+
+
+def test_missing_or_reordered_channels_at_predict(recording, fitted):
+    X, _ = recording
+    with pytest.raises(ValueError, match="l_shoe_fz"):
+        fitted.predict(X.drop(columns="l_shoe_fz"))
+    with pytest.raises(ValueError, match="same order"):
+        fitted.predict(X[X.columns[::-1]])

@@ -1,0 +1,149 @@
+"""The networks: the paper's parameter counts, the mixture, the gradient routing, the LSTM cell."""
+
+import pytest
+import torch
+from torch import nn
+
+from sklearn_gmoe.network import GMoENetwork, GuidedLoss, LSTMNetwork, _LSTM
+
+
+def _trainable(module):
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def _keras_lstm(n_in, units):
+    return 4 * (units * (n_in + units) + units)
+
+
+def _dense(n_in, n_out):
+    return n_in * n_out + n_out
+
+
+def test_gmoe_has_the_papers_parameter_count():
+    # 144 channels, 4 actions, 78 targets, window 5, horizon 25: the paper's 2.21 M.
+    gate = _dense(5 * 144, 1024) + 2 * 1024 + _dense(1024, 512) + 2 * 512 + _dense(512, 25 * 4)
+    expert = _keras_lstm(144, 78) + 2 * 78 + _dense(78, 25 * 78)
+    count = _trainable(GMoENetwork(144, 4, 78))
+    assert count == gate + 4 * expert
+    assert round(count / 1e6, 2) == 2.21
+
+
+def test_lstm_baseline_has_the_papers_parameter_count():
+    def stack(units):
+        total, width = 0, 144
+        for u in units:
+            total += _keras_lstm(width, u) + 2 * u
+            width = u
+        return total
+
+    expected = (
+        stack((512, 256, 128, 16)) + _dense(16, 25 * 4) + stack((512, 256, 128, 64)) + _dense(5 * 64, 25 * 78)
+    )
+    count = _trainable(LSTMNetwork(144, 4, 78))
+    assert count == expected
+    assert round(count / 1e6, 2) == 5.35
+
+
+def test_keras_style_lstm_matches_torch_lstm():
+    torch.manual_seed(0)
+    ours = _LSTM(6, 4)
+    reference = nn.LSTM(6, 4, batch_first=True)
+    with torch.no_grad():
+        reference.weight_ih_l0.copy_(ours.weight_ih.T)
+        reference.weight_hh_l0.copy_(ours.weight_hh[0].T)
+        reference.bias_ih_l0.copy_(ours.bias[0])
+        reference.bias_hh_l0.zero_()
+    x = torch.randn(3, 5, 6)
+    expected, _ = reference(x)
+    torch.testing.assert_close(ours(x)[0], expected)
+
+
+def test_batched_experts_equal_separate_lstms():
+    torch.manual_seed(0)
+    batched = _LSTM(6, 4, n_experts=3)
+    x = torch.randn(2, 5, 6)
+    out = batched(x)
+    for e in range(3):
+        single = _LSTM(6, 4)
+        with torch.no_grad():
+            single.weight_ih.copy_(batched.weight_ih.reshape(6, 3, 16)[:, e])
+            single.weight_hh.copy_(batched.weight_hh[e : e + 1])
+            single.bias.copy_(batched.bias[e : e + 1])
+        torch.testing.assert_close(out[e], single(x)[0])
+
+
+def _small_gmoe(**kwargs):
+    torch.manual_seed(0)
+    net = GMoENetwork(6, 3, 2, window=4, horizon=5, gate_hidden=(8,), expert_hidden=4, **kwargs)
+    return net.eval()
+
+
+def test_action_probabilities_sum_to_one_at_every_step():
+    log_proba, motion = _small_gmoe()(torch.randn(7, 4, 6))
+    assert log_proba.shape == (7, 5, 3) and motion.shape == (7, 5, 2)
+    torch.testing.assert_close(log_proba.exp().sum(-1), torch.ones(7, 5))
+
+
+def test_a_certain_gate_selects_its_expert():
+    net = _small_gmoe()
+    x = torch.randn(7, 4, 6)
+    experts = net.expert_head(net.expert_norm(net.expert_lstm(x)[:, :, -1])).reshape(3, 7, 5, 2)
+    last = net.gate[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        bias = torch.full((5, 3), -50.0)
+        bias[:, 1] = 50.0  # every step: action 1
+        last.bias.copy_(bias.flatten())
+    log_proba, motion = net(x)
+    torch.testing.assert_close(log_proba.exp()[..., 1], torch.ones(7, 5))
+    torch.testing.assert_close(motion, experts[1])
+
+
+def test_motion_is_the_gate_weighted_sum_of_the_experts():
+    net = _small_gmoe()
+    x = torch.randn(7, 4, 6)
+    log_proba, motion = net(x)
+    experts = net.expert_head(net.expert_norm(net.expert_lstm(x)[:, :, -1])).reshape(3, 7, 5, 2)
+    expected = sum(log_proba.exp()[..., i, None] * experts[i] for i in range(3))
+    torch.testing.assert_close(motion, expected)
+
+
+def test_experts_learn_only_from_the_motion_loss():
+    net = _small_gmoe().train()
+    x = torch.randn(8, 4, 6)
+    actions = torch.randint(0, 3, (8, 5))
+    motion_true = torch.randn(8, 5, 2)
+    _, action_loss, motion_loss = GuidedLoss()(net(x), (actions, motion_true))
+    expert_params = [p for n, p in net.named_parameters() if n.startswith("expert")]
+    gate_params = [p for n, p in net.named_parameters() if n.startswith("gate")]
+    from_actions = torch.autograd.grad(action_loss, expert_params + gate_params, allow_unused=True, retain_graph=True)
+    assert all(g is None or torch.all(g == 0) for g in from_actions[: len(expert_params)])
+    assert any(g is not None and torch.any(g != 0) for g in from_actions[len(expert_params) :])
+    from_motion = torch.autograd.grad(motion_loss, gate_params)
+    assert any(torch.any(g != 0) for g in from_motion)
+
+
+def test_experts_per_action_split_each_actions_probability():
+    torch.manual_seed(0)
+    net = GMoENetwork(6, 3, 2, window=4, horizon=5, gate_hidden=(8,), expert_hidden=4, experts_per_action=2)
+    net.eval()
+    x = torch.randn(7, 4, 6)
+    log_proba, _ = net(x)
+    gate = torch.softmax(net.gate(x).reshape(7, 5, 6), dim=-1)
+    torch.testing.assert_close(log_proba.exp(), gate.reshape(7, 5, 3, 2).sum(-1))
+    assert net.expert_lstm.weight_hh.shape[0] == 6
+
+
+@pytest.mark.parametrize("b1, b2", [(1.0, 0.2), (0.5, 2.0)])
+def test_guided_loss_is_b1_cross_entropy_plus_b2_mse(b1, b2):
+    torch.manual_seed(0)
+    logits = torch.randn(4, 5, 3)
+    motion = torch.randn(4, 5, 2)
+    actions = torch.randint(0, 3, (4, 5))
+    motion_true = torch.randn(4, 5, 2)
+    total, l1, l2 = GuidedLoss(b1, b2)((torch.log_softmax(logits, -1), motion), (actions, motion_true))
+    ce = nn.functional.cross_entropy(logits.reshape(20, 3), actions.reshape(20))
+    mse = ((motion - motion_true) ** 2).mean()
+    torch.testing.assert_close(l1, ce)
+    torch.testing.assert_close(l2, mse)
+    torch.testing.assert_close(total, b1 * ce + b2 * mse)
