@@ -18,7 +18,7 @@ from skorch.callbacks import EarlyStopping, LRScheduler, PassthroughScoring
 from sklearn.base import BaseEstimator
 from sklearn.preprocessing import LabelEncoder, StandardScaler
 from sklearn.utils._param_validation import Interval, validate_parameter_constraints
-from sklearn.utils.validation import check_is_fitted, check_random_state, validate_data
+from sklearn.utils.validation import check_array, check_is_fitted, check_random_state
 
 from .network import GMoENetwork, GuidedLoss, LSTMNetwork
 from .preprocessing import SlidingWindows, _resolve_channels
@@ -189,29 +189,77 @@ class _ForecastNet(NeuralNet):
         )
 
     def _check_frames(self, X, reset):
-        """Validate frames: numeric, finite, and the channels seen in fit (by name and number)."""
+        """Validate frames: numeric, finite, and the channels seen in fit (by name and number).
+
+        This is ``validate_data`` done by hand: sklearn's pandas path costs about 3 ms per call
+        on 144 columns, the whole budget of a prediction.
+        """
+        names = None
         if isinstance(X, pd.DataFrame):
-            non_numeric = [c for c in X.columns if not pd.api.types.is_numeric_dtype(X[c])]
+            non_numeric = [
+                c for c, dtype in X.dtypes.items() if not pd.api.types.is_numeric_dtype(dtype)
+            ]
             if non_numeric:
                 raise ValueError(
                     f"X has non-numeric channels {non_numeric[:5]}: every channel must be numeric "
                     f"(encode the action labels in y, not in X)."
                 )
-        index = X.index if isinstance(X, pd.DataFrame) else None
-        values = validate_data(
-            self, X, reset=reset, dtype=np.float64, ensure_all_finite=False, ensure_min_samples=1
-        )
+            names = np.asarray(X.columns, dtype=object)
+            if not all(isinstance(name, str) for name in names):
+                names = None
+            values = X.to_numpy(dtype=np.float64)
+        else:
+            values = check_array(X, dtype=np.float64, ensure_all_finite=False)
+        if values.ndim != 2 or values.shape[0] == 0:
+            raise ValueError(f"X must be 2-D with one row per frame; got shape {values.shape}.")
+        if reset:
+            self.n_features_in_ = values.shape[1]
+            if names is not None:
+                self.feature_names_in_ = names
+            elif hasattr(self, "feature_names_in_"):
+                del self.feature_names_in_
+        else:
+            self._check_channels(names, values.shape[1])
         bad = ~np.isfinite(values)
         if bad.any():
             row, col = np.argwhere(bad)[0]
-            names = getattr(self, "feature_names_in_", None)
-            column = names[col] if names is not None else f"column {col}"
-            label = f"row {row}" + (f" (index {index[row]!r})" if index is not None else "")
+            fitted_names = getattr(self, "feature_names_in_", None)
+            column = fitted_names[col] if fitted_names is not None else f"column {col}"
+            label = f"row {row}" + (f" (index {X.index[row]!r})" if names is not None else "")
             raise ValueError(
                 f"X contains {values[row, col]} in channel {column!r} at {label}; "
                 f"{int(bad.sum())} non-finite values in all. Interpolate or drop them first."
             )
         return values
+
+    def _check_channels(self, names, n_channels):
+        """The channels of X at prediction time must be those of fit, in the same order."""
+        fitted = getattr(self, "feature_names_in_", None)
+        if fitted is not None and names is not None and not np.array_equal(names, fitted):
+            missing = [c for c in fitted if c not in set(names)]
+            unseen = [c for c in names if c not in set(fitted)]
+            if missing or unseen:
+                raise ValueError(
+                    f"X does not have the channels seen in fit: missing {missing[:5]}, "
+                    f"not seen in fit {unseen[:5]}."
+                )
+            first = int(np.flatnonzero(names != fitted)[0])
+            raise ValueError(
+                f"X has the channels of fit in another order (column {first} is {names[first]!r}, "
+                f"fit had {fitted[first]!r}): select them as X[est.feature_names_in_]."
+            )
+        if fitted is not None and names is None:
+            warnings.warn(
+                f"X has no channel names, but {type(self).__name__} was fitted with names: "
+                f"its columns are taken in the order of fit.",
+                UserWarning,
+                stacklevel=3,
+            )
+        if n_channels != self.n_features_in_:
+            raise ValueError(
+                f"X has {n_channels} channels, but {type(self).__name__} was fitted with "
+                f"{self.n_features_in_}."
+            )
 
     def _check_labels(self, y, n_frames):
         if y is None:
@@ -240,9 +288,10 @@ class _ForecastNet(NeuralNet):
             )
         return groups
 
-    def _standardize(self, X, reset=False):
-        values = self._check_frames(X, reset=reset)
-        return self.scaler_.transform(values).astype(np.float32)
+    def _standardize(self, X):
+        # scaler_.transform without its input validation, which _check_frames did already
+        values = self._check_frames(X, reset=False)
+        return ((values - self.scaler_.mean_) / self.scaler_.scale_).astype(np.float32)
 
     # ------------------------------------------------------------------ windows
     def _windows(self):

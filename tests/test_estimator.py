@@ -319,7 +319,9 @@ def test_non_numeric_channels_are_named(recording):
 
 def test_missing_or_reordered_channels_at_predict(recording, fitted):
     X, _ = recording
-    with pytest.raises(ValueError, match="l_shoe_fz"):
+    with pytest.raises(ValueError, match=r"missing \['l_shoe_fz'\]"):
         fitted.predict(X.drop(columns="l_shoe_fz"))
-    with pytest.raises(ValueError, match="same order"):
+    with pytest.raises(ValueError, match="another order.*column 0 is 'r_shoe_tz'"):
         fitted.predict(X[X.columns[::-1]])
+    with pytest.raises(ValueError, match="X has 143 channels, but GMoERegressorClassifier was fitted with 144"):
+        fitted.predict(X.to_numpy()[:, :-1])
