@@ -33,3 +33,20 @@ WRENCHES = tuple(f"{side}_shoe_{axis}" for side in ("l", "r") for axis in ("fx",
 
 #: All 144 channels in log order.
 CHANNELS = ANGLES + VELOCITIES + WRENCHES
+
+# Named channels for plots and checks. Sign conventions were read off the paper's lifting logs
+# (squats and stoops): the knee flexes about its y axis, and flexion is positive (about 0 deg with the
+# leg straight, 20 to 70 deg when squatting). The shoes report the ground reaction force on the foot,
+# so the vertical force is positive while the foot carries weight (both feet sum to about body weight).
+
+#: Right knee flexion angle (rad), positive = flexion.
+RIGHT_KNEE_FLEXION = "jRightKnee_roty_val"
+
+#: Left knee flexion angle (rad), positive = flexion.
+LEFT_KNEE_FLEXION = "jLeftKnee_roty_val"
+
+#: Vertical ground reaction force under the left shoe (N), positive = loaded.
+LEFT_SHOE_VERTICAL_FORCE = "l_shoe_fz"
+
+#: Vertical ground reaction force under the right shoe (N), positive = loaded.
+RIGHT_SHOE_VERTICAL_FORCE = "r_shoe_fz"
