@@ -5,7 +5,15 @@ move and push on the ground (joint motion and shoe wrenches) over the next secon
 scikit-learn estimators.
 """
 
-from .estimator import GMoERegressorClassifier, LSTMRegressorClassifier
-
 __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # The estimators pull in torch and skorch (seconds to import): load them on first use, so
+    # that `gmoe --help` and the datasets answer at once.
+    if name in __all__:
+        from . import estimator
+
+        return getattr(estimator, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
