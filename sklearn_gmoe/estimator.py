@@ -70,6 +70,23 @@ class _ForecastNet(NeuralNet):
         "random_state": ["random_state"],
     }
 
+    def __init__(self, *, optimizer, lr, max_epochs, batch_size, callbacks, verbose, device, **kwargs):
+        # skorch parameters that the subclasses' signatures do not show: the loss, no skorch
+        # validation split (fit splits in time itself), and mini-batches shuffled every epoch.
+        kwargs.setdefault("criterion", GuidedLoss)
+        kwargs.setdefault("train_split", None)
+        kwargs.setdefault("iterator_train__shuffle", True)
+        super().__init__(
+            optimizer=optimizer,
+            lr=lr,
+            max_epochs=max_epochs,
+            batch_size=batch_size,
+            callbacks=callbacks,
+            verbose=verbose,
+            device=device,
+            **kwargs,
+        )
+
     def _network_params(self):
         """Keyword arguments of the network, besides those of the data."""
         raise NotImplementedError
@@ -729,8 +746,6 @@ class GMoERegressorClassifier(_ForecastNet):
         **kwargs,
     ):
         kwargs.setdefault("module", GMoENetwork)
-        kwargs.setdefault("criterion", GuidedLoss)
-        kwargs.setdefault("train_split", None)
         super().__init__(
             optimizer=optimizer,
             lr=lr,
@@ -826,8 +841,6 @@ class LSTMRegressorClassifier(_ForecastNet):
         **kwargs,
     ):
         kwargs.setdefault("module", LSTMNetwork)
-        kwargs.setdefault("criterion", GuidedLoss)
-        kwargs.setdefault("train_split", None)
         super().__init__(
             optimizer=optimizer,
             lr=lr,

@@ -193,6 +193,25 @@ def test_training_windows_stay_inside_recordings_and_before_validation(recording
     assert sizes.sizes == ((300 - 9) + (500 - 9), 200 - 9)
 
 
+class _FirstBatches(Callback):
+    def initialize(self):
+        self.batches = []
+        return self
+
+    def on_batch_begin(self, net, batch=None, training=False, **kwargs):
+        if training and len(self.batches) < len(net.history_):
+            self.batches.append(batch[0].clone())
+
+
+def test_mini_batches_are_shuffled_every_epoch(recording):
+    X, y = recording
+    first = _FirstBatches()
+    est = small("gmoe", callbacks=[("first", first)]).fit(X, y)
+    in_order = est.scaler_.transform(X.to_numpy()[:36]).astype(np.float32)
+    assert not np.allclose(first.batches[0].numpy()[:, -1], in_order[4:36])
+    assert not np.allclose(first.batches[0], first.batches[1])
+
+
 def test_groups_make_each_recording_predicted_on_its_own(recording, fitted):
     X, _ = recording
     first, second = X.iloc[:400], X.iloc[400:700]
