@@ -1,0 +1,132 @@
+"""Sphinx configuration of the sklearn-gmoe documentation.
+
+Build (warnings are errors, as in CI; no network access is needed)::
+
+    python -m sphinx -W --keep-going -b html docs docs/_build/html
+
+Add ``-D plot_gallery=0`` to skip running the examples while editing the text.
+"""
+
+import os
+import re
+from pathlib import Path
+
+# Examples train small networks. On a shared 2-core machine, torch's default of one OpenMP thread
+# per core made training about 10 times slower (threads spin while waiting for a busy core), so
+# the docs build runs torch on one thread. This must happen before torch is first imported.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+
+import sklearn_gmoe  # noqa: E402
+
+project = "sklearn-gmoe"
+author = "the sklearn-gmoe developers"
+copyright = "2025, the sklearn-gmoe developers"
+release = sklearn_gmoe.__version__
+version = ".".join(release.split(".")[:2])
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "numpydoc",
+    "sphinx_gallery.gen_gallery",
+]
+
+templates_path = ["_templates"]
+root_doc = "index"
+
+# API pages of modules that are not in the package yet are left out of the build (and of the
+# toctrees, see setup below), so they appear as soon as the module exists. A module that exists
+# but fails to import still fails the build.
+_PACKAGE = Path(sklearn_gmoe.__file__).parent
+_OPTIONAL_PAGES = {
+    "api/datasets.rst": "datasets",
+    "api/online.rst": "online",
+    "api/experiment.rst": "experiment",
+    "api/plotting.rst": "plotting",
+    "cli.rst": "cli",
+}
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"] + [
+    page for page, module in _OPTIONAL_PAGES.items() if not (_PACKAGE / f"{module}.py").exists()
+]
+
+# Unresolved cross-references (e.g. to torch or skorch classes, without intersphinx) are not
+# errors: CI has no network to fetch other projects' inventories.
+nitpicky = False
+
+autosummary_generate = True
+autodoc_member_order = "bysource"
+autodoc_typehints = "none"
+
+# The estimators are skorch NeuralNet subclasses: listing every member would pull in skorch's
+# docstrings, which are not numpydoc. The templates in _templates/autosummary choose the members.
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+
+html_theme = "alabaster"
+html_theme_options = {
+    "description": "Guided Mixture of Experts for scikit-learn",
+    "fixed_sidebar": True,
+}
+html_static_path = []
+
+sphinx_gallery_conf = {
+    "examples_dirs": "../examples",
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": "/plot_",
+    "abort_on_example_error": True,
+    "within_subsection_order": "sphinx_gallery.sorting.FileNameSortKey",
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "show_memory": False,
+}
+
+
+_MISSING_PAGES = {page[: -len(".rst")] for page in exclude_patterns if page.endswith(".rst")}
+
+
+def _drop_missing_pages(app, docname, source):
+    """Remove the toctree entries of the pages left out above (a missing entry is a warning)."""
+    if docname not in ("index", "api/index"):
+        return
+    # toctree entries are relative to the folder of the document that holds them
+    folder = docname.rpartition("/")[0]
+    prefix = f"{folder}/" if folder else ""
+    missing = {page[len(prefix) :] for page in _MISSING_PAGES if page.startswith(prefix)}
+    lines = source[0].split("\n")
+    source[0] = "\n".join(line for line in lines if line.strip() not in missing)
+
+
+# Docstrings write array shapes as "shape (n_features_in_,)": reStructuredText reads a word ending
+# in "_" as a link to a target of that name and fails. Escape the underscore of such attribute
+# names inside parentheses. (sklearn writes them as `n_features_in_`.)
+_ATTRIBUTE_IN_SHAPE = re.compile(r"(?<=[(\s,])([A-Za-z]\w*?)_(?=,?\))")
+
+
+def _escape_attribute_names(app, what, name, obj, options, lines):
+    for i, line in enumerate(lines):
+        if "(" in line:
+            lines[i] = _ATTRIBUTE_IN_SHAPE.sub(r"\1\\_", line)
+
+
+def _skip_metadata_requests(app, what, name, obj, skip, options):
+    """Leave out the ``set_<method>_request`` methods that scikit-learn generates on the classes.
+
+    They are defined on each class (so ``:members:`` finds them), their docstrings link into the
+    scikit-learn documentation, and the user guide explains metadata routing instead.
+    """
+    if re.fullmatch(r"set_\w+_request", name):
+        return True
+    return None
+
+
+def setup(app):
+    app.connect("source-read", _drop_missing_pages)
+    app.connect("autodoc-skip-member", _skip_metadata_requests)
+    # Before numpydoc (priority 500) turns the sections into reStructuredText.
+    app.connect("autodoc-process-docstring", _escape_attribute_names, priority=400)
