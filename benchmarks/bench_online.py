@@ -1,0 +1,165 @@
+"""Frame-by-frame latency and memory of the online predictor, on one CPU thread (issue #5).
+
+The paper's configuration: 144 channels, 4 actions, 78 targets (66 joint angles and 12 shoe
+wrench channels), window 5, horizon 25, default GMoE parameters (2.21 M parameters). The network
+is trained for one epoch on a short synthetic recording: latency does not depend on the weights.
+
+Prints, each beside its reference:
+
+- ``OnlinePredictor.step`` (array frame; dict and Series frames; a Pipeline with a
+  BodyWeightNormalizer; the LSTM baseline): median and p99 per step, the share of the 40 ms
+  budget of a 25 Hz frame (target: median <= 1 ms; the paper reports 30 ms per step, the same
+  network in Keras takes about 65 ms on this machine class);
+- the ways it could be done without the predictor: a plain ``module_`` forward of one window
+  and ``predict`` + ``predict_action_proba`` on the last 5 frames;
+- the resident memory (RSS) before and after ``--steps`` steps (target: no growth);
+- the ONNX export: time to export, onnxruntime latency for one window (one thread) and the
+  largest difference to the estimator.
+
+Wall-clock figures on a shared machine include waits for the CPU; the thread's CPU time
+(``time.thread_time``) is printed beside them and is the figure that other processes disturb
+least.
+
+Run: ``python benchmarks/bench_online.py`` (about 3 minutes; ``--steps 20000`` for a quick run).
+"""
+
+import argparse
+import os
+import tempfile
+import time
+
+import numpy as np
+import torch
+from sklearn.pipeline import make_pipeline
+from threadpoolctl import threadpool_limits
+
+from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
+from sklearn_gmoe.channels import ANGLES, WRENCHES
+from sklearn_gmoe.datasets import make_recording
+from sklearn_gmoe.online import OnlinePredictor, export_onnx
+from sklearn_gmoe.preprocessing import BodyWeightNormalizer
+
+BUDGET_MS = 40.0  # one frame at 25 Hz
+REFERENCES = "[target <= 1 ms; paper 30 ms, Keras 65 ms]"
+
+
+def rss_mib():
+    """Resident set size of this process, MiB."""
+    with open("/proc/self/statm") as statm:
+        return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def timed(function, frames, steps):
+    """Wall and thread-CPU milliseconds of ``function(frame)`` over ``steps`` frames (cycled)."""
+    wall, cpu = np.empty(steps), np.empty(steps)
+    for t in range(steps):
+        frame = frames[t % len(frames)]
+        start_cpu, start = time.thread_time(), time.perf_counter()
+        function(frame)
+        wall[t], cpu[t] = time.perf_counter() - start, time.thread_time() - start_cpu
+    return 1e3 * wall, 1e3 * cpu
+
+
+def report(name, wall, cpu, reference=""):
+    median, p99 = np.median(wall), np.percentile(wall, 99)
+    print(
+        f"{name:<44} median {median:6.3f} ms  p99 {p99:6.3f} ms  "
+        f"({100 * median / BUDGET_MS:4.1f}% of 40 ms; CPU {np.median(cpu):.3f} ms)  {reference}"
+    )
+
+
+def stepping(predictor, frames, steps):
+    predictor.reset()
+    timed(predictor.step, frames, 200)  # warm up
+    return timed(predictor.step, frames, steps)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=100_000, help="steps of the memory run")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    threadpool_limits(1)
+
+    X, y = make_recording(duration=40.0, random_state=1)
+    targets = list(ANGLES + WRENCHES)
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} thread; "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    )
+    gmoe = GMoERegressorClassifier(targets=targets, max_epochs=1, random_state=0).fit(X, y)
+    print(
+        f"GMoE: {gmoe.n_parameters_ / 1e6:.2f} M parameters, {gmoe.n_features_in_} channels, "
+        f"{len(gmoe.classes_)} actions, {len(targets)} targets, window {gmoe.window}, "
+        f"horizon {gmoe.horizon}\n"
+    )
+    arrays = X.to_numpy()
+    series = [X.iloc[t] for t in range(200)]
+    dicts = [row.to_dict() for row in series]
+
+    # Without the predictor: the network on one window, and the estimator's public API.
+    module = gmoe.module_.eval()
+    windows = torch.from_numpy(gmoe.scaler_.transform(arrays).astype(np.float32))
+    windows = windows.unfold(0, gmoe.window, 1).transpose(1, 2).contiguous()
+    with torch.inference_mode():
+        report("plain module_ forward, one window", *timed(lambda w: module(w[None]), windows, 500))
+    blocks = [X.iloc[t - 5 : t] for t in range(5, 200)]
+    report(
+        "predict + predict_action_proba, 5 frames",
+        *timed(lambda b: (gmoe.predict(b), gmoe.predict_action_proba(b)), blocks, 200),
+    )
+
+    online = OnlinePredictor(gmoe)
+    report("OnlinePredictor.step, array frame", *stepping(online, arrays, 5000), REFERENCES)
+    report("OnlinePredictor.step, dict frame", *stepping(online, dicts, 2000))
+    report("OnlinePredictor.step, Series frame", *stepping(online, series, 2000))
+    pipeline = make_pipeline(
+        BodyWeightNormalizer(), GMoERegressorClassifier(targets=targets, max_epochs=1, random_state=0)
+    ).fit(X, y)
+    report("Pipeline(BodyWeightNormalizer, GMoE).step", *stepping(OnlinePredictor(pipeline), series, 1000))
+    lstm = LSTMRegressorClassifier(targets=targets, max_epochs=1, random_state=0).fit(X, y)
+    report(
+        f"LSTM baseline ({lstm.n_parameters_ / 1e6:.2f} M).step, network as is",
+        *stepping(OnlinePredictor(lstm), arrays, 500),
+    )
+
+    # Memory and a long run.
+    online.reset()
+    timed(online.step, arrays, 1000)
+    before = rss_mib()
+    wall, cpu = timed(online.step, arrays, args.steps)
+    after = rss_mib()
+    report(f"OnlinePredictor.step over {args.steps:,} steps", wall, cpu, REFERENCES)
+    print(
+        f"{'RSS':<44} {before:.1f} MiB before, {after:.1f} MiB after {args.steps:,} steps: "
+        f"{after - before:+.2f} MiB   [target: no growth]\n"
+    )
+
+    # ONNX: export, one window in onnxruntime, difference to the estimator.
+    import onnxruntime as ort
+
+    with tempfile.TemporaryDirectory() as folder:
+        start = time.perf_counter()
+        path = export_onnx(gmoe, os.path.join(folder, "gmoe.onnx"))
+        seconds = time.perf_counter() - start
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = options.inter_op_num_threads = 1
+        session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
+        size = os.path.getsize(path) / 2**20
+    raw = np.stack([arrays[max(0, t - 4) : t + 1] for t in range(4, 1000)]).astype(np.float32)
+    report(
+        "onnxruntime, one window (1 thread)",
+        *timed(lambda w: session.run(None, {"frames": w[None]}), raw, 2000),
+    )
+    proba, motion = session.run(None, {"frames": raw})
+    frames = X.iloc[:1000]
+    print(
+        f"ONNX export {seconds:.1f} s, {size:.1f} MiB; largest difference to the estimator: "
+        f"action_proba {np.abs(proba - gmoe.predict_action_proba(frames)[4:]).max():.1e}, "
+        f"motion {np.abs(motion - gmoe.predict(frames)[4:]).max():.1e} (units of X; "
+        f"relative {np.max(np.abs(motion - gmoe.predict(frames)[4:]) / (1 + np.abs(motion))):.1e})"
+    )
+
+
+if __name__ == "__main__":
+    main()
