@@ -403,25 +403,26 @@ class _ForecastNet(NeuralNet):
             super().fit(datasets, None)
         return self
 
-    def _log_proba_and_motion(self, X, groups=None):
-        """Network outputs for every frame: action log-probabilities and standardized motion."""
+    def _network_output(self, X, groups=None, motion=True):
+        """Action log-probabilities and standardized motion (None unless ``motion``) per frame."""
         check_is_fitted(self)
         Xs = self._standardize(X)
         groups = self._check_groups(groups, len(Xs))
         rows, _ = self._windows()[0].window_indices(len(Xs), groups)
-        return self._forward(Xs[rows])
+        return self._forward(Xs[rows], motion=motion)
 
-    def _forward(self, windows):
+    def _forward(self, windows, motion=True):
+        # Without motion, only the action part of the network runs (the GMoE's gate).
         module = self.module_
         module.eval()
-        log_proba, motion = [], []
+        outputs = []
         with torch.inference_mode():
             for start in range(0, len(windows), _PREDICT_CHUNK):
                 batch = torch.from_numpy(windows[start : start + _PREDICT_CHUNK]).to(self.device)
-                chunk_log_proba, chunk_motion = module(batch)
-                log_proba.append(chunk_log_proba.cpu().numpy())
-                motion.append(chunk_motion.cpu().numpy())
-        return np.concatenate(log_proba), np.concatenate(motion)
+                chunk = module(batch) if motion else (module.action_log_proba(batch),)
+                outputs.append([part.cpu().numpy() for part in chunk])
+        log_proba, *rest = (np.concatenate(parts) for parts in zip(*outputs))
+        return log_proba, (rest[0] if motion else None)
 
     def _to_units(self, motion):
         """Standardized motion back to the units of X."""
@@ -448,7 +449,7 @@ class _ForecastNet(NeuralNet):
         motion : ndarray of shape (n_frames, horizon, n_targets)
             ``motion[t, k]`` forecasts frame ``t + k + 1``, in the units of X.
         """
-        return self._to_units(self._log_proba_and_motion(X, groups)[1])
+        return self._to_units(self._network_output(X, groups)[1])
 
     def predict_action_proba(self, X, groups=None):
         """Probabilities of the actions at each of the next ``horizon`` frames.
@@ -465,7 +466,8 @@ class _ForecastNet(NeuralNet):
         proba : ndarray of shape (n_frames, horizon, n_classes)
             Columns in the order of ``classes_``; each ``proba[t, k]`` sums to 1.
         """
-        return np.exp(self._log_proba_and_motion(X, groups)[0].astype(np.float64))
+        log_proba, _ = self._network_output(X, groups, motion=False)
+        return np.exp(log_proba.astype(np.float64))
 
     def predict_proba(self, X, groups=None):
         """Probabilities of the next frame's action, ``P(a_{t+1} | frames t-window+1..t)``.
@@ -499,7 +501,8 @@ class _ForecastNet(NeuralNet):
         actions : ndarray of shape (n_frames, horizon)
             Labels from ``classes_``.
         """
-        return self.classes_[self._log_proba_and_motion(X, groups)[0].argmax(-1)]
+        log_proba, _ = self._network_output(X, groups, motion=False)
+        return self.classes_[log_proba.argmax(-1)]
 
     def evaluate(self, X, y, groups=None, per_step=False):
         """The paper's test metrics (Table I) on labelled frames.
@@ -700,7 +703,7 @@ class GMoERegressorClassifier(_ForecastNet):
     --------
     >>> from sklearn_gmoe import GMoERegressorClassifier
     >>> from sklearn_gmoe.datasets import make_recording
-    >>> X, y = make_recording(duration=60.0, random_state=0)
+    >>> X, y = make_recording(duration=60.0, random_state=1)
     >>> est = GMoERegressorClassifier(horizon=10, targets=["l_shoe_fz", "r_shoe_fz"],
     ...                               max_epochs=2, random_state=0).fit(X, y)
     >>> est.predict(X).shape
@@ -803,7 +806,7 @@ class LSTMRegressorClassifier(_ForecastNet):
     --------
     >>> from sklearn_gmoe import LSTMRegressorClassifier
     >>> from sklearn_gmoe.datasets import make_recording
-    >>> X, y = make_recording(duration=60.0, random_state=0)
+    >>> X, y = make_recording(duration=60.0, random_state=1)
     >>> est = LSTMRegressorClassifier(horizon=10, targets=["l_shoe_fz"], action_hidden=(32, 16),
     ...                               motion_hidden=(32, 16), max_epochs=2, random_state=0)
     >>> est.fit(X, y).predict_action(X).shape

@@ -5,7 +5,9 @@ Both networks map a window of standardized frames ``(batch, window, channels)`` 
 - action log-probabilities ``(batch, horizon, n_classes)``, and
 - a motion forecast ``(batch, horizon, n_targets)`` in standardized units.
 
-This module depends on ``torch`` only; data handling lives in the estimators.
+Both also have ``action_log_proba(x)``, the action output alone (the gate, for the GMoE), which
+is all that ``predict_proba`` needs. This module depends on ``torch`` only; data handling lives
+in the estimators.
 """
 
 import math
@@ -106,7 +108,7 @@ class GMoENetwork(nn.Module):
 
     The gate classifies the future actions; each expert forecasts the motion of one action;
     the forecast is the gate-weighted sum of the experts, ``y = sum_i P(a_i | X) y_i``
-    (the paper's Eq. 6).
+    (the paper's Eq. 8).
 
     Parameters
     ----------
@@ -162,21 +164,27 @@ class GMoENetwork(nn.Module):
         self.expert_norm = _ExpertBatchNorm(n_experts, expert_hidden)
         self.expert_head = _ExpertLinear(n_experts, expert_hidden, horizon * n_targets)
 
+    def _gate_log_weights(self, x):
+        """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""
+        logits = self.gate(x).reshape(x.shape[0], self.horizon, self.n_experts)
+        return torch.log_softmax(logits, dim=-1)
+
+    def _action_log_proba(self, log_weights):
+        # log P(action) = log of the summed weights of its experts
+        shape = (*log_weights.shape[:2], self.n_classes, self.experts_per_action)
+        return torch.logsumexp(log_weights.reshape(shape), dim=-1)
+
+    def action_log_proba(self, x):
+        """The gate alone: action log-probabilities ``(batch, horizon, n_classes)``."""
+        return self._action_log_proba(self._gate_log_weights(x))
+
     def forward(self, x):
-        batch = x.shape[0]
-        gate_logits = self.gate(x).reshape(batch, self.horizon, self.n_experts)
-        weights = torch.softmax(gate_logits, dim=-1)  # (batch, horizon, experts)
-        # log P(action) = log of the summed probabilities of its experts
-        log_weights = torch.log_softmax(gate_logits, dim=-1)
-        action_log_proba = torch.logsumexp(
-            log_weights.reshape(batch, self.horizon, self.n_classes, self.experts_per_action),
-            dim=-1,
-        )
+        log_weights = self._gate_log_weights(x)
         last_state = self.expert_lstm(x)[:, :, -1]  # (experts, batch, hidden)
         experts = self.expert_head(self.expert_norm(last_state))
-        experts = experts.reshape(self.n_experts, batch, self.horizon, self.n_targets)
-        motion = (weights.permute(2, 0, 1).unsqueeze(-1) * experts).sum(dim=0)
-        return action_log_proba, motion
+        experts = experts.reshape(self.n_experts, x.shape[0], self.horizon, self.n_targets)
+        weights = log_weights.exp().permute(2, 0, 1).unsqueeze(-1)  # (experts, batch, horizon, 1)
+        return self._action_log_proba(log_weights), (weights * experts).sum(dim=0)
 
 
 class LSTMNetwork(nn.Module):
@@ -231,13 +239,16 @@ class LSTMNetwork(nn.Module):
             x = norm(lstm(x)[0])  # (batch, steps, units)
         return x
 
-    def forward(self, x):
-        batch = x.shape[0]
+    def action_log_proba(self, x):
+        """The action stack alone: log-probabilities ``(batch, horizon, n_classes)``."""
         actions = self._run(self.action_stack, x)[:, -1]
-        logits = self.action_head(actions).reshape(batch, self.horizon, self.n_classes)
+        logits = self.action_head(actions).reshape(x.shape[0], self.horizon, self.n_classes)
+        return torch.log_softmax(logits, dim=-1)
+
+    def forward(self, x):
         motion = self._run(self.motion_stack, x).flatten(1)
-        motion = self.motion_head(motion).reshape(batch, self.horizon, self.n_targets)
-        return torch.log_softmax(logits, dim=-1), motion
+        motion = self.motion_head(motion).reshape(x.shape[0], self.horizon, self.n_targets)
+        return self.action_log_proba(x), motion
 
 
 class _SequenceBatchNorm(nn.Module):
@@ -252,7 +263,7 @@ class _SequenceBatchNorm(nn.Module):
 
 
 class GuidedLoss(nn.Module):
-    """The paper's loss (Eq. 7): ``L = b1 * L1 + b2 * L2``.
+    """The paper's loss (Eq. 9): ``L = b1 * L1 + b2 * L2``.
 
     ``L1`` is the categorical cross-entropy of the actions, ``L2`` the mean squared error of the
     motion, both averaged over samples and horizon steps (and targets for ``L2``). The gate of a

@@ -147,3 +147,17 @@ def test_guided_loss_is_b1_cross_entropy_plus_b2_mse(b1, b2):
     torch.testing.assert_close(l1, ce)
     torch.testing.assert_close(l2, mse)
     torch.testing.assert_close(total, b1 * ce + b2 * mse)
+
+
+@pytest.mark.parametrize(
+    "net",
+    [
+        GMoENetwork(6, 3, 2, window=4, horizon=5, gate_hidden=(8,), expert_hidden=4, experts_per_action=2),
+        LSTMNetwork(6, 3, 2, window=4, horizon=5, action_hidden=(8, 4), motion_hidden=(8, 4)),
+    ],
+    ids=["gmoe", "lstm"],
+)
+def test_the_action_part_alone_gives_the_same_actions(net):
+    net.eval()
+    x = torch.randn(7, 4, 6)
+    torch.testing.assert_close(net.action_log_proba(x), net(x)[0])
