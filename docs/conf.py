@@ -9,6 +9,8 @@ Add ``-D plot_gallery=0`` to skip running the examples while editing the text.
 
 import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 # Examples train small networks. On a shared 2-core machine, torch's default of one OpenMP thread
@@ -125,7 +127,30 @@ def _skip_metadata_requests(app, what, name, obj, skip, options):
     return None
 
 
+_CLI_COMMANDS = ("demo", "train", "evaluate", "predict", "replay")
+
+
+def _write_cli_help(app):
+    """Write ``gmoe --help`` and ``gmoe COMMAND --help`` for the CLI page to include."""
+    if "cli" in _MISSING_PAGES:
+        return
+    folder = Path(app.srcdir) / "generated" / "cli"
+    folder.mkdir(parents=True, exist_ok=True)
+    run = "import sys; from sklearn_gmoe.cli import main; sys.exit(main())"
+    env = {**os.environ, "COLUMNS": "88"}  # argparse wraps to the terminal width
+    for name, args in [("gmoe", [])] + [(command, [command]) for command in _CLI_COMMANDS]:
+        result = subprocess.run(
+            [sys.executable, "-c", run, *args, "--help"],
+            capture_output=True, text=True, env=env, check=True,
+        )
+        text = result.stdout.replace("usage: -c", "usage: gmoe")
+        path = folder / f"{name}.txt"
+        if not path.exists() or path.read_text() != text:
+            path.write_text(text)
+
+
 def setup(app):
+    app.connect("builder-inited", _write_cli_help)
     app.connect("source-read", _drop_missing_pages)
     app.connect("autodoc-skip-member", _skip_metadata_requests)
     # Before numpydoc (priority 500) turns the sections into reStructuredText.
