@@ -56,14 +56,19 @@ class _LSTM(nn.Module):
         batch, steps, _ = x.shape
         projected = (x @ self.weight_ih).reshape(batch, steps, self.n_experts, -1)
         projected = projected.permute(2, 0, 1, 3) + self.bias[:, None, None, :]
-        h = x.new_zeros(self.n_experts, batch, self.hidden_size)
-        c = torch.zeros_like(h)
+        hidden = self.hidden_size
         states = []
         for step in range(steps):
-            gates = torch.baddbmm(projected[:, :, step], h, self.weight_hh)
-            i, f, g, o = gates.chunk(4, dim=-1)
-            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-            h = torch.sigmoid(o) * torch.tanh(c)
+            if step == 0:  # zero initial state: no recurrent product, no forget term
+                gates = projected[:, :, 0]
+            else:
+                gates = torch.baddbmm(projected[:, :, step], h, self.weight_hh)
+            i_f = torch.sigmoid(gates[..., : 2 * hidden])  # input and forget gates
+            g = torch.tanh(gates[..., 2 * hidden : 3 * hidden])
+            o = torch.sigmoid(gates[..., 3 * hidden :])
+            i, f = i_f[..., :hidden], i_f[..., hidden:]
+            c = i * g if step == 0 else f * c + i * g
+            h = o * torch.tanh(c)
             states.append(h)
         return torch.stack(states, dim=2)
 
