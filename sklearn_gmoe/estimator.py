@@ -213,9 +213,11 @@ class _ForecastNet(NeuralNet):
         """
         names = None
         if isinstance(X, pd.DataFrame):
-            non_numeric = [
-                c for c, dtype in X.dtypes.items() if not pd.api.types.is_numeric_dtype(dtype)
-            ]
+            dtypes = X.dtypes
+            if all(pd.api.types.is_numeric_dtype(dtype) for dtype in set(dtypes)):
+                non_numeric = []
+            else:
+                non_numeric = [c for c, d in dtypes.items() if not pd.api.types.is_numeric_dtype(d)]
             if non_numeric:
                 raise ValueError(
                     f"X has non-numeric channels {non_numeric[:5]}: every channel must be numeric "
