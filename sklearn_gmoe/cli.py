@@ -1,0 +1,527 @@
+"""The ``gmoe`` command: the paper's experiment, and training and using a model on your logs.
+
+::
+
+    gmoe demo [LOG ...] [--trials N] [--max-epochs N] [--paper] [--quick] [--out DIR]
+    gmoe train LOG [LOG ...] [--mass KG] [--window 5] [--horizon 25] [--out model.joblib]
+    gmoe evaluate MODEL LOG [LOG ...]
+    gmoe predict MODEL LOG [--out predictions.csv]
+    gmoe replay MODEL LOG [--rate 25]
+
+Logs are the paper's format (see :func:`sklearn_gmoe.datasets.load_recording`). Errors in the
+input (a missing file, a log in another format, a file that is not a model) print one line
+and exit with status 2.
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+import warnings
+
+__all__ = ["main"]
+
+DEMO_TRIALS = 3
+DEMO_MAX_EPOCHS = 4
+PAPER_TRIALS = 10
+PAPER_MAX_EPOCHS = 40
+
+#: The tiny networks and short recording of ``gmoe demo --quick`` (a smoke test, seconds).
+QUICK = {
+    "duration": 48.0,
+    "trials": 2,
+    "max_epochs": 2,
+    "GMoE": {"gate_hidden": (32,), "expert_hidden": 8},
+    "LSTM": {"action_hidden": (16, 8), "motion_hidden": (16, 8)},
+}
+
+
+class UsageError(Exception):
+    """Bad input from the user: printed as one line, exit status 2."""
+
+
+# ---------------------------------------------------------------------------------- helpers
+def _say(args, *text):
+    if not args.quiet:
+        print(*text, file=sys.stderr)
+
+
+def _check_file(path):
+    if not os.path.exists(path):
+        raise UsageError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise UsageError(f"{path}: is a directory, not a file")
+
+
+def _load_logs(paths, *, labels):
+    """Stack the logs: (X, y or None, groups); each log and each gap-free segment is a group."""
+    import numpy as np
+    import pandas as pd
+
+    from .datasets import load_recording
+
+    frames, targets, groups = [], [], []
+    for number, path in enumerate(paths):
+        _check_file(path)
+        try:
+            X, y, segments = load_recording(path, return_segments=True)
+        except (ValueError, UnicodeDecodeError) as error:
+            raise UsageError(str(error) if path in str(error) else f"{path}: {error}") from None
+        if labels and y is None:
+            raise UsageError(f"{path}: the log has no 'label' column; this command needs the "
+                             f"action of every frame")
+        frames.append(X)
+        targets.append(y)
+        groups.append(number * 1_000_000 + segments.to_numpy())
+    X = pd.concat(frames) if len(frames) > 1 else frames[0]
+    y = None if any(t is None for t in targets) else (
+        pd.concat(targets) if len(targets) > 1 else targets[0])
+    return X, y, np.concatenate(groups)
+
+
+def _load_model(path):
+    _check_file(path)
+    import joblib
+
+    from .experiment import _final_estimator
+
+    try:
+        model = joblib.load(path)
+    except Exception as error:  # a pickle can fail in many ways; none is the user's fault here
+        raise UsageError(f"{path}: not a model file written by 'gmoe train' "
+                         f"({type(error).__name__})") from None
+    try:
+        estimator = _final_estimator(model)
+    except TypeError:
+        raise UsageError(f"{path}: holds a {type(model).__name__}, not a model written by "
+                         f"'gmoe train'") from None
+    if not hasattr(estimator, "module_"):
+        raise UsageError(f"{path}: the model in it was never fitted")
+    return model
+
+
+def _threads(args):
+    if getattr(args, "threads", None):
+        import torch
+
+        torch.set_num_threads(args.threads)
+
+
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected at least 1, got {value}")
+    return value
+
+
+def _int_list(text):
+    try:
+        return tuple(_positive_int(part) for part in text.split(","))
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected whole numbers separated by commas, got {text!r}") from None
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+# ---------------------------------------------------------------------------------- demo
+def _demo(args):
+    import numpy as np
+
+    from .estimator import GMoERegressorClassifier, LSTMRegressorClassifier
+    from .experiment import PAPER_TABLE, format_table, run_experiment
+
+    _threads(args)
+    trials = args.trials or (PAPER_TRIALS if args.paper else QUICK["trials"] if args.quick
+                             else DEMO_TRIALS)
+    max_epochs = args.max_epochs or (PAPER_MAX_EPOCHS if args.paper else QUICK["max_epochs"]
+                                     if args.quick else DEMO_MAX_EPOCHS)
+    tiny = QUICK if args.quick else {"GMoE": {}, "LSTM": {}}
+    networks = {"GMoE": GMoERegressorClassifier(**tiny["GMoE"]),
+                "LSTM": LSTMRegressorClassifier(**tiny["LSTM"])}
+    if args.logs:
+        X, y, groups = _load_logs(args.logs, labels=True)
+        source = ", ".join(os.path.basename(p) for p in args.logs)
+        mass = args.mass
+    else:
+        from .datasets import make_recording
+
+        duration = QUICK["duration"] if args.quick else 480.0
+        X, y = make_recording(duration=duration, random_state=args.seed)
+        groups = None
+        source = f"the embedded recording (make_recording, {duration:g} s, seed {args.seed})"
+        mass = 79.0
+    os.makedirs(args.out, exist_ok=True)
+    start = time.perf_counter()
+    try:
+        result = run_experiment(X, y, groups=groups, mass=mass, trials=trials, networks=networks,
+                                max_epochs=max_epochs, random_state=args.seed,
+                                progress=not args.quiet)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    config = result.config
+    split = config["split"]
+    cap = "the paper's protocol" if max_epochs >= PAPER_MAX_EPOCHS else (
+        f"capped to fit the time budget; the paper trains up to {PAPER_MAX_EPOCHS}: --paper")
+    lines = [
+        f"Data: {source}: {config['frames']} frames at {config['fs']:.3g} Hz, "
+        f"{len(config['actions'])} actions ({', '.join(config['actions'])}), "
+        f"{config['n_targets']} forecast channels, window {config['window']}, "
+        f"horizon {config['horizon']} ({config['horizon'] / config['fs']:.2f} s), "
+        f"b1 {config['b1']:g}, b2 {config['b2']:g}.",
+        f"Split in time: train frames {split['train'][0]}-{split['train'][1] - 1}, validation "
+        f"(early stopping) {split['validation'][0]}-{split['validation'][1] - 1}, test "
+        f"{split['test'][0]}-{split['test'][1] - 1} (70/20/10).",
+        f"Networks: {trials} trials (seeds {config['seeds'][0]}-{config['seeds'][-1]}), "
+        f"max_epochs {max_epochs} for both ({cap}), early stopping patience 5."
+        + (" QUICK: tiny networks, a smoke test, not results." if args.quick else ""),
+        "Test-set scores (last 10 %), standardized units; mean ± std over trials "
+        "(references: computed once, they do not depend on the seed):",
+        "",
+        format_table(result.table),
+        "",
+        "Notes: total loss = b1 x cross-entropy + b2 x MSE; '—': the model does not predict "
+        "that; epochs: mean epochs run / cap; fit time: wall seconds per fit.",
+        "  ridge + logistic regression: linear models on the flattened window (ridge for the "
+        "motion, one logistic regression per horizon step for the actions; "
+        f"{result.config['reference_choice']}).",
+        "  zero velocity: the last frame of the window repeated over the horizon.",
+        "  current action continues: reads the current label, which the networks never see.",
+        "  mean + class prior: training-frame means and action frequencies, whatever the input.",
+        "Paper's Table I (real data, 10 trials; its total loss also includes l1/l2 penalties, "
+        "so compare accuracy and MAE):",
+        "\n".join("  " + line for line in format_table(PAPER_TABLE).splitlines()),
+    ]
+    text = "\n".join(line for line in lines if line is not None)
+    print(text)
+
+    table = result.table
+    table.to_csv(os.path.join(args.out, "results.csv"))
+    result.trials.to_csv(os.path.join(args.out, "trials.csv"), index=False)
+    result.per_step.to_csv(os.path.join(args.out, "per_step.csv"), index=False)
+    result.history.to_csv(os.path.join(args.out, "history.csv"), index=False)
+    with open(os.path.join(args.out, "results.json"), "w") as handle:
+        records = json.loads(table.reset_index().to_json(orient="records"))
+        json.dump({"config": config, "source": source, "results": records,
+                   "paper_table_1": json.loads(PAPER_TABLE.reset_index().to_json(orient="records"))},
+                  handle, indent=2, default=str)
+    with open(os.path.join(args.out, "results.txt"), "w") as handle:
+        handle.write(text + "\n")
+    figures = _demo_figures(args, result, X, y, groups)
+    wall = time.perf_counter() - start
+    _say(args, f"\nWrote {args.out}/: results.csv, results.json, results.txt, trials.csv, "
+               f"per_step.csv, history.csv, " + ", ".join(figures) + f" ({wall:.0f} s)")
+    return 0
+
+
+def _demo_figures(args, result, X, y, groups):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .plotting import plot_history, plot_horizon, plot_snapshot
+
+    written = []
+
+    def save(fig, name):
+        fig.savefig(os.path.join(args.out, name), dpi=110)
+        plt.close(fig)
+        written.append(name)
+
+    save(plot_history(result.histories), "fig4_training.png")
+    save(plot_horizon(result.per_step, title="Test set, per horizon step (look-ahead)"),
+         "horizon.png")
+    test = result.splits[2]
+    X_test, y_test = X.iloc[test], y.iloc[test] if hasattr(y, "iloc") else y[test]
+    g_test = None if groups is None else groups[test]
+    for name, model in result.models.items():
+        title = (f"{name} (seed {result.config['seeds'][0]}) on the test part. Lines up to t: "
+                 f"estimated at each frame; circles: forecast at t; strip: annotated action")
+        save(plot_snapshot(model, X_test, y_test, groups=g_test, title=title),
+             f"fig5_snapshot_{name.lower()}.png")
+    return written
+
+
+# ---------------------------------------------------------------------------------- train
+def _train(args):
+    from .channels import ANGLES, WRENCHES
+    from .experiment import EpochProgress, make_model
+
+    _threads(args)
+    X, y, groups = _load_logs(args.logs, labels=True)
+    targets = [c for c in ANGLES + WRENCHES if c in X.columns]
+    callbacks = None if args.quiet else [("progress", EpochProgress("training", leave=True))]
+    model = make_model("gmoe", mass=args.mass, window=args.window, horizon=args.horizon,
+                       targets=targets, gate_hidden=args.gate_hidden,
+                       expert_hidden=args.expert_hidden, max_epochs=args.max_epochs,
+                       random_state=args.seed, callbacks=callbacks)
+    start = time.perf_counter()
+    try:
+        model.fit(X, y, gmoeregressorclassifier__groups=groups)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    fit_time = time.perf_counter() - start
+    estimator = model[-1]
+    if callbacks:
+        estimator.set_params(callbacks=None)  # the saved model keeps no progress bar
+    import joblib
+
+    joblib.dump(model, args.out)
+    history = estimator.history_
+    best = min(range(len(history)), key=lambda e: history[e].get("valid_loss", history[e]["train_loss"]))
+    row = history[best]
+    print(f"Trained GMoE on {len(X)} frames of {len(args.logs)} log(s), "
+          f"{len(estimator.classes_)} actions ({', '.join(map(str, estimator.classes_))}), "
+          f"{len(targets)} forecast channels, window {args.window}, horizon {args.horizon}: "
+          f"{estimator.n_parameters_:,} parameters, {len(history)} epochs in {fit_time:.0f} s.")
+    if "valid_loss" in row:
+        print(f"Best epoch {best + 1} on the validation part (last 20 % of the frames): total loss "
+              f"{row['valid_loss']:.3f}, accuracy {row['valid_accuracy']:.3f}, "
+              f"MAE {row['valid_mae']:.3f} (standardized).")
+    print(f"Saved to {args.out}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------- evaluate
+def _evaluate(args):
+    import numpy as np
+    import pandas as pd
+
+    from .experiment import _transform, action_codes, evaluate, format_table, persistence_scores
+
+    model = _load_model(args.model)
+    X, y, groups = _load_logs(args.logs, labels=True)
+    estimator = model[-1] if hasattr(model, "steps") else model
+    try:
+        metrics = evaluate(model, X, y, groups=groups)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    Z = estimator.scaler_.transform(np.asarray(_transform(model, X), dtype=np.float64))
+    codes = action_codes(estimator.classes_, y)
+    references = persistence_scores(Z, codes, groups, window=estimator.window,
+                                    horizon=estimator.horizon,
+                                    target_indices=estimator.target_indices_)
+    rows = {type(estimator).__name__.replace("RegressorClassifier", ""): {
+        **metrics, "parameters": estimator.n_parameters_}}
+    for name, scores in references.items():
+        rows[name] = {m: float(np.mean(v)) for m, v in scores.items()} | {"parameters": 0}
+    table = pd.DataFrame.from_dict(rows, orient="index")
+    print(f"{args.model} on {', '.join(args.logs)} ({len(X)} frames; scored on frames with a full "
+          f"window and horizon), standardized units:")
+    print(format_table(table))
+    print("current action continues reads the current label, which the model never sees.")
+    return 0
+
+
+# ---------------------------------------------------------------------------------- predict
+PREDICT_COLUMNS = """\
+The CSV has one row per frame and horizon step:
+  time         time of the frame the forecast is made at (s from the start of the log);
+               the window ends there (the first window-1 frames use a window padded
+               with the first frame)
+  step         1 .. horizon: the forecast is for the frame `step` frames later
+  action       the most likely action at that step
+  probability  its probability
+  <channel>    the forecast of each channel, in the units of the log (rad, N, N m)"""
+
+
+def _predict(args):
+    from .experiment import forecast_table
+
+    model = _load_model(args.model)
+    X, _, groups = _load_logs([args.log], labels=False)
+    try:
+        table = forecast_table(model, X, groups=groups)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    table.to_csv(args.out, index=False, float_format="%.6g")
+    _say(args, f"Wrote {len(table)} rows ({len(X)} frames x {table['step'].max()} steps, "
+               f"{table.shape[1] - 4} channels) to {args.out}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------- replay
+def _replay(args):
+    import inspect
+
+    try:
+        from .online import replay
+    except ImportError:
+        raise UsageError("replay needs sklearn_gmoe.online.replay, which this installation "
+                         "does not have") from None
+    model = _load_model(args.model)
+    X, y, _ = _load_logs([args.log], labels=False)
+    kwargs = {"rate": args.rate, "file": sys.stdout}
+    if "y" in inspect.signature(replay).parameters and y is not None:
+        kwargs["y"] = y
+    try:
+        summary = replay(model, X, **kwargs)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    if summary is not None and not args.quiet:
+        print(json.dumps(summary, default=str), file=sys.stderr)
+    return 0
+
+
+# ---------------------------------------------------------------------------------- parser
+def _parser():
+    parser = argparse.ArgumentParser(
+        prog="gmoe",
+        description="Guided Mixture of Experts (Darvish, Ivaldi, Pucci, Humanoids 2022): "
+                    "forecast actions, motion and shoe wrenches from wearable sensors.",
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--quiet", "-q", action="store_true",
+                        help="no progress bars or progress messages")
+
+    demo = commands.add_parser(
+        "demo", parents=[common], help="the paper's experiment (Table I, Figs. 4-5)",
+        description="Train GMoE and the LSTM baseline on 70 % of a recording, stop early on "
+                    "20 %, score them on the last 10 % next to non-neural references, over "
+                    "several seeds; print the table and write CSV/JSON and figures. Without LOG, "
+                    "on the embedded 480 s recording of the paper's 4 actions.",
+    )
+    demo.add_argument("logs", nargs="*", metavar="LOG", help="your labelled logs instead")
+    demo.add_argument("--mass", type=_positive_float, default=79.0,
+                      help="body mass of the subject of the logs, kg (default 79)")
+    demo.add_argument("--trials", type=_positive_int,
+                      help=f"fits of each network with its own seed (default {DEMO_TRIALS}; "
+                           f"the paper: {PAPER_TRIALS})")
+    demo.add_argument("--max-epochs", type=_positive_int,
+                      help=f"epoch cap, the same for both networks (default {DEMO_MAX_EPOCHS}, "
+                           f"to finish in about 10 minutes on 2 cores; the paper: "
+                           f"{PAPER_MAX_EPOCHS} with early stopping)")
+    demo.add_argument("--paper", action="store_true",
+                      help=f"the paper's protocol: {PAPER_TRIALS} trials, up to "
+                           f"{PAPER_MAX_EPOCHS} epochs (hours on a laptop)")
+    demo.add_argument("--quick", action="store_true",
+                      help="smoke test: a short recording and tiny networks (seconds)")
+    demo.add_argument("--out", default="gmoe-demo", metavar="DIR",
+                      help="output folder (default gmoe-demo)")
+    demo.add_argument("--seed", type=int, default=0, help="seed of the first trial (default 0)")
+    demo.add_argument("--threads", type=_positive_int, help="torch threads")
+    demo.set_defaults(run=_demo)
+
+    train = commands.add_parser(
+        "train", parents=[common], help="train GMoE on labelled logs",
+        description="Train GMoE (the paper's network, forecasting the 66 joint angles and 12 "
+                    "shoe wrenches) on one or more labelled logs; several logs are several "
+                    "recordings. The last 20 % of the frames stop training early. Saves "
+                    "Pipeline(BodyWeightNormalizer(mass), GMoERegressorClassifier) with joblib.",
+    )
+    train.add_argument("logs", nargs="+", metavar="LOG")
+    train.add_argument("--mass", type=_positive_float, default=79.0,
+                       help="body mass of the subject, kg (default 79)")
+    train.add_argument("--window", type=_positive_int, default=5, help="past frames (default 5)")
+    train.add_argument("--horizon", type=_positive_int, default=25,
+                       help="future frames to forecast (default 25)")
+    train.add_argument("--gate-hidden", type=_int_list, default=(1024, 512), metavar="N,N",
+                       help="units of the gate's dense layers (default 1024,512)")
+    train.add_argument("--expert-hidden", type=_positive_int, default=78, metavar="N",
+                       help="LSTM units of each expert (default 78)")
+    train.add_argument("--max-epochs", type=_positive_int, default=PAPER_MAX_EPOCHS,
+                       help=f"most epochs (default {PAPER_MAX_EPOCHS}, early stopping)")
+    train.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    train.add_argument("--threads", type=_positive_int, help="torch threads")
+    train.add_argument("--out", default="model.joblib", help="model file (default model.joblib)")
+    train.set_defaults(run=_train)
+
+    evaluate = commands.add_parser(
+        "evaluate", parents=[common], help="Table I metrics of a model on labelled logs",
+        description="Total loss, accuracy and MAE (standardized units) of a model on labelled "
+                    "logs, next to the zero-velocity and current-action references. Only load "
+                    "model files you trust (they are pickles).",
+    )
+    evaluate.add_argument("model", metavar="MODEL")
+    evaluate.add_argument("logs", nargs="+", metavar="LOG")
+    evaluate.set_defaults(run=_evaluate)
+
+    predict = commands.add_parser(
+        "predict", parents=[common], help="forecast every frame of a log to a CSV",
+        description="Forecast the actions and channels of the next horizon frames after every "
+                    "frame of a log.", epilog=PREDICT_COLUMNS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    predict.add_argument("model", metavar="MODEL")
+    predict.add_argument("log", metavar="LOG")
+    predict.add_argument("--out", default="predictions.csv",
+                         help="CSV file (default predictions.csv)")
+    predict.set_defaults(run=_predict)
+
+    replay = commands.add_parser(
+        "replay", parents=[common], help="stream a log frame by frame through a model",
+        description="Replay a log at the sensors' rate, printing the live action forecast.",
+    )
+    replay.add_argument("model", metavar="MODEL")
+    replay.add_argument("log", metavar="LOG")
+    replay.add_argument("--rate", type=float, default=25.0,
+                        help="frames per second (default 25; 0: as fast as possible)")
+    replay.set_defaults(run=_replay)
+    return parser
+
+
+_WARNED = set()
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line each, each message once (every trial's evaluate warns alike)."""
+    text = " ".join(str(message).split())
+    if text not in _WARNED:
+        _WARNED.add(text)
+        print(f"gmoe: warning: {text}", file=sys.stderr)
+
+
+def main(argv=None):
+    """Run the ``gmoe`` command.
+
+    Parameters
+    ----------
+    argv : list of str, default=None
+        Arguments (without the program name); None reads ``sys.argv``.
+
+    Returns
+    -------
+    status : int
+        0 on success, 2 for bad input (a one-line message on stderr).
+
+    Examples
+    --------
+    >>> from sklearn_gmoe.cli import main
+    >>> main(["evaluate", "no-such-model.joblib", "log.txt"])  # doctest: +SKIP
+    gmoe: error: no-such-model.joblib: no such file
+    2
+    """
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    previous = warnings.showwarning
+    warnings.showwarning = _show_warning
+    try:
+        return args.run(args)
+    except UsageError as error:
+        print(f"gmoe: error: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gmoe: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        warnings.showwarning = previous

@@ -1,0 +1,369 @@
+"""Figures of the paper: training curves (Fig. 4), forecast snapshots (Fig. 5), look-ahead curves.
+
+matplotlib is imported when a function is called (``pip install sklearn-gmoe[plots]``). Each
+function returns a :class:`matplotlib.figure.Figure`; save it with ``fig.savefig(path)``.
+"""
+
+import numpy as np
+import pandas as pd
+
+from .channels import ANGLES, LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION, VELOCITIES, WRENCHES
+
+__all__ = ["action_colors", "plot_history", "plot_horizon", "plot_snapshot"]
+
+#: The paper's colors of its four actions (Fig. 5): none black, rotating blue, standing red,
+#: walking green.
+PAPER_COLORS = {"none": "black", "rotating": "tab:blue", "standing": "tab:red",
+                "walking": "tab:green"}
+
+#: Color of the forecast marks, used by no action.
+FORECAST_COLOR = "tab:purple"
+
+_OTHER_COLORS = ("tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
+                 "tab:gray", "gold", "navy", "teal", "maroon", "lime")
+
+
+def _pyplot():
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise ImportError(
+            "plotting needs matplotlib: pip install 'sklearn-gmoe[plots]' (or pip install "
+            "matplotlib)"
+        ) from None
+    return plt
+
+
+def action_colors(classes):
+    """A color per action, the paper's for its four actions and distinct ones for others.
+
+    Parameters
+    ----------
+    classes : sequence of str
+        Action labels (e.g. ``estimator.classes_``).
+
+    Returns
+    -------
+    colors : dict
+        ``{label: matplotlib color}``; the same label always gets the same color for the
+        same ``classes``.
+
+    Examples
+    --------
+    >>> from sklearn_gmoe.plotting import action_colors
+    >>> action_colors(["none", "rotating", "standing", "walking"])["walking"]
+    'tab:green'
+    """
+    colors, others = {}, iter(_OTHER_COLORS * (1 + len(classes) // len(_OTHER_COLORS)))
+    for label in classes:
+        key = str(label).lower()
+        colors[label] = PAPER_COLORS.get(key) or next(others)
+    return colors
+
+
+# ---------------------------------------------------------------------------------- Fig. 4
+_HISTORY_PANELS = (
+    ("loss", "total loss  b1 L1 + b2 L2"),
+    ("action_loss", "action loss L1 (cross-entropy)"),
+    ("motion_loss", "motion loss L2 (MSE, standardized)"),
+    ("accuracy", "action accuracy"),
+    ("mae", "motion MAE (standardized)"),
+)
+
+
+def _band(ax, x, frame, color, style, label):
+    """Mean line and a ± std band over trials (rows: trials, columns: x)."""
+    mean = frame.mean(axis=0).to_numpy(dtype=float)
+    line = ax.plot(x, mean, style, color=color, label=label)[0]
+    if len(frame) > 1:
+        std = frame.std(axis=0, ddof=0).to_numpy(dtype=float)
+        ax.fill_between(x, mean - std, mean + std, color=color, alpha=0.2, linewidth=0)
+    return line
+
+
+def plot_history(history, *, title=None):
+    """Training and validation curves over the epochs, as the paper's Fig. 4.
+
+    Five panels: the total loss, the action loss and the motion loss (left, Fig. 4a); the
+    action accuracy and the motion MAE (right, Fig. 4b). Training is drawn solid, validation
+    dashed; with several trials, the line is the mean and the band ± one standard deviation
+    over the trials that reached that epoch.
+
+    Parameters
+    ----------
+    history : estimator, Pipeline, skorch History, list of them, dict, or DataFrame
+        A fitted :class:`~sklearn_gmoe.GMoERegressorClassifier` or
+        :class:`~sklearn_gmoe.LSTMRegressorClassifier` (or a Pipeline ending in one, or its
+        ``history_``); a list of them (trials); ``{model name: one or a list}`` to compare
+        models; or the ``history`` DataFrame of :func:`~sklearn_gmoe.experiment.run_experiment`.
+    title : str, default=None
+        Title of the figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        Its first five axes are the panels, in the order above.
+
+    Examples
+    --------
+    >>> from sklearn_gmoe.plotting import plot_history
+    >>> fake = [{"train_loss": 1.0 / e, "valid_loss": 1.2 / e, "train_accuracy": 0.5}
+    ...         for e in (1, 2, 3)]
+    >>> fig = plot_history({"GMoE": [fake, fake]})
+    >>> [ax.get_title() for ax in fig.axes][:2]
+    ['total loss  b1 L1 + b2 L2', 'action loss L1 (cross-entropy)']
+    """
+    from .experiment import history_frame
+
+    plt = _pyplot()
+    from matplotlib.ticker import MaxNLocator
+
+    frame = history_frame(history)
+    if frame.empty:
+        raise ValueError("the history is empty: was the estimator fitted?")
+    fig = plt.figure(figsize=(11, 8), layout="constrained")
+    grid = fig.add_gridspec(6, 2)
+    axes = [fig.add_subplot(grid[0:2, 0]), fig.add_subplot(grid[2:4, 0]),
+            fig.add_subplot(grid[4:6, 0]), fig.add_subplot(grid[0:3, 1]),
+            fig.add_subplot(grid[3:6, 1])]
+    models = list(dict.fromkeys(frame["model"]))
+    for ax, (key, name) in zip(axes, _HISTORY_PANELS):
+        for m, model in enumerate(models):
+            rows = frame[frame["model"] == model]
+            for prefix, style in (("train", "-"), ("valid", "--")):
+                column = f"{prefix}_{key}"
+                if column not in rows or rows[column].isna().all():
+                    continue
+                wide = rows.pivot(index="trial", columns="epoch", values=column)
+                label = " ".join(filter(None, [model, "training" if prefix == "train"
+                                               else "validation"]))
+                _band(ax, wide.columns.to_numpy(), wide, f"C{m}", style, label)
+        ax.set_title(name)
+        ax.set_xlabel("epoch")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="small")
+    n_trials = frame.groupby("model")["trial"].nunique().max()
+    if title is None and n_trials > 1:
+        title = f"Training (solid) and validation (dashed): mean ± std over {n_trials} trials"
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+# ---------------------------------------------------------------------------------- look-ahead
+def plot_horizon(per_step, *, title=None):
+    """Action accuracy and motion MAE against the look-ahead, one line per model.
+
+    Parameters
+    ----------
+    per_step : DataFrame
+        The ``per_step`` table of :func:`~sklearn_gmoe.experiment.run_experiment` (columns
+        ``model``, ``trial``, ``lookahead_s``, ``accuracy``, ``mae``, optionally ``kind``).
+        Networks are drawn solid, with a ± std band over trials; rows of ``kind`` "reference"
+        dashed.
+    title : str, default=None
+        Title of the figure.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        Two axes: accuracy, then MAE. A model without a metric (e.g. the accuracy of a
+        motion-only reference) has no line there.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from sklearn_gmoe.plotting import plot_horizon
+    >>> per_step = pd.DataFrame({"model": "GMoE", "trial": 0, "lookahead_s": [0.04, 0.08],
+    ...                          "accuracy": [0.9, 0.8], "mae": [0.3, 0.4]})
+    >>> fig = plot_horizon(per_step)
+    >>> [ax.get_ylabel() for ax in fig.axes]
+    ['action accuracy', 'motion MAE (standardized)']
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
+    models = list(dict.fromkeys(per_step["model"]))
+    for m, model in enumerate(models):
+        rows = per_step[per_step["model"] == model]
+        reference = "kind" in rows and (rows["kind"] == "reference").all()
+        for ax, metric in zip(axes, ("accuracy", "mae")):
+            if rows[metric].isna().all():
+                continue
+            wide = rows.pivot(index="trial", columns="lookahead_s", values=metric)
+            _band(ax, wide.columns.to_numpy(), wide, f"C{m}", "--" if reference else "-o",
+                  model)
+    for ax, label in zip(axes, ("action accuracy", "motion MAE (standardized)")):
+        ax.set_xlabel("look-ahead (s)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        for line in ax.get_lines():
+            line.set_markersize(3)
+    axes[0].set_title("Action accuracy at each step of the horizon")
+    axes[1].set_title("Motion MAE at each step of the horizon")
+    handles = {line.get_label(): line for ax in axes for line in ax.get_lines()}
+    fig.legend(handles.values(), handles.keys(), loc="outside right center", fontsize="small")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+# ---------------------------------------------------------------------------------- Fig. 5
+def _unit(channel):
+    """Factor to plotting units and the unit's name, from the channel's kind."""
+    if channel in ANGLES:
+        return np.degrees(1.0), "deg"
+    if channel in VELOCITIES:
+        return np.degrees(1.0), "deg/s"
+    if channel in WRENCHES:
+        return 1.0, "N" if channel[-2] == "f" else "N m"
+    return 1.0, ""
+
+
+def _describe(channel):
+    names = {RIGHT_KNEE_FLEXION: "right knee flexion",
+             LEFT_SHOE_VERTICAL_FORCE: "left shoe vertical force"}
+    return names.get(channel, channel)
+
+
+def _transitions(labels):
+    return np.flatnonzero(labels[1:] != labels[:-1]) + 1
+
+
+def _auto_instants(times, labels, n_instants, past, ahead, fs):
+    """Instants around the first label change with room for ``past`` before and the horizon."""
+    changes = _transitions(labels)
+    margin = int(np.ceil((past + 1.0) * fs))
+    ok = [i for i in changes if margin <= i < len(times) - margin - int(np.ceil(ahead * fs))]
+    centre = ok[0] if ok else len(times) // 2
+    offsets = np.linspace(-1.0, 1.0, n_instants) if n_instants > 1 else np.zeros(1)
+    return times[centre] + offsets
+
+
+def plot_snapshot(model, X, y=None, *, groups=None, instants=None, n_instants=4,
+                  channels=(RIGHT_KNEE_FLEXION, LEFT_SHOE_VERTICAL_FORCE), past=2.0, title=None):
+    """Snapshots of the forecast at a few instants, as the paper's Fig. 5.
+
+    One column per instant ``t``. Top row: the action probabilities; solid lines are the
+    probabilities of the next action estimated at each frame up to ``t``, circles the
+    probabilities forecast at ``t`` over the horizon; a colored strip at the top shows the
+    measured (annotated) action, when ``y`` is given. Next rows: each channel (by default the
+    right knee flexion angle in degrees and the left shoe vertical force in N), measured as a
+    black line, and the forecast made at ``t`` over the horizon as circles.
+
+    Parameters
+    ----------
+    model : fitted estimator or Pipeline
+        As :func:`~sklearn_gmoe.experiment.forecast` takes it.
+    X : DataFrame of shape (n_frames, n_channels)
+        Frames in time order; its index is the time in seconds (as the loaders give), or the
+        frame number otherwise (at 25 Hz).
+    y : array-like of shape (n_frames,), default=None
+        Measured actions. Without it, the instants are chosen around a change of the predicted
+        next action.
+    groups : array-like of shape (n_frames,), default=None
+        Recording of each frame.
+    instants : sequence of float, default=None
+        Times of the snapshots (the nearest frame is used). None: ``n_instants`` instants from
+        1 s before to 1 s after the first change of action with enough frames around it.
+    n_instants : int, default=4
+        Number of snapshots when ``instants`` is None.
+    channels : sequence of str, default=(RIGHT_KNEE_FLEXION, LEFT_SHOE_VERTICAL_FORCE)
+        Forecast channels to draw, one row each; angles are drawn in degrees.
+    past : float, default=2.0
+        Seconds of history drawn before each instant.
+    title : str, default=None
+        Title of the figure; None describes the marks.
+
+    Returns
+    -------
+    fig : matplotlib.figure.Figure
+        Axes row by row: ``1 + len(channels)`` rows of ``len(instants)`` columns.
+
+    Examples
+    --------
+    >>> from sklearn_gmoe.datasets import make_recording
+    >>> from sklearn_gmoe.experiment import make_model
+    >>> from sklearn_gmoe.plotting import plot_snapshot
+    >>> X, y = make_recording(duration=20.0, random_state=0)
+    >>> model = make_model("gmoe", horizon=5, targets=["jRightKnee_roty_val", "l_shoe_fz"],
+    ...                    gate_hidden=(8,), expert_hidden=4, max_epochs=1,
+    ...                    random_state=0).fit(X, y)
+    >>> fig = plot_snapshot(model, X, y, n_instants=3)
+    >>> len(fig.axes)
+    9
+    """
+    from .experiment import forecast
+
+    plt = _pyplot()
+    if not isinstance(X, pd.DataFrame):
+        raise TypeError("X must be a DataFrame with the channel names (as the loaders give)")
+    result = forecast(model, X, groups=groups)
+    targets = list(result.targets)
+    missing = [c for c in channels if c not in targets]
+    if missing:
+        raise ValueError(f"the model does not forecast {missing}; it forecasts {targets[:5]}...")
+    missing = [c for c in channels if c not in X.columns]
+    if missing:
+        raise ValueError(f"X has no channel {missing}")
+    numeric = pd.api.types.is_numeric_dtype(X.index) and not isinstance(X.index, pd.RangeIndex)
+    times = X.index.to_numpy(dtype=float) if numeric else np.arange(len(X)) / 25.0
+    fs = 1.0 / np.median(np.diff(times)) if len(times) > 1 else 25.0
+    horizon = result.proba.shape[1]
+    ahead = horizon / fs
+    labels = None if y is None else np.asarray(y)
+    if instants is None:
+        basis = labels if labels is not None else result.classes[result.proba[:, 0].argmax(-1)]
+        instants = _auto_instants(times, basis, n_instants, past, ahead, fs)
+    instants = np.atleast_1d(np.asarray(instants, dtype=float))
+    colors = action_colors(result.classes)
+
+    rows = 1 + len(channels)
+    fig, axes = plt.subplots(rows, len(instants), figsize=(3.2 * len(instants) + 1.5, 2.6 * rows),
+                             sharey="row", squeeze=False, layout="constrained")
+    for col, instant in enumerate(instants):
+        t = int(np.argmin(np.abs(times - instant)))
+        lo = max(0, t - int(round(past * fs)))
+        hi = min(len(times), t + horizon + 1)
+        span, future = times[lo:t + 1], times[t] + np.arange(1, horizon + 1) / fs
+        ax = axes[0, col]
+        for c, label in enumerate(result.classes):
+            # P(a_{s+1}) estimated at frame s, drawn at the frame it is about
+            ax.plot(span + 1 / fs, result.proba[lo:t + 1, 0, c], "-", color=colors[label],
+                    label=str(label))
+            ax.plot(future, result.proba[t, :, c], "o", color=colors[label], markersize=3.5,
+                    markerfacecolor="none")
+        if labels is not None:  # the annotated action, a strip above the probabilities
+            for s in range(lo, hi):
+                ax.broken_barh([(times[s] - 0.5 / fs, 1.0 / fs)], (1.06, 0.06),
+                               color=colors.get(labels[s], "lightgray"), linewidth=0)
+        ax.set_ylim(-0.03, 1.15)
+        ax.set_yticks([0, 0.2, 0.4, 0.6, 0.8, 1.0])
+        ax.set_title(f"t = {times[t]:.1f} s")
+        for r, channel in enumerate(channels, start=1):
+            factor, unit = _unit(channel)
+            ax = axes[r, col]
+            ax.plot(times[lo:hi], X[channel].to_numpy()[lo:hi] * factor, "-", color="black",
+                    label="measured")
+            k = targets.index(channel)
+            ax.plot(future, result.motion[t, :, k] * factor, "o", color=FORECAST_COLOR,
+                    markersize=3.5, markerfacecolor="none", label="forecast at t")
+        for r in range(rows):
+            axes[r, col].axvline(times[t], color="gray", linestyle=":", linewidth=1)
+            axes[r, col].grid(alpha=0.3)
+        axes[-1, col].set_xlabel("time (s)")
+    axes[0, 0].set_ylabel("action probability")
+    for r, channel in enumerate(channels, start=1):
+        axes[r, 0].set_ylabel(f"{_describe(channel)} ({_unit(channel)[1]})".replace(" ()", ""))
+    handles = [plt.Line2D([], [], color=colors[c], label=str(c)) for c in result.classes]
+    handles += [plt.Line2D([], [], color="gray", marker="o", linestyle="none",
+                           markerfacecolor="none", label="action forecast at t"),
+                plt.Line2D([], [], color=FORECAST_COLOR, marker="o", linestyle="none",
+                           markerfacecolor="none", label="channel forecast at t"),
+                plt.Line2D([], [], color="black", label="measured")]
+    fig.legend(handles=handles, loc="outside right center", fontsize="small")
+    if title is None:
+        title = (f"Lines up to t: estimated at each frame; circles: forecast at t for the next "
+                 f"{ahead:.2g} s" + ("; strip: annotated action" if labels is not None else ""))
+    fig.suptitle(title)
+    return fig

@@ -1,0 +1,178 @@
+"""The gmoe command: demo outputs, train/evaluate/predict round trip, one-line errors."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import joblib
+import numpy as np
+import pandas as pd
+import pytest
+
+from sklearn_gmoe.cli import main
+from sklearn_gmoe.datasets import load_recording, make_recording
+from sklearn_gmoe.experiment import evaluate, forecast
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+REAL_LOG = DATA / "lifting_2022_04_19_25hz.txt"
+TINY = ["--gate-hidden", "8", "--expert-hidden", "4", "--horizon", "5", "--max-epochs", "1",
+        "--quiet"]
+
+
+def write_log(path, duration, seed):
+    X, y = make_recording(duration=duration, random_state=seed)
+    log = X.assign(label=y).reset_index()
+    log["time"] += 1650358555.0  # epoch seconds, as the logs carry
+    log.to_csv(path, sep=" ", index=False)
+    return path
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("logs")
+    return [write_log(folder / f"session{i}.txt", 24.0, seed=10 + i) for i in range(2)]
+
+
+@pytest.fixture(scope="module")
+def model_file(logs, tmp_path_factory):
+    path = tmp_path_factory.mktemp("model") / "model.joblib"
+    assert main(["train", str(logs[0]), str(logs[1]), "--mass", "70", "--out", str(path), *TINY]) == 0
+    return path
+
+
+def run_error(argv, capsys):
+    status = main(argv)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    return status, lines
+
+
+def test_demo_quick_prints_the_table_and_writes_results(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--quiet", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    for row in ("GMoE", "LSTM", "ridge + logistic regression", "zero velocity",
+                "current action continues", "mean + class prior"):
+        assert any(line.startswith(row) for line in printed.splitlines()), row
+    assert "max_epochs 2 for both" in printed
+    table = pd.read_csv(out / "results.csv", index_col="model")
+    assert table.loc[["GMoE", "LSTM"], "max_epochs"].tolist() == [2, 2]
+    assert table.loc[["GMoE", "LSTM"], "trials"].tolist() == [2, 2]
+    assert np.isnan(table.loc["zero velocity", "accuracy"])
+    # the printed numbers are the saved ones
+    gmoe = next(line for line in printed.splitlines() if line.startswith("GMoE"))
+    assert f"{table.loc['GMoE', 'mae']:.3f} ± {table.loc['GMoE', 'mae_std']:.3f}" in gmoe
+    results = json.loads((out / "results.json").read_text())
+    assert [r["model"] for r in results["results"]] == list(table.index)
+    assert results["config"]["split"]["test"][1] == results["config"]["frames"]
+    per_step = pd.read_csv(out / "per_step.csv")
+    assert per_step["lookahead_s"].max() == pytest.approx(1.0)
+    for name in ("fig4_training.png", "horizon.png", "fig5_snapshot_gmoe.png",
+                 "fig5_snapshot_lstm.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+def test_demo_runs_on_the_users_logs(logs, tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", str(logs[0]), str(logs[1]), "--mass", "70", "--quick", "--quiet",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith("Data: session0.txt, session1.txt: 1200 frames at 25 Hz")
+    results = json.loads((out / "results.json").read_text())
+    assert results["config"]["mass"] == 70.0
+    assert results["config"]["split"] == {"train": [0, 840], "validation": [840, 1080],
+                                          "test": [1080, 1200]}
+
+
+def test_train_saves_a_pipeline_that_evaluate_scores(model_file, logs, capsys):
+    model = joblib.load(model_file)
+    assert [name for name, _ in model.steps] == ["bodyweightnormalizer", "gmoeregressorclassifier"]
+    assert model[0].mass == 70.0 and model[-1].horizon == 5
+    assert len(model[-1].target_names_) == 78
+    assert main(["evaluate", str(model_file), str(logs[1])]) == 0
+    printed = capsys.readouterr().out
+    X, y = load_recording(logs[1])
+    metrics = evaluate(model, X, y)
+    row = next(line for line in printed.splitlines() if line.startswith("GMoE"))
+    assert row.split()[1:4] == [f"{metrics[m]:.3f}" for m in ("total_loss", "accuracy", "mae")]
+    assert any(line.startswith("zero velocity") for line in printed.splitlines())
+
+
+def test_predict_writes_the_forecast_in_log_units(model_file, logs, tmp_path):
+    out = tmp_path / "predictions.csv"
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--quiet"]) == 0
+    table = pd.read_csv(out)
+    X, _ = load_recording(logs[0])
+    assert len(table) == len(X) * 5
+    assert list(table.columns[:4]) == ["time", "step", "action", "probability"]
+    expected = forecast(joblib.load(model_file), X)
+    at = table[(table["step"] == 2)]
+    np.testing.assert_allclose(at["time"], X.index, atol=1e-6)
+    k = list(expected.targets).index("l_shoe_fz")
+    np.testing.assert_allclose(at["l_shoe_fz"], expected.motion[:, 1, k], rtol=1e-5)
+    assert at["l_shoe_fz"].mean() > 100  # newtons, not body weights
+
+
+@pytest.mark.skipif(not REAL_LOG.exists(), reason="the shared real logs are not here")
+def test_train_and_evaluate_on_a_real_log(tmp_path, capsys):
+    path = tmp_path / "real.joblib"
+    assert main(["train", str(REAL_LOG), "--out", str(path), *TINY]) == 0
+    assert main(["evaluate", str(path), str(REAL_LOG)]) == 0
+    assert "GMoE" in capsys.readouterr().out
+
+
+def test_replay_streams_a_log(model_file, logs, capsys):
+    online = pytest.importorskip("sklearn_gmoe.online")
+    if not hasattr(online, "replay"):
+        pytest.skip("sklearn_gmoe.online.replay is not there yet")
+    assert main(["replay", str(model_file), str(logs[0]), "--rate", "0", "--quiet"]) == 0
+    assert capsys.readouterr().out.strip()
+
+
+def test_missing_files_are_one_line_errors(model_file, logs, capsys, tmp_path):
+    for argv in (["evaluate", str(tmp_path / "none.joblib"), str(logs[0])],
+                 ["evaluate", str(model_file), str(tmp_path / "none.txt")],
+                 ["train", str(tmp_path / "none.txt"), "--quiet"],
+                 ["demo", str(tmp_path / "none.txt"), "--quiet"]):
+        status, lines = run_error(argv, capsys)
+        assert status == 2
+        assert len(lines) == 1 and "no such file" in lines[0], argv
+
+
+def test_bad_model_files_are_one_line_errors(logs, capsys, tmp_path):
+    text = tmp_path / "text.joblib"
+    text.write_text("not a model\n")
+    other = tmp_path / "other.joblib"
+    joblib.dump({"weights": [1, 2]}, other)
+    for path, message in ((text, "not a model file"), (other, "holds a dict")):
+        status, lines = run_error(["predict", str(path), str(logs[0])], capsys)
+        assert status == 2 and len(lines) == 1 and message in lines[0]
+
+
+def test_bad_logs_are_one_line_errors(model_file, capsys, tmp_path):
+    commas = tmp_path / "commas.csv"
+    pd.DataFrame({"a": [1, 2], "b": [3, 4]}).to_csv(commas, index=False)
+    status, lines = run_error(["evaluate", str(model_file), str(commas)], capsys)
+    assert status == 2 and len(lines) == 1 and "missing required column" in lines[0]
+    unlabelled = tmp_path / "unlabelled.txt"
+    X, _ = make_recording(duration=4.0, random_state=0)
+    X.reset_index().to_csv(unlabelled, sep=" ", index=False)
+    status, lines = run_error(["train", str(unlabelled), "--quiet"], capsys)
+    assert status == 2 and len(lines) == 1 and "label" in lines[0]
+
+
+def test_bad_arguments_exit_with_status_2(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--trials", "0"])
+    assert exit_info.value.code == 2
+    assert "at least 1" in capsys.readouterr().err
+
+
+def test_python_dash_m_runs_the_command():
+    done = subprocess.run([sys.executable, "-m", "sklearn_gmoe", "--help"], capture_output=True,
+                          text=True, env={**os.environ, "COLUMNS": "100"}, timeout=120)
+    assert done.returncode == 0
+    for command in ("demo", "train", "evaluate", "predict", "replay"):
+        assert command in done.stdout

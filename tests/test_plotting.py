@@ -1,0 +1,148 @@
+"""Figures: the panels, lines and units they draw."""
+
+import sys
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.collections import PolyCollection
+
+from sklearn_gmoe.channels import LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION
+from sklearn_gmoe.datasets import make_recording
+from sklearn_gmoe.experiment import forecast, make_model
+from sklearn_gmoe.plotting import action_colors, plot_history, plot_horizon, plot_snapshot
+
+CHANNELS = [RIGHT_KNEE_FLEXION, LEFT_SHOE_VERTICAL_FORCE]
+
+
+@pytest.fixture(autouse=True)
+def close_figures():
+    yield
+    plt.close("all")
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    X, y = make_recording(duration=40.0, random_state=5)
+    model = make_model("gmoe", horizon=5, targets=CHANNELS, gate_hidden=(16,), expert_hidden=8,
+                       max_epochs=2, random_state=0)
+    return model.fit(X, y), X, y
+
+
+def fake_history(scale, epochs=3):
+    return [{"train_loss": scale / e, "valid_loss": 1.5 * scale / e, "train_accuracy": 0.1 * e,
+             "valid_accuracy": 0.1 * e + 0.05} for e in range(1, epochs + 1)]
+
+
+def test_history_of_one_fit_draws_training_and_validation(fitted):
+    model, _, _ = fitted
+    fig = plot_history(model)
+    panels = fig.axes[:5]
+    assert [ax.get_title().split()[0] for ax in panels] == ["total", "action", "motion", "action",
+                                                           "motion"]
+    for ax in panels:
+        lines = ax.get_lines()
+        assert [line.get_linestyle() for line in lines] == ["-", "--"]
+        assert list(lines[0].get_xdata()) == [1, 2]
+    np.testing.assert_allclose(panels[0].get_lines()[0].get_ydata(),
+                               model[-1].history_[:, "train_loss"])
+    np.testing.assert_allclose(panels[4].get_lines()[1].get_ydata(),
+                               model[-1].history_[:, "valid_mae"])
+
+
+def test_history_of_several_trials_is_mean_and_band():
+    trials = [fake_history(1.0), fake_history(3.0), fake_history(2.0, epochs=2)]
+    fig = plot_history({"GMoE": trials, "LSTM": [fake_history(5.0)]})
+    total = fig.axes[0]
+    gmoe_train = total.get_lines()[0]
+    # epoch 3 was reached by two trials only: (1/3 + 3/3) / 2
+    np.testing.assert_allclose(gmoe_train.get_ydata(), [2.0, 1.0, (1 / 3 + 1) / 2])
+    assert len(total.get_lines()) == 4  # two models, training and validation
+    bands = [c for c in total.collections if isinstance(c, PolyCollection)]
+    assert len(bands) == 2  # only GMoE has several trials
+    assert gmoe_train.get_color() != total.get_lines()[2].get_color()
+    labels = [t.get_text() for t in total.get_legend().get_texts()]
+    assert labels == ["GMoE training", "GMoE validation", "LSTM training", "LSTM validation"]
+    # no motion values in this history: the motion panels stay empty
+    assert fig.axes[2].get_lines() == []
+
+
+def test_history_rejects_what_is_not_a_history():
+    with pytest.raises(TypeError, match="History"):
+        plot_history("history")
+
+
+def test_horizon_draws_a_line_per_model_and_metric():
+    steps = np.arange(1, 4) / 25
+    per_step = pd.concat([
+        pd.DataFrame({"model": "GMoE", "kind": "network", "trial": trial, "lookahead_s": steps,
+                      "accuracy": [0.9, 0.8, 0.7 + 0.1 * trial], "mae": [0.3, 0.4, 0.5]})
+        for trial in (0, 1)
+    ] + [pd.DataFrame({"model": "zero velocity", "kind": "reference", "trial": 0,
+                       "lookahead_s": steps, "accuracy": np.nan, "mae": [0.2, 0.6, 0.9]})])
+    fig = plot_horizon(per_step)
+    accuracy, mae = fig.axes
+    assert [line.get_label() for line in accuracy.get_lines()] == ["GMoE"]
+    assert [line.get_label() for line in mae.get_lines()] == ["GMoE", "zero velocity"]
+    np.testing.assert_allclose(accuracy.get_lines()[0].get_ydata(), [0.9, 0.8, 0.75])
+    assert mae.get_lines()[1].get_linestyle() == "--"
+    np.testing.assert_allclose(mae.get_lines()[1].get_xdata(), steps)
+
+
+def test_snapshot_draws_probabilities_and_channels_in_units(fitted):
+    model, X, y = fitted
+    instants = [X.index[300], X.index[600]]
+    fig = plot_snapshot(model, X, y, instants=instants, past=1.0)
+    assert len(fig.axes) == 6  # 3 rows x 2 instants
+    classes = list(model[-1].classes_)
+    colors = action_colors(classes)
+    out = forecast(model, X)
+    probabilities, knee, force = fig.axes[1], fig.axes[3], fig.axes[5]  # second instant
+    assert probabilities.get_title() == f"t = {X.index[600]:.1f} s"
+    lines = probabilities.get_lines()
+    # one line and one set of circles per action, in the action's color
+    for c, label in enumerate(classes):
+        line, circles = lines[2 * c], lines[2 * c + 1]
+        assert line.get_color() == circles.get_color() == colors[label]
+        np.testing.assert_allclose(circles.get_ydata(), out.proba[600, :, c])
+        np.testing.assert_allclose(line.get_ydata(), out.proba[575:601, 0, c])
+    measured, predicted = knee.get_lines()[:2]
+    np.testing.assert_allclose(measured.get_ydata(),
+                               np.degrees(X[RIGHT_KNEE_FLEXION].to_numpy()[575:606]))
+    np.testing.assert_allclose(predicted.get_ydata(), np.degrees(out.motion[600, :, 0]))
+    np.testing.assert_allclose(predicted.get_xdata(), X.index[601:606])
+    np.testing.assert_allclose(force.get_lines()[1].get_ydata(), out.motion[600, :, 1])
+    assert "(deg)" in fig.axes[2].get_ylabel() and "(N)" in fig.axes[4].get_ylabel()
+
+
+def test_snapshot_picks_instants_around_a_change_of_action(fitted):
+    model, X, y = fitted
+    fig = plot_snapshot(model, X, y, n_instants=3)
+    times = [float(ax.get_title().split()[2]) for ax in fig.axes[:3]]
+    labels = np.asarray(y)
+    changes = X.index[np.flatnonzero(labels[1:] != labels[:-1]) + 1]
+    assert np.min(np.abs(changes - times[1])) < 0.05  # the middle one is at a change
+    np.testing.assert_allclose(np.diff(times), 1.0, atol=0.05)
+
+
+def test_snapshot_needs_forecast_channels(fitted):
+    model, X, y = fitted
+    with pytest.raises(ValueError, match="does not forecast"):
+        plot_snapshot(model, X, y, channels=["r_shoe_fz"])
+
+
+def test_action_colors_are_the_papers_then_distinct():
+    colors = action_colors(["none", "rotating", "standing", "walking", "lifting", "None"])
+    assert [colors[a] for a in ("none", "rotating", "standing", "walking")] == [
+        "black", "tab:blue", "tab:red", "tab:green"]
+    assert colors["None"] == "black"
+    assert colors["lifting"] not in {"black", "tab:blue", "tab:red", "tab:green"}
+    many = action_colors([f"a{i}" for i in range(15)])
+    assert len(set(many.values())) >= 10
+
+
+def test_missing_matplotlib_is_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
+    with pytest.raises(ImportError, match="pip install"):
+        plot_history([{"train_loss": 1.0}])
