@@ -3,14 +3,15 @@ Forecast of knee motion, ground force and next action
 =====================================================
 
 Fit a Guided Mixture of Experts on a synthetic recording of a person walking in a room, then,
-on another recording, compare its forecasts with the measurement: the right knee flexion angle,
+on the held-out end of the recording, compare its forecasts with the measurement: the right
+knee flexion angle,
 the vertical ground reaction force under the left shoe, and the probabilities of the next
 action (the quantities of the paper's Fig. 5).
 
 The example is **scaled down** to run in seconds: two minutes of training data instead of
 eight, a gate of 128 - 64 units instead of 1024 - 512, experts of 32 LSTM units instead of 78,
-and 8 epochs with a larger learning rate and batches (3e-3 and 64 instead of 1e-3 and 32)
-instead of up to 40 epochs with early stopping. Window (5 frames, 0.2 s), horizon (25 frames,
+and at most 8 epochs (instead of 40; early stopping stays on) with a larger learning rate and
+batches (3e-3 and 64 instead of 1e-3 and 32). Window (5 frames, 0.2 s), horizon (25 frames,
 1 s), inputs (144 channels) and targets (66 angles and 12 wrenches) are the paper's. The
 estimator's defaults are the paper's full configuration.
 """
@@ -124,4 +125,20 @@ ax2 = ax.twinx()
 ax2.plot(ahead, per_step["accuracy"], "s-", color="tab:green", label="action accuracy")
 ax2.set_ylabel("action accuracy")
 fig.legend(loc="upper center", ncol=2, fontsize="small")
+plt.show()
+
+# %%
+# The paper's figures
+# -------------------
+# :mod:`sklearn_gmoe.plotting` draws the paper's figures for a fitted model: the training
+# curves of Fig. 4 from ``history_``, and the snapshots of Fig. 5: at a few instants around a
+# change of action, the probabilities and the channels estimated up to that instant (lines)
+# and forecast from it over the next second (circles).
+from sklearn_gmoe.plotting import plot_history, plot_snapshot
+
+fig = plot_history(est)
+plt.show()
+
+# %%
+fig = plot_snapshot(est, X_test, y_test)
 plt.show()
