@@ -4,9 +4,8 @@ Forecast of knee motion, ground force and next action
 
 Fit a Guided Mixture of Experts on a synthetic recording of a person walking in a room, then,
 on the held-out end of the recording, compare its forecasts with the measurement: the right
-knee flexion angle,
-the vertical ground reaction force under the left shoe, and the probabilities of the next
-action (the quantities of the paper's Fig. 5).
+knee flexion angle, the vertical ground reaction force under the left shoe, and the
+probabilities of the next action (the quantities of the paper's Fig. 5).
 
 The example is **scaled down** to run in seconds: two minutes of training data instead of
 eight, a gate of 128 - 64 units instead of 1024 - 512, experts of 32 LSTM units instead of 78,
