@@ -41,20 +41,7 @@ extensions = [
 templates_path = ["_templates"]
 root_doc = "index"
 
-# API pages of modules that are not in the package yet are left out of the build (and of the
-# toctrees, see setup below), so they appear as soon as the module exists. A module that exists
-# but fails to import still fails the build.
-_PACKAGE = Path(sklearn_gmoe.__file__).parent
-_OPTIONAL_PAGES = {
-    "api/datasets.rst": "datasets",
-    "api/online.rst": "online",
-    "api/experiment.rst": "experiment",
-    "api/plotting.rst": "plotting",
-    "cli.rst": "cli",
-}
-exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"] + [
-    page for page, module in _OPTIONAL_PAGES.items() if not (_PACKAGE / f"{module}.py").exists()
-]
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
 
 # Unresolved cross-references (e.g. to torch or skorch classes, without intersphinx) are not
 # errors: CI has no network to fetch other projects' inventories.
@@ -89,33 +76,6 @@ sphinx_gallery_conf = {
 }
 
 
-_MISSING_PAGES = {page[: -len(".rst")] for page in exclude_patterns if page.endswith(".rst")}
-
-
-def _drop_missing_pages(app, docname, source):
-    """Remove the toctree entries of the pages left out above (a missing entry is a warning)."""
-    if docname not in ("index", "api/index"):
-        return
-    # toctree entries are relative to the folder of the document that holds them
-    folder = docname.rpartition("/")[0]
-    prefix = f"{folder}/" if folder else ""
-    missing = {page[len(prefix) :] for page in _MISSING_PAGES if page.startswith(prefix)}
-    lines = source[0].split("\n")
-    source[0] = "\n".join(line for line in lines if line.strip() not in missing)
-
-
-# Docstrings write array shapes as "shape (n_features_in_,)": reStructuredText reads a word ending
-# in "_" as a link to a target of that name and fails. Escape the underscore of such attribute
-# names inside parentheses. (sklearn writes them as `n_features_in_`.)
-_ATTRIBUTE_IN_SHAPE = re.compile(r"(?<=[(\s,])([A-Za-z]\w*?)_(?=,?\))")
-
-
-def _escape_attribute_names(app, what, name, obj, options, lines):
-    for i, line in enumerate(lines):
-        if "(" in line:
-            lines[i] = _ATTRIBUTE_IN_SHAPE.sub(r"\1\\_", line)
-
-
 def _skip_metadata_requests(app, what, name, obj, skip, options):
     """Leave out the ``set_<method>_request`` methods that scikit-learn generates on the classes.
 
@@ -132,8 +92,6 @@ _CLI_COMMANDS = ("demo", "train", "evaluate", "predict", "replay")
 
 def _write_cli_help(app):
     """Write ``gmoe --help`` and ``gmoe COMMAND --help`` for the CLI page to include."""
-    if "cli" in _MISSING_PAGES:
-        return
     folder = Path(app.srcdir) / "generated" / "cli"
     folder.mkdir(parents=True, exist_ok=True)
     run = "import sys; from sklearn_gmoe.cli import main; sys.exit(main())"
@@ -151,7 +109,4 @@ def _write_cli_help(app):
 
 def setup(app):
     app.connect("builder-inited", _write_cli_help)
-    app.connect("source-read", _drop_missing_pages)
     app.connect("autodoc-skip-member", _skip_metadata_requests)
-    # Before numpydoc (priority 500) turns the sections into reStructuredText.
-    app.connect("autodoc-process-docstring", _escape_attribute_names, priority=400)

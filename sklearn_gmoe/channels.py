@@ -1,6 +1,6 @@
-"""Channel names of the paper"s sensor stack (Xsens suit through inverse kinematics, iFeel shoes).
+"""Channel names of the paper's sensor stack (Xsens suit through inverse kinematics, iFeel shoes).
 
-The order is the one of the logs written by the paper"s pipeline: 66 joint angles, 66 joint
+The order is the one of the logs written by the paper's pipeline: 66 joint angles, 66 joint
 velocities in the same joint order, then the left and right shoe wrenches.
 """
 

@@ -574,7 +574,7 @@ class _ForecastNet(NeuralNet):
             for name, value in metrics.items()
         }
 
-    def score(self, X, y, groups=None):
+    def score(self, X, y, groups=None, sample_weight=None):
         """Accuracy of the next frame's action (the first horizon step of :meth:`evaluate`).
 
         Parameters
@@ -585,11 +585,15 @@ class _ForecastNet(NeuralNet):
             Action label of each frame.
         groups : array-like of shape (n_frames,), default=None
             Recording of each frame.
+        sample_weight : None
+            Not supported (a Pipeline passes ``sample_weight=None`` when metadata routing is on).
 
         Returns
         -------
         accuracy : float
         """
+        if sample_weight is not None:
+            raise ValueError("sample_weight is not supported: every window counts the same.")
         return float(self.evaluate(X, y, groups=groups, per_step=True)["accuracy"][0])
 
     @property
@@ -650,7 +654,7 @@ _ATTRIBUTES = """
         Action labels, sorted; the columns of the probabilities.
     n_features_in_ : int
         Channels per frame.
-    feature_names_in_ : ndarray of shape (n_features_in_,)
+    feature_names_in_ : ndarray of shape (`n_features_in_`,)
         Channel names, when X was a DataFrame with string column names.
     target_indices_ : ndarray of int
         Positions of the forecast channels.

@@ -76,7 +76,7 @@ class SlidingWindows(TransformerMixin, BaseEstimator):
     ----------
     n_features_in_ : int
         Channels per frame seen in :meth:`fit`.
-    feature_names_in_ : ndarray of shape (n_features_in_,)
+    feature_names_in_ : ndarray of shape (`n_features_in_`,)
         Channel names, when ``X`` had string column names.
 
     See Also
@@ -193,7 +193,7 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         Positions of the normalized channels.
     n_features_in_ : int
         Channels seen in :meth:`fit`.
-    feature_names_in_ : ndarray of shape (n_features_in_,)
+    feature_names_in_ : ndarray of shape (`n_features_in_`,)
         Channel names, when ``X`` had string column names.
 
     Examples

@@ -232,6 +232,16 @@ def test_group_k_fold_over_recordings_through_metadata_routing(recording):
     assert np.all((result["test_score"] >= 0) & (result["test_score"] <= 1))
 
 
+def test_pipeline_scores_with_groups_through_metadata_routing(recording):
+    X, y = recording
+    groups = np.repeat([0, 1, 2], len(X) // 3)
+    with sklearn.config_context(enable_metadata_routing=True):
+        est = small("gmoe", max_epochs=1).set_fit_request(groups=True).set_score_request(groups=True)
+        pipe = make_pipeline(BodyWeightNormalizer(), est)
+        result = cross_validate(pipe, X, y, cv=GroupKFold(3), params={"groups": groups})
+    assert np.all(np.isfinite(result["test_score"]))
+
+
 def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording):
     X, y = recording
     est = small("gmoe", max_epochs=6, validation_fraction=0.0).fit(X, y)
