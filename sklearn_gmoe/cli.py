@@ -219,15 +219,23 @@ def _demo(args):
                   handle, indent=2, default=str)
     with open(os.path.join(args.out, "results.txt"), "w") as handle:
         handle.write(text + "\n")
-    figures = _demo_figures(args, result, X, y, groups)
+    try:
+        figures = _demo_figures(args, result, X, y, groups)
+    except ImportError as error:  # matplotlib is optional: the table and CSVs are written
+        print(f"gmoe: warning: no figures: {error}", file=sys.stderr)
+        figures = []
     wall = time.perf_counter() - start
-    _say(args, f"\nWrote {args.out}/: results.csv, results.json, results.txt, trials.csv, "
-               f"per_step.csv, history.csv, " + ", ".join(figures) + f" ({wall:.0f} s)")
+    written = ["results.csv", "results.json", "results.txt", "trials.csv", "per_step.csv",
+               "history.csv", *figures]
+    _say(args, f"\nWrote {args.out}/: {', '.join(written)} ({wall:.0f} s)")
     return 0
 
 
 def _demo_figures(args, result, X, y, groups):
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:
+        raise ImportError("matplotlib is not installed (pip install 'sklearn-gmoe[plots]')") from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -74,11 +74,16 @@ def test_demo_quick_prints_the_table_and_writes_results(tmp_path, capsys):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
 
-def test_demo_runs_on_the_users_logs(logs, tmp_path, capsys):
+def test_demo_runs_on_the_users_logs_even_without_matplotlib(logs, tmp_path, capsys,
+                                                             monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
     out = tmp_path / "demo"
     assert main(["demo", str(logs[0]), str(logs[1]), "--mass", "70", "--quick", "--quiet",
                  "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "no figures" in captured.err and "pip install" in captured.err
+    assert not list(out.glob("*.png"))
+    printed = captured.out
     assert printed.startswith("Data: session0.txt, session1.txt: 1200 frames at 25 Hz")
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["mass"] == 70.0
