@@ -84,7 +84,7 @@ def _load_model(path):
     _check_file(path)
     import joblib
 
-    from .experiment import _final_estimator
+    from .estimator import split_pipeline
 
     try:
         model = joblib.load(path)
@@ -92,7 +92,7 @@ def _load_model(path):
         raise UsageError(f"{path}: not a model file written by 'gmoe train' "
                          f"({type(error).__name__})") from None
     try:
-        estimator = _final_estimator(model)
+        _, estimator = split_pipeline(model, fitted=False)
     except TypeError:
         raise UsageError(f"{path}: holds a {type(model).__name__}, not a model written by "
                          f"'gmoe train'") from None
@@ -308,7 +308,8 @@ def _evaluate(args):
     import numpy as np
     import pandas as pd
 
-    from .experiment import _transform, action_codes, evaluate, format_table, persistence_scores
+    from .experiment import _transform, action_codes, format_table, persistence_scores
+    from .metrics import evaluate
 
     model = _load_model(args.model)
     X, y, groups = _load_logs(args.logs, labels=True)

@@ -16,6 +16,7 @@ import torch
 from skorch import NeuralNet
 from skorch.callbacks import EarlyStopping, LRScheduler, PassthroughScoring
 from sklearn.base import BaseEstimator
+from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import LabelEncoder, StandardScaler
 from sklearn.utils._param_validation import Interval, validate_parameter_constraints
 from sklearn.utils.validation import check_array, check_is_fitted, check_random_state
@@ -23,7 +24,7 @@ from sklearn.utils.validation import check_array, check_is_fitted, check_random_
 from .network import GMoENetwork, GuidedLoss, LSTMNetwork
 from .preprocessing import SlidingWindows, _resolve_channels
 
-__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier"]
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "split_pipeline"]
 
 # Frames per forward pass at prediction time: bounds memory on long recordings.
 _PREDICT_CHUNK = 2048
@@ -875,3 +876,48 @@ class LSTMRegressorClassifier(_ForecastNet):
 
     def _network_params(self):
         return {"action_hidden": tuple(self.action_hidden), "motion_hidden": tuple(self.motion_hidden)}
+
+
+def split_pipeline(model, fitted=True):
+    """The frame transformers and the forecasting estimator of a model.
+
+    Parameters
+    ----------
+    model : estimator or Pipeline
+        A :class:`GMoERegressorClassifier`, an :class:`LSTMRegressorClassifier` or a Pipeline
+        ending in one.
+    fitted : bool, default=True
+        Check that the estimator and the transformers are fitted (NotFittedError otherwise).
+
+    Returns
+    -------
+    transformers : Pipeline or None
+        The steps before the estimator (None when there are none).
+    estimator : GMoERegressorClassifier or LSTMRegressorClassifier
+        The final step.
+
+    Examples
+    --------
+    >>> from sklearn.pipeline import make_pipeline
+    >>> from sklearn_gmoe.preprocessing import BodyWeightNormalizer
+    >>> pipe = make_pipeline(BodyWeightNormalizer(), GMoERegressorClassifier())
+    >>> transformers, estimator = split_pipeline(pipe, fitted=False)
+    >>> len(transformers), type(estimator).__name__
+    (1, 'GMoERegressorClassifier')
+    """
+    transformers, final = None, model
+    if isinstance(model, Pipeline):
+        final = model.steps[-1][1]
+        if len(model.steps) > 1:
+            transformers = model[:-1]
+    if not isinstance(final, _ForecastNet):
+        raise TypeError(
+            f"Expected a GMoERegressorClassifier or LSTMRegressorClassifier, or a Pipeline ending "
+            f"with one; got {type(final).__name__}."
+        )
+    if fitted:
+        check_is_fitted(final)
+        for _, step in transformers.steps if transformers is not None else ():
+            if step not in (None, "passthrough"):
+                check_is_fitted(step)
+    return transformers, final

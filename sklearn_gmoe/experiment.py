@@ -36,13 +36,13 @@ from skorch.callbacks import Callback
 from threadpoolctl import threadpool_limits
 
 from .channels import ANGLES, CHANNELS, WRENCHES
+from .metrics import evaluate
 from .preprocessing import BodyWeightNormalizer, SlidingWindows
 
 __all__ = [
     "PAPER_TABLE",
     "TARGETS",
     "EpochProgress",
-    "evaluate",
     "forecast",
     "forecast_table",
     "format_table",
@@ -94,15 +94,10 @@ def _estimators():
     return GMoERegressorClassifier, LSTMRegressorClassifier
 
 
-def _final_estimator(model):
-    """The forecasting estimator of ``model`` (itself, or the last step of a Pipeline)."""
-    estimator = model.steps[-1][1] if isinstance(model, Pipeline) else model
-    if not isinstance(estimator, _estimators()):
-        raise TypeError(
-            f"expected a GMoERegressorClassifier, an LSTMRegressorClassifier or a Pipeline ending "
-            f"in one, got {type(estimator).__name__}"
-        )
-    return estimator
+def _final_estimator(model, fitted=False):
+    from .estimator import split_pipeline
+
+    return split_pipeline(model, fitted=fitted)[1]
 
 
 def _transform(model, X):
@@ -156,42 +151,6 @@ def make_model(network="gmoe", *, mass=79.0, **params):
 def _fit(model, X, y, groups):
     params = {} if groups is None else {f"{model.steps[-1][0]}__groups": groups}
     return model.fit(X, y, **params)
-
-
-def evaluate(model, X, y, groups=None, per_step=False):
-    """The estimator's ``evaluate`` (Table I metrics) for an estimator or a Pipeline ending in one.
-
-    Parameters
-    ----------
-    model : fitted estimator or Pipeline
-        As :func:`make_model` builds and ``gmoe train`` saves.
-    X : DataFrame or array-like of shape (n_frames, n_channels)
-        Frames in time order, in the units of the recording.
-    y : array-like of shape (n_frames,)
-        Action label of each frame.
-    groups : array-like of shape (n_frames,), default=None
-        Recording of each frame.
-    per_step : bool, default=False
-        Metrics per horizon step, arrays of shape (horizon,).
-
-    Returns
-    -------
-    metrics : dict
-        ``total_loss``, ``action_loss``, ``motion_loss``, ``accuracy`` and ``mae``, as
-        :meth:`~sklearn_gmoe.GMoERegressorClassifier.evaluate` returns them.
-
-    Examples
-    --------
-    >>> from sklearn_gmoe.datasets import make_recording
-    >>> from sklearn_gmoe.experiment import evaluate, make_model
-    >>> X, y = make_recording(duration=20.0, random_state=0)
-    >>> model = make_model("gmoe", horizon=5, targets=["l_shoe_fz"], gate_hidden=(8,),
-    ...                    expert_hidden=4, max_epochs=1, random_state=0).fit(X, y)
-    >>> sorted(evaluate(model, X, y))
-    ['accuracy', 'action_loss', 'mae', 'motion_loss', 'total_loss']
-    """
-    estimator = _final_estimator(model)
-    return estimator.evaluate(_transform(model, X), y, groups=groups, per_step=per_step)
 
 
 def forecast(model, X, groups=None):

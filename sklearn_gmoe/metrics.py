@@ -14,19 +14,38 @@ Examples
 >>> search = GridSearchCV(None, {}, scoring=SCORERS, refit="neg_mae", cv=TimeSeriesSplit(3))
 """
 
-from sklearn.pipeline import Pipeline
-
-__all__ = ["accuracy_scorer", "neg_mae_scorer", "neg_total_loss_scorer", "SCORERS"]
+__all__ = ["evaluate", "accuracy_scorer", "neg_mae_scorer", "neg_total_loss_scorer", "SCORERS"]
 
 
-def _evaluate(estimator, X, y):
-    """``evaluate`` of the final step, on ``X`` transformed by the steps before it."""
-    if isinstance(estimator, Pipeline):
-        for _, step in estimator.steps[:-1]:
-            if step is not None and step != "passthrough":
-                X = step.transform(X)
-        estimator = estimator.steps[-1][1]
-    return estimator.evaluate(X, y)
+def evaluate(model, X, y, groups=None, per_step=False):
+    """The Table I metrics of an estimator, or of a Pipeline ending in one.
+
+    Parameters
+    ----------
+    model : fitted estimator or Pipeline
+        A :class:`~sklearn_gmoe.GMoERegressorClassifier`, an
+        :class:`~sklearn_gmoe.LSTMRegressorClassifier` or a Pipeline ending in one; ``X`` goes
+        through the steps before it.
+    X : array-like of shape (n_frames, n_channels)
+        Frames in time order, in the units of the recording.
+    y : array-like of shape (n_frames,)
+        Action label of each frame.
+    groups : array-like of shape (n_frames,), default=None
+        Recording of each frame.
+    per_step : bool, default=False
+        Metrics per horizon step, arrays of shape (horizon,).
+
+    Returns
+    -------
+    metrics : dict
+        As :meth:`~sklearn_gmoe.GMoERegressorClassifier.evaluate` returns them.
+    """
+    from .estimator import split_pipeline
+
+    transformers, estimator = split_pipeline(model)
+    if transformers is not None:
+        X = transformers.transform(X)
+    return estimator.evaluate(X, y, groups=groups, per_step=per_step)
 
 
 def accuracy_scorer(estimator, X, y):
@@ -42,7 +61,7 @@ def accuracy_scorer(estimator, X, y):
     -------
     accuracy : float
     """
-    return _evaluate(estimator, X, y)["accuracy"]
+    return evaluate(estimator, X, y)["accuracy"]
 
 
 def neg_mae_scorer(estimator, X, y):
@@ -58,7 +77,7 @@ def neg_mae_scorer(estimator, X, y):
     -------
     neg_mae : float
     """
-    return -_evaluate(estimator, X, y)["mae"]
+    return -evaluate(estimator, X, y)["mae"]
 
 
 def neg_total_loss_scorer(estimator, X, y):
@@ -76,7 +95,7 @@ def neg_total_loss_scorer(estimator, X, y):
     -------
     neg_total_loss : float
     """
-    return -_evaluate(estimator, X, y)["total_loss"]
+    return -evaluate(estimator, X, y)["total_loss"]
 
 
 #: All scorers by name, for multi-metric search: ``GridSearchCV(scoring=SCORERS, refit=...)``.

@@ -25,7 +25,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.utils.validation import check_is_fitted
 from torch import nn
 
-from .estimator import _ForecastNet
+from .estimator import split_pipeline
 from .network import GMoENetwork
 from .preprocessing import BodyWeightNormalizer
 
@@ -55,27 +55,6 @@ class Forecast(NamedTuple):
     classes: np.ndarray
     target_names: np.ndarray
     next_action: object
-
-
-def _split_pipeline(estimator):
-    """The frame transformers (or None) and the final forecasting estimator, checked fitted."""
-    transformers = None
-    final = estimator
-    if isinstance(estimator, Pipeline):
-        final = estimator.steps[-1][1]
-        if len(estimator.steps) > 1:
-            transformers = estimator[:-1]
-    if not isinstance(final, _ForecastNet):
-        raise TypeError(
-            f"Expected a GMoERegressorClassifier or LSTMRegressorClassifier, or a Pipeline ending "
-            f"with one; got {type(final).__name__}."
-        )
-    check_is_fitted(final)
-    if transformers is not None:
-        for name, step in transformers.steps:
-            if step not in (None, "passthrough"):
-                check_is_fitted(step)
-    return transformers, final
 
 
 # ---------------------------------------------------------------------------------------------
@@ -348,7 +327,7 @@ class OnlinePredictor:
 
     def __init__(self, estimator):
         self.estimator = estimator
-        self._transformers, net = _split_pipeline(estimator)
+        self._transformers, net = split_pipeline(estimator)
         # Body-weight normalization is a factor per channel: applied as such, it costs nothing.
         self._factors, other = _frame_factors(self._transformers, estimator.n_features_in_)
         if other is None:
@@ -837,7 +816,7 @@ def export_onnx(estimator, path, *, opset=17):
     """
     import onnx  # the ``export`` extra
 
-    transformers, net = _split_pipeline(estimator)
+    transformers, net = split_pipeline(estimator)
     factors, other = _frame_factors(transformers, estimator.n_features_in_)
     if other is not None:
         step = transformers.named_steps[other]

@@ -13,7 +13,8 @@ import pytest
 
 from sklearn_gmoe.cli import main
 from sklearn_gmoe.datasets import load_recording, make_recording
-from sklearn_gmoe.experiment import evaluate, forecast
+from sklearn_gmoe.experiment import forecast
+from sklearn_gmoe.metrics import evaluate
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 REAL_LOG = DATA / "lifting_2022_04_19_25hz.txt"
