@@ -41,7 +41,9 @@ class Forecast(NamedTuple):
         ``action_proba[k]`` are the probabilities of the actions at frame ``t + k + 1``, in the
         order of ``classes``.
     motion : ndarray of shape (horizon, n_targets)
-        ``motion[k]`` forecasts the target channels at frame ``t + k + 1``, in the units of X.
+        ``motion[k]`` forecasts the target channels at frame ``t + k + 1``, in the units the
+        forecasting estimator sees, as its ``predict`` gives them: those of X, or after a
+        Pipeline's transformers (shoe wrenches per body weight after a BodyWeightNormalizer).
     classes : ndarray of shape (n_classes,)
         The action labels, the estimator's ``classes_``.
     target_names : ndarray of shape (n_targets,)
@@ -368,7 +370,8 @@ class OnlinePredictor:
         -------
         forecast : Forecast
             Named tuple of ``action_proba`` (horizon, n_classes), ``motion`` (horizon,
-            n_targets) in the units of X, ``classes``, ``target_names`` and ``next_action``,
+            n_targets) in the units of the estimator's input (see :class:`Forecast`),
+            ``classes``, ``target_names`` and ``next_action``,
             the most likely action of the next frame.
 
         Raises
@@ -705,7 +708,8 @@ class _DeployedNetwork(nn.Module):
 
     ``frames`` ``(batch, window, n_channels)`` in the units of X -> (optional per-channel factors
     of the Pipeline's body-weight normalization) -> the estimator's standardization -> network
-    -> action probabilities and the motion in the units of X.
+    -> action probabilities and the motion in the units of the estimator's input (as its
+    ``predict`` gives them: after a body-weight normalization, wrenches per body weight).
     """
 
     def __init__(self, net, factors=None):
@@ -754,12 +758,14 @@ def export_onnx(estimator, path, *, opset=17):
     body-weight normalization of a Pipeline's
     :class:`~sklearn_gmoe.preprocessing.BodyWeightNormalizer` steps, the estimator's
     standardization, the network (at inference: batch norms with their running statistics, no
-    dropout) and the conversion of the motion back to the units of X.
+    dropout) and the conversion of the motion out of standardized units.
 
     - input ``frames``: float32 ``(batch, window, n_channels)``, the last ``window`` frames in
       time order, channels in the order of the estimator's ``feature_names_in_``;
     - output ``action_proba``: float32 ``(batch, horizon, n_classes)``;
-    - output ``motion``: float32 ``(batch, horizon, n_targets)``, in the units of X.
+    - output ``motion``: float32 ``(batch, horizon, n_targets)``, in the units of the
+      estimator's input, as ``predict`` gives them (wrenches per body weight after a
+      Pipeline's BodyWeightNormalizer).
 
     The model's metadata (``metadata_props``) records ``classes``, ``target_names`` and
     ``channels`` (JSON lists) and ``window`` and ``horizon``. Its outputs equal the estimator's
