@@ -620,7 +620,8 @@ _COMMON_PARAMETERS = """
 _TRAINING_PARAMETERS = """
     l1, l2 : float, default=0.0
         Penalties on the sum of absolute and squared weights of every weight matrix, added to
-        the loss. The paper used 1e-2 each; see the user guide for what that does here.
+        the loss. The paper used 1e-2 each, which forecast worse here (user guide, "The model
+        and loss"; benchmarks/penalties.py).
     validation_fraction : float, default=0.2
         Last part of the training frames held out, in time order, for early stopping on the
         validation total loss (best weights kept). 0 trains for ``max_epochs`` without it.
