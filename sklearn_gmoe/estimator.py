@@ -308,9 +308,8 @@ class _ForecastNet(NeuralNet):
             )
         return groups
 
-    def _standardize(self, X):
-        # scaler_.transform without its input validation, which _check_frames did already
-        values = self._check_frames(X, reset=False)
+    def _standardize(self, values):
+        """``scaler_.transform`` without its input validation (``_check_frames`` does it)."""
         return ((values - self.scaler_.mean_) / self.scaler_.scale_).astype(np.float32)
 
     # ------------------------------------------------------------------ windows
@@ -390,7 +389,7 @@ class _ForecastNet(NeuralNet):
                 f"validation_fraction."
             )
         self.scaler_ = StandardScaler().fit(values[~validation])
-        Xs = self.scaler_.transform(values).astype(np.float32)
+        Xs = self._standardize(values)
 
         def dataset(mask):
             actions, motion = self._targets(Xs, codes, future_rows, mask)
@@ -409,7 +408,7 @@ class _ForecastNet(NeuralNet):
     def _network_output(self, X, groups=None, motion=True):
         """Action log-probabilities and standardized motion (None unless ``motion``) per frame."""
         check_is_fitted(self)
-        Xs = self._standardize(X)
+        Xs = self._standardize(self._check_frames(X, reset=False))
         groups = self._check_groups(groups, len(Xs))
         rows, _ = self._windows()[0].window_indices(len(Xs), groups)
         return self._forward(Xs[rows], motion=motion)
@@ -533,7 +532,7 @@ class _ForecastNet(NeuralNet):
             horizon steps), the errors in standardized units.
         """
         check_is_fitted(self)
-        Xs = self._standardize(X)
+        Xs = self._standardize(self._check_frames(X, reset=False))
         labels = self._check_labels(y, len(Xs))
         groups = self._check_groups(groups, len(Xs))
         known = np.isin(labels, self.classes_)
