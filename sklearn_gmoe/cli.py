@@ -364,24 +364,14 @@ def _predict(args):
 
 # ---------------------------------------------------------------------------------- replay
 def _replay(args):
-    import inspect
+    from .online import replay
 
-    try:
-        from .online import replay
-    except ImportError:
-        raise UsageError("replay needs sklearn_gmoe.online.replay, which this installation "
-                         "does not have") from None
     model = _load_model(args.model)
     X, y, _ = _load_logs([args.log], labels=False)
-    kwargs = {"rate": args.rate, "file": sys.stdout}
-    if "y" in inspect.signature(replay).parameters and y is not None:
-        kwargs["y"] = y
     try:
-        summary = replay(model, X, **kwargs)
+        replay(model, X, y, rate=args.rate, file=sys.stdout)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    if summary is not None and not args.quiet:
-        print(json.dumps(summary, default=str), file=sys.stderr)
     return 0
 
 
