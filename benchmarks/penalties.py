@@ -8,7 +8,6 @@ without it too). Run: ``python benchmarks/penalties.py [--seeds 2] [--max-epochs
 
 import argparse
 
-import numpy as np
 import torch
 
 from sklearn_gmoe import GMoERegressorClassifier

@@ -138,8 +138,6 @@ def _positive_float(text):
 
 # ---------------------------------------------------------------------------------- demo
 def _demo(args):
-    import numpy as np
-
     from .estimator import GMoERegressorClassifier, LSTMRegressorClassifier
     from .experiment import PAPER_TABLE, format_table, run_experiment
 

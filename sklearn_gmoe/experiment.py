@@ -102,9 +102,10 @@ def _final_estimator(model, fitted=False):
 
 def _transform(model, X):
     """``X`` through the steps of ``model`` before its estimator."""
-    if isinstance(model, Pipeline) and len(model.steps) > 1:
-        return model[:-1].transform(X)
-    return X
+    from .estimator import split_pipeline
+
+    transformers, _ = split_pipeline(model, fitted=False)
+    return X if transformers is None else transformers.transform(X)
 
 
 def make_model(network="gmoe", *, mass=79.0, **params):
