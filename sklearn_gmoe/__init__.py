@@ -5,7 +5,7 @@ move and push on the ground (joint motion and shoe wrenches) over the next secon
 scikit-learn estimators.
 """
 
-__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier"]
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE"]
 __version__ = "0.1.0"
 
 

@@ -34,6 +34,9 @@ WRENCHES = tuple(f"{side}_shoe_{axis}" for side in ("l", "r") for axis in ("fx",
 #: All 144 channels in log order.
 CHANNELS = ANGLES + VELOCITIES + WRENCHES
 
+#: The forecast channels of the paper's experiment: the 66 joint angles and the 12 shoe wrenches.
+PAPER_TARGETS = ANGLES + WRENCHES
+
 # Named channels for plots and checks. Sign conventions were read off the paper's lifting logs
 # (squats and stoops): the knee flexes about its y axis, and flexion is positive (about 0 deg with the
 # leg straight, 20 to 70 deg when squatting). The shoes report the ground reaction force on the foot,

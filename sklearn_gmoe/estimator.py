@@ -18,13 +18,14 @@ from skorch.callbacks import EarlyStopping, LRScheduler, PassthroughScoring
 from sklearn.base import BaseEstimator
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import LabelEncoder, StandardScaler
-from sklearn.utils._param_validation import Interval, validate_parameter_constraints
+from sklearn.linear_model import RidgeCV
+from sklearn.utils._param_validation import Interval, StrOptions, validate_parameter_constraints
 from sklearn.utils.validation import check_array, check_is_fitted, check_random_state
 
 from .network import GMoENetwork, GuidedLoss, LSTMNetwork
 from .preprocessing import SlidingWindows, _resolve_channels
 
-__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "split_pipeline"]
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "split_pipeline"]
 
 # Frames per forward pass at prediction time: bounds memory on long recordings.
 _PREDICT_CHUNK = 2048
@@ -68,6 +69,8 @@ class _ForecastNet(NeuralNet):
         "max_epochs": [Interval(numbers.Integral, 1, None, closed="left")],
         "batch_size": [Interval(numbers.Integral, 1, None, closed="left")],
         "lr": [Interval(numbers.Real, 0, None, closed="neither")],
+        "monitor": [StrOptions({"valid_loss", "valid_motion_loss", "valid_mae"})],
+        "tol": [Interval(numbers.Real, 0, None, closed="left")],
         "random_state": ["random_state"],
     }
 
@@ -92,6 +95,10 @@ class _ForecastNet(NeuralNet):
         """Keyword arguments of the network, besides those of the data."""
         raise NotImplementedError
 
+    def _criterion_params(self):
+        """Keyword arguments of the loss besides the gains."""
+        return {}
+
     # ------------------------------------------------------------------ skorch hooks
     def initialize_module(self):
         """Build the network for the channels, classes and targets seen in :meth:`fit`."""
@@ -109,7 +116,8 @@ class _ForecastNet(NeuralNet):
 
     def initialize_criterion(self):
         """Build the loss ``b1 * L1 + b2 * L2`` with this estimator's gains."""
-        kwargs = {"b1": self.b1, "b2": self.b2, **self.get_params_for("criterion")}
+        kwargs = {"b1": self.b1, "b2": self.b2, **self._criterion_params(),
+                  **self.get_params_for("criterion")}
         self.criterion_ = self.initialized_instance(self.criterion, kwargs)
         return self
 
@@ -144,9 +152,9 @@ class _ForecastNet(NeuralNet):
                 (
                     "early_stopping",
                     EarlyStopping(
-                        monitor="valid_loss",
+                        monitor=self.monitor,
                         patience=self.patience,
-                        threshold=0.01,
+                        threshold=self.tol,
                         threshold_mode="abs",
                         load_best=True,
                     ),
@@ -402,8 +410,14 @@ class _ForecastNet(NeuralNet):
         with torch.random.fork_rng(devices=[]):
             if seed is not None:
                 torch.manual_seed(seed)
-            super().fit(datasets, None)
+            if not self.warm_start or not self.initialized_:
+                self.initialize()
+                self._initialize_from_data(Xs, past_rows, future_rows, train, valid)
+            self.partial_fit(datasets, None)
         return self
+
+    def _initialize_from_data(self, Xs, past_rows, future_rows, train, valid):
+        """Set what the network computes in closed form before training (nothing here)."""
 
     def _network_output(self, X, groups=None, motion=True):
         """Action log-probabilities and standardized motion (None unless ``motion``) per frame."""
@@ -604,7 +618,7 @@ class _ForecastNet(NeuralNet):
 
 
 _COMMON_PARAMETERS = """
-    window : int, default=5
+    window : int, default={window}
         Past frames the network sees (``N = 5`` in the paper: 0.2 s at 25 Hz).
     horizon : int, default=25
         Future frames to forecast (``T = 25``: 1 s at 25 Hz).
@@ -622,18 +636,22 @@ _TRAINING_PARAMETERS = """
         the loss. The paper used 1e-2 each, which forecast worse here (user guide, "The model
         and loss"; benchmarks/penalties.py).
     validation_fraction : float, default=0.2
-        Last part of the training frames held out, in time order, for early stopping on the
-        validation total loss (best weights kept). 0 trains for ``max_epochs`` without it.
+        Last part of the training frames held out, in time order, for early stopping (best
+        weights kept). 0 trains for ``max_epochs`` without it.
     patience : int, default=5
-        Epochs without an improvement of at least 0.01 before training stops
-        (``callbacks__early_stopping__threshold`` sets the 0.01).
+        Epochs without an improvement of at least ``tol`` of ``monitor`` before training stops.
+    monitor : {{"valid_loss", "valid_motion_loss", "valid_mae"}}, default="{monitor}"
+        What early stopping watches on the validation part: the total loss (the paper's), the
+        motion loss or the motion MAE.
+    tol : float, default={tol}
+        Smallest improvement of ``monitor`` that counts.
     random_state : int, RandomState instance or None, default=None
         Seeds weight initialization, dropout and batch shuffling; the same seed gives identical
         results. None draws from torch's global generator.
     optimizer : torch optimizer class, default=torch.optim.Adam
         Its arguments go by ``optimizer__<name>``. The learning rate decays by 0.9 every 5 epochs
         (``callbacks__lr_decay__gamma``, ``callbacks__lr_decay__step_size``).
-    lr : float, default=1e-3
+    lr : float, default={lr}
         Initial learning rate.
     max_epochs : int, default=40
         Most epochs to train.
@@ -675,30 +693,62 @@ _ATTRIBUTES = """
 
 
 class GMoERegressorClassifier(_ForecastNet):
-    __doc__ = f"""Guided Mixture of Experts: forecast actions and motion together (the paper's GMoE).
+    __doc__ = f"""Guided Mixture of Experts: forecast actions and motion together.
 
     From the last ``window`` frames the gate predicts, for every step of the horizon, the
     probabilities of the actions; one expert per action forecasts the target channels; the
-    forecast is the mixture ``y = sum_i P(a_i | X) y_i``. The loss is ``b1 * L1 + b2 * L2``: the
-    gate learns from both terms, each expert only from the motion term.
+    forecast is the mixture ``y = sum_i P(a_i | X) y_i`` (the paper's Eq. 8). The loss is
+    ``b1 * L1 + b2 * L2`` (Eq. 9): the gate learns from both terms, each expert only from the
+    motion term.
 
-    The defaults are the paper's network: with 144 channels, 4 actions, 78 targets, window 5
-    and horizon 25 it has 2.21 M trainable parameters.
+    The defaults keep the paper's structure and change what measurably forecasts better on real
+    recordings (``benchmarks/quality.py``): the experts forecast the change from the last frame
+    (``residual``) on top of a shared linear path fitted in closed form (``linear_path``), with a
+    window of 3 frames, the absolute error as motion loss, a learning rate of 1e-4 and early
+    stopping on the validation MAE.
+    :data:`PAPER_GMOE` holds the paper's network and training exactly:
+    ``GMoERegressorClassifier(**PAPER_GMOE, targets=PAPER_TARGETS)`` has 2.21 M trainable
+    parameters with 144 channels and 4 actions.
 
     Parameters
-    ----------{_COMMON_PARAMETERS}    experts_per_action : int, default=1
+    ----------{_COMMON_PARAMETERS.format(window=3)}    experts_per_action : int, default=1
         Experts per action; the gate splits each action's probability among its experts.
     gate_hidden : tuple of int, default=(1024, 512)
         Units of the gate's dense layers (each ReLU, BatchNorm, Dropout).
     expert_hidden : int, default=78
         LSTM units of each expert (its last state goes through BatchNorm and a dense layer).
     dropout : float, default=0.4
-        Dropout rate of the gate.{_TRAINING_PARAMETERS}
+        Dropout rate of the gate.
+    residual : bool, default=True
+        The experts forecast the change of each target channel from the last frame of the
+        window; their output layers start at zero, so that before training the forecast is
+        zero velocity (the last frame repeated). False: absolute forecasts, as in the paper.
+        Needs the targets among the input channels.
+    linear_path : {{"ridge"}} or None, default="ridge"
+        A linear map of the window shared by all experts, which add action-specific
+        corrections to it. "ridge": fitted in closed form on the training windows before the
+        networks train, as a ridge regression of the change over the horizon on the window
+        (target channels taken relative to the last frame, plus the last frame), with ``alpha``
+        from ``alphas`` chosen by the MAE on the validation part (by generalized
+        cross-validation without one); then kept fixed. Needs ``residual``. None: no linear
+        path (the paper).
+    alphas : tuple of float, default=(1, 10, 100, 1e3, 1e4, 1e5)
+        Ridge penalties tried for the linear path.
+    mixture : {{"cooperative", "competitive"}}, default="cooperative"
+        The motion loss ``L2``: the error of the mixture (the paper's), or each expert's own
+        error weighted by its gate probability (see :class:`~sklearn_gmoe.network.GuidedLoss`).
+    motion_loss : {{"mse", "l1", "huber"}}, default="l1"
+        The error in ``L2``: squared (the paper's), absolute, or Huber (delta 1, standardized
+        units). The absolute error forecast best on the real logs; ``evaluate`` reports the
+        MSE as ``motion_loss`` whatever the training error.{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
     Attributes
-    ----------{_ATTRIBUTES}
+    ----------{_ATTRIBUTES}    linear_alpha_ : float or None
+        Ridge penalty chosen for the linear path (None without one).
+
     See Also
     --------
     LSTMRegressorClassifier : The paper's comparison model.
+    PAPER_GMOE : The paper's network and training.
     sklearn_gmoe.online.OnlinePredictor : Frame-by-frame prediction.
 
     Notes
@@ -727,11 +777,16 @@ class GMoERegressorClassifier(_ForecastNet):
         "gate_hidden": [tuple, list],
         "expert_hidden": [Interval(numbers.Integral, 1, None, closed="left")],
         "dropout": [Interval(numbers.Real, 0, 1, closed="left")],
+        "residual": ["boolean"],
+        "linear_path": [StrOptions({"ridge"}), None],
+        "alphas": [tuple, list],
+        "mixture": [StrOptions({"cooperative", "competitive"})],
+        "motion_loss": [StrOptions({"mse", "l1", "huber"})],
     }
 
     def __init__(
         self,
-        window=5,
+        window=3,
         horizon=25,
         targets=None,
         b1=1.0,
@@ -740,14 +795,21 @@ class GMoERegressorClassifier(_ForecastNet):
         gate_hidden=(1024, 512),
         expert_hidden=78,
         dropout=0.4,
+        residual=True,
+        linear_path="ridge",
+        alphas=(1.0, 10.0, 100.0, 1e3, 1e4, 1e5),
+        mixture="cooperative",
+        motion_loss="l1",
         l1=0.0,
         l2=0.0,
         validation_fraction=0.2,
         patience=5,
+        monitor="valid_mae",
+        tol=1e-4,
         random_state=None,
         *,
         optimizer=torch.optim.Adam,
-        lr=1e-3,
+        lr=1e-4,
         max_epochs=40,
         batch_size=32,
         callbacks=None,
@@ -775,11 +837,26 @@ class GMoERegressorClassifier(_ForecastNet):
         self.gate_hidden = gate_hidden
         self.expert_hidden = expert_hidden
         self.dropout = dropout
+        self.residual = residual
+        self.linear_path = linear_path
+        self.alphas = alphas
+        self.mixture = mixture
+        self.motion_loss = motion_loss
         self.l1 = l1
         self.l2 = l2
         self.validation_fraction = validation_fraction
         self.patience = patience
+        self.monitor = monitor
+        self.tol = tol
         self.random_state = random_state
+
+    def _check_params(self):
+        super()._check_params()
+        if self.linear_path is not None and not self.residual:
+            raise ValueError(
+                f"linear_path={self.linear_path!r} forecasts the change from the last frame: it "
+                f"needs residual=True."
+            )
 
     def _network_params(self):
         return {
@@ -787,7 +864,119 @@ class GMoERegressorClassifier(_ForecastNet):
             "expert_hidden": self.expert_hidden,
             "experts_per_action": self.experts_per_action,
             "dropout": self.dropout,
+            "target_indices": tuple(int(i) for i in self.target_indices_),
+            "residual": bool(self.residual),
+            "linear": self.linear_path is not None,
         }
+
+    def _criterion_params(self):
+        return {"mixture": self.mixture, "motion_loss": self.motion_loss}
+
+    def infer(self, x, **fit_params):
+        """The network's output; with the competitive loss, the experts' forecasts as well."""
+        if self.mixture == "competitive":
+            fit_params = {**fit_params, "return_experts": True}
+        return super().infer(x, **fit_params)
+
+    def _initialize_from_data(self, Xs, past_rows, future_rows, train, valid):
+        """Fit the linear path in closed form (a ridge regression of the change)."""
+        self.linear_alpha_ = None
+        if self.linear_path is None:
+            return
+        targets = self.target_indices_
+
+        def samples(mask):
+            windows = Xs[past_rows[mask]].astype(np.float64)
+            last = windows[:, -1, targets]
+            change = Xs[future_rows[mask]][:, :, targets] - last[:, None, :]
+            return _ridge_features(windows, targets), change.reshape(len(windows), -1)
+
+        coef, intercept, self.linear_alpha_ = _fit_ridge(
+            *samples(train), samples(valid) if valid.any() else None, self.alphas
+        )
+        weight = _fold_ridge_features(coef, self.window, self.n_features_in_, targets)
+        linear = self.module_.linear
+        with torch.no_grad():
+            linear.weight.copy_(torch.as_tensor(weight, dtype=torch.float32))
+            linear.bias.copy_(torch.as_tensor(intercept, dtype=torch.float32))
+        linear.requires_grad_(False)
+
+
+def _ridge_features(windows, targets):
+    """``(n, window, channels)`` -> the window with the target channels relative to the last
+    frame, flattened, followed by the last frame: ``(n, (window + 1) * channels)``.
+
+    A linear map of these is a linear map of the window (:func:`_fold_ridge_features`); the
+    ridge penalty on them prefers forecasts that depend on how the targets move, not where
+    they are, which carries over to postures not seen in training.
+    """
+    relative = windows.copy()
+    relative[:, :, targets] -= windows[:, -1:, targets]
+    return np.concatenate([relative.reshape(len(windows), -1), windows[:, -1]], axis=1)
+
+
+def _fold_ridge_features(coef, window, n_channels, targets):
+    """Weights ``(out, window * channels)`` on the window equal to ``coef`` on its features."""
+    relative = coef[:, : window * n_channels].reshape(len(coef), window, n_channels)
+    weight = relative.copy()
+    # sum_s W_s (x_s - x_last) over the target channels: the last frame gets -sum_s W_s
+    weight[:, -1, targets] -= relative[:, :, targets].sum(axis=1)
+    weight[:, -1] += coef[:, window * n_channels :]
+    return weight.reshape(len(coef), -1)
+
+
+def _fit_ridge(features, change, valid, alphas):
+    """Ridge regression for every alpha from one SVD; the alpha with the best validation MAE.
+
+    Returns ``(coef (out, in), intercept (out,), alpha)``. Without validation samples, alpha is
+    chosen by generalized cross-validation (:class:`~sklearn.linear_model.RidgeCV`).
+    """
+    alphas = [float(a) for a in alphas]
+    if valid is None:
+        alphas = [RidgeCV(alphas=alphas).fit(features, change).alpha_]
+    feature_mean, change_mean = features.mean(axis=0), change.mean(axis=0)
+    u, singular, vt = np.linalg.svd(features - feature_mean, full_matrices=False)
+    projected = u.T @ (change - change_mean)
+    best = None
+    for alpha in alphas:
+        coef = (vt.T * (singular / (singular**2 + alpha))) @ projected  # (in, out)
+        intercept = change_mean - feature_mean @ coef
+        if valid is None:
+            return coef.T, intercept, alpha
+        mae = np.abs(valid[0] @ coef + intercept - valid[1]).mean()
+        if best is None or mae < best[0]:
+            best = (mae, coef.T, intercept, alpha)
+    return best[1:]
+
+
+#: The paper's GMoE network and training, as keyword arguments of
+#: :class:`GMoERegressorClassifier`: ``GMoERegressorClassifier(**PAPER_GMOE, targets=PAPER_TARGETS)``
+#: is the network of the paper's Table I (2,212,604 trainable parameters with 144 channels and
+#: 4 actions): window 5, absolute forecasts by the experts, no linear path, the cooperative MSE
+#: loss, Adam at 1e-3 decayed by 0.9 every 5 epochs, batch 32, early stopping on the validation
+#: total loss (patience 5, improvements of 0.01). The paper's l1/l2 penalties of 1e-2 are left
+#: at 0 as in the estimators' defaults (they forecast worse; ``l1=1e-2, l2=1e-2`` adds them).
+PAPER_GMOE = {
+    "window": 5,
+    "horizon": 25,
+    "b1": 1.0,
+    "b2": 0.2,
+    "experts_per_action": 1,
+    "gate_hidden": (1024, 512),
+    "expert_hidden": 78,
+    "dropout": 0.4,
+    "residual": False,
+    "linear_path": None,
+    "mixture": "cooperative",
+    "motion_loss": "mse",
+    "validation_fraction": 0.2,
+    "patience": 5,
+    "monitor": "valid_loss",
+    "tol": 0.01,
+    "lr": 1e-3,
+    "max_epochs": 40,
+    "batch_size": 32,
+}
 
 
 class LSTMRegressorClassifier(_ForecastNet):
@@ -799,10 +988,11 @@ class LSTMRegressorClassifier(_ForecastNet):
     horizon 25.
 
     Parameters
-    ----------{_COMMON_PARAMETERS}    action_hidden : tuple of int, default=(512, 256, 128, 16)
+    ----------{_COMMON_PARAMETERS.format(window=5)}    action_hidden : tuple of int, default=(512, 256, 128, 16)
         LSTM units of the action stack, each followed by BatchNorm.
     motion_hidden : tuple of int, default=(512, 256, 128, 64)
-        LSTM units of the motion stack, each followed by BatchNorm.{_TRAINING_PARAMETERS}
+        LSTM units of the motion stack, each followed by BatchNorm.{_TRAINING_PARAMETERS.format(
+        monitor="valid_loss", tol=0.01, lr=1e-3)}
     Attributes
     ----------{_ATTRIBUTES}
     See Also
@@ -839,6 +1029,8 @@ class LSTMRegressorClassifier(_ForecastNet):
         l2=0.0,
         validation_fraction=0.2,
         patience=5,
+        monitor="valid_loss",
+        tol=0.01,
         random_state=None,
         *,
         optimizer=torch.optim.Adam,
@@ -872,6 +1064,8 @@ class LSTMRegressorClassifier(_ForecastNet):
         self.l2 = l2
         self.validation_fraction = validation_fraction
         self.patience = patience
+        self.monitor = monitor
+        self.tol = tol
         self.random_state = random_state
 
     def _network_params(self):

@@ -35,7 +35,7 @@ from sklearn.utils import Bunch
 from skorch.callbacks import Callback
 from threadpoolctl import threadpool_limits
 
-from .channels import ANGLES, CHANNELS, WRENCHES
+from .channels import CHANNELS, PAPER_TARGETS
 from .metrics import evaluate
 from .preprocessing import BodyWeightNormalizer, SlidingWindows
 
@@ -54,8 +54,8 @@ __all__ = [
     "split_in_time",
 ]
 
-#: The forecast channels of the paper's experiment: the 66 joint angles and the 12 shoe wrenches.
-TARGETS = ANGLES + WRENCHES
+#: The forecast channels of the paper's experiment (:data:`~sklearn_gmoe.channels.PAPER_TARGETS`).
+TARGETS = PAPER_TARGETS
 
 #: The paper's Table I: test-set mean and standard deviation over 10 trials, on its real data.
 PAPER_TABLE = pd.DataFrame(

@@ -113,7 +113,15 @@ class GMoENetwork(nn.Module):
 
     The gate classifies the future actions; each expert forecasts the motion of one action;
     the forecast is the gate-weighted sum of the experts, ``y = sum_i P(a_i | X) y_i``
-    (the paper's Eq. 8).
+    (the paper's Eq. 8). Two options, off in the paper's network, start the forecast from the
+    present instead of from scratch:
+
+    - ``residual``: each expert forecasts the *change* of the target channels from the last
+      frame of the window, ``y_i = x_last + d_i``; the experts' output layers start at zero, so
+      that an untrained network forecasts zero velocity (the last frame repeated);
+    - ``linear``: a linear map of the flattened window shared by all experts (the estimator fits
+      it in closed form, as a ridge regression, before training), the experts adding
+      action-specific corrections: ``y_i = x_last + linear(X) + d_i``.
 
     Parameters
     ----------
@@ -135,6 +143,12 @@ class GMoENetwork(nn.Module):
         Experts per action; the gate splits the action's probability among them.
     dropout : float, default=0.4
         Dropout rate of the gate.
+    target_indices : sequence of int or None, default=None
+        Positions of the forecast channels among the input channels; required by ``residual``.
+    residual : bool, default=False
+        Forecast the change from the last frame (see above).
+    linear : bool, default=False
+        Add the shared linear path (see above), initialized at zero.
     """
 
     def __init__(
@@ -148,6 +162,9 @@ class GMoENetwork(nn.Module):
         expert_hidden=78,
         experts_per_action=1,
         dropout=0.4,
+        target_indices=None,
+        residual=False,
+        linear=False,
     ):
         super().__init__()
         self.n_classes = n_classes
@@ -156,6 +173,11 @@ class GMoENetwork(nn.Module):
         self.experts_per_action = experts_per_action
         n_experts = n_classes * experts_per_action
         self.n_experts = n_experts
+        self.residual = residual
+        if residual:
+            if target_indices is None or len(target_indices) != n_targets:
+                raise ValueError("a residual GMoENetwork needs the n_targets target_indices")
+            self.register_buffer("target_indices", torch.as_tensor(target_indices, dtype=torch.int64))
 
         layers = [nn.Flatten()]
         width = window * n_channels
@@ -168,6 +190,13 @@ class GMoENetwork(nn.Module):
         self.expert_lstm = _LSTM(n_channels, expert_hidden, n_experts)
         self.expert_norm = _ExpertBatchNorm(n_experts, expert_hidden)
         self.expert_head = _ExpertLinear(n_experts, expert_hidden, horizon * n_targets)
+        if residual:  # an untrained residual network forecasts zero velocity
+            nn.init.zeros_(self.expert_head.weight)
+        self.linear = None
+        if linear:
+            self.linear = nn.Linear(window * n_channels, horizon * n_targets)
+            nn.init.zeros_(self.linear.weight)
+            nn.init.zeros_(self.linear.bias)
 
     def _gate_log_weights(self, x):
         """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""
@@ -183,13 +212,33 @@ class GMoENetwork(nn.Module):
         """The gate alone: action log-probabilities ``(batch, horizon, n_classes)``."""
         return self._action_log_proba(self._gate_log_weights(x))
 
-    def forward(self, x):
+    def _shared(self, x):
+        """What every expert's forecast starts from, ``(batch, horizon, targets)``, or 0."""
+        shared = 0.0
+        if self.residual:
+            shared = x[:, -1, self.target_indices][:, None, :]
+        if self.linear is not None:
+            linear = self.linear(x.flatten(1)).reshape(x.shape[0], self.horizon, self.n_targets)
+            shared = shared + linear
+        return shared
+
+    def forward(self, x, return_experts=False):
+        """Action log-probabilities and the mixture's forecast.
+
+        With ``return_experts``, also the log-weights of the experts ``(batch, horizon,
+        experts)`` and each expert's forecast ``(experts, batch, horizon, targets)``.
+        """
         log_weights = self._gate_log_weights(x)
         last_state = self.expert_lstm(x)[:, :, -1]  # (experts, batch, hidden)
         experts = self.expert_head(self.expert_norm(last_state))
         experts = experts.reshape(self.n_experts, x.shape[0], self.horizon, self.n_targets)
+        shared = self._shared(x)
         weights = log_weights.exp().permute(2, 0, 1).unsqueeze(-1)  # (experts, batch, horizon, 1)
-        return self._action_log_proba(log_weights), (weights * experts).sum(dim=0)
+        motion = (weights * experts).sum(dim=0) + shared  # the weights sum to 1
+        log_proba = self._action_log_proba(log_weights)
+        if return_experts:
+            return log_proba, motion, log_weights, experts + shared
+        return log_proba, motion
 
 
 class LSTMNetwork(nn.Module):
@@ -270,9 +319,15 @@ class _SequenceBatchNorm(nn.Module):
 class GuidedLoss(nn.Module):
     """The paper's loss (Eq. 9): ``L = b1 * L1 + b2 * L2``.
 
-    ``L1`` is the categorical cross-entropy of the actions, ``L2`` the mean squared error of the
-    motion, both averaged over samples and horizon steps (and targets for ``L2``). The gate of a
-    :class:`GMoENetwork` receives gradients from both terms, its experts only from ``L2``.
+    ``L1`` is the categorical cross-entropy of the actions, ``L2`` the error of the motion, both
+    averaged over samples and horizon steps (and targets for ``L2``).
+
+    The paper's ``L2`` is *cooperative*: the error of the mixture, so experts share the blame for
+    it and the gate of a :class:`GMoENetwork` receives gradients from both terms, its experts
+    only from ``L2``. The *competitive* ``L2`` (Jacobs et al., 1991; the paper's discussion) is
+    each expert's own error weighted by the gate's probability of that expert,
+    ``sum_i P(i | X) err(y_i - y)``: an expert's gradient comes only from its own error, and the
+    gate learns to weigh the experts that forecast best.
 
     Parameters
     ----------
@@ -280,21 +335,49 @@ class GuidedLoss(nn.Module):
         Gain of the action loss.
     b2 : float, default=0.2
         Gain of the motion loss.
+    mixture : {"cooperative", "competitive"}, default="cooperative"
+        Which motion error (see above); "competitive" needs the experts' forecasts in the
+        network output (``GMoENetwork(x, return_experts=True)``).
+    motion_loss : {"mse", "l1", "huber"}, default="mse"
+        Squared error (the paper's), absolute error, or Huber loss with delta 1 (standardized
+        units).
     """
 
-    def __init__(self, b1=1.0, b2=0.2):
+    def __init__(self, b1=1.0, b2=0.2, mixture="cooperative", motion_loss="mse"):
         super().__init__()
         self.b1 = b1
         self.b2 = b2
+        self.mixture = mixture
+        self.motion_loss = motion_loss
+
+    def _error(self, error):
+        if self.motion_loss == "mse":
+            return error.square()
+        if self.motion_loss == "l1":
+            return error.abs()
+        if self.motion_loss == "huber":
+            return nn.functional.huber_loss(error, torch.zeros_like(error), reduction="none")
+        raise ValueError(f"motion_loss must be 'mse', 'l1' or 'huber', got {self.motion_loss!r}")
 
     def forward(self, y_pred, y_true):
         """Return ``(total, action_loss, motion_loss)``.
 
-        ``y_pred`` is the network output ``(action_log_proba, motion)``; ``y_true`` is
+        ``y_pred`` is the network output ``(action_log_proba, motion)``, followed for the
+        competitive loss by ``(expert_log_weights, expert_motion)``; ``y_true`` is
         ``(actions, motion)`` with actions as class indices ``(batch, horizon)``.
         """
-        action_log_proba, motion = y_pred
+        action_log_proba, motion = y_pred[:2]
         actions, motion_true = y_true
         action_loss = nn.functional.nll_loss(action_log_proba.flatten(0, 1), actions.flatten())
-        motion_loss = nn.functional.mse_loss(motion, motion_true)
+        if self.mixture == "cooperative":
+            motion_loss = self._error(motion - motion_true).mean()
+        elif self.mixture == "competitive":
+            if len(y_pred) < 4:
+                raise ValueError("the competitive loss needs the experts' forecasts")
+            log_weights, experts = y_pred[2:4]
+            # (experts, batch, horizon): each expert's own error, weighted by its probability
+            errors = self._error(experts - motion_true).mean(dim=-1)
+            motion_loss = (log_weights.exp().permute(2, 0, 1) * errors).sum(dim=0).mean()
+        else:
+            raise ValueError(f"mixture must be 'cooperative' or 'competitive', got {self.mixture!r}")
         return self.b1 * action_loss + self.b2 * motion_loss, action_loss, motion_loss

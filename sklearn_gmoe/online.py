@@ -126,7 +126,9 @@ class _GMoEStepper(_WindowStepper):
     - the LSTM gates are reordered to (input, forget, output, cell) and the first three scaled
       by 1/2 (exact in floating point), so that one ``tanh`` gives all the gates:
       ``sigmoid(x) = (1 + tanh(x / 2)) / 2``;
-    - the outputs go into preallocated buffers.
+    - the outputs go into preallocated buffers;
+    - a residual network adds the last frame's targets, and the linear path one product of the
+      window (already contiguous in the ring buffer) with its weights.
 
     :meth:`build` returns None for a network it does not know; the predictor then runs
     the network itself (:class:`_WindowStepper`).
@@ -167,6 +169,12 @@ class _GMoEStepper(_WindowStepper):
             self.head_weight = (scale.reshape(experts, hidden, 1) * weight).contiguous()
             self.head_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
             self.head_bias += module.expert_head.bias.detach().cpu()[:, None]
+        self.targets = module.target_indices.cpu().numpy() if module.residual else None
+        self.linear = None
+        if module.linear is not None:
+            self.linear = (module.linear.weight.detach().cpu().T.contiguous(),
+                           module.linear.bias.detach().cpu().clone())
+            self.shared = torch.empty(1, self.linear[1].shape[0])
         self.projections = torch.zeros(self.window, experts, 1, 4 * hidden)
         self.gates = torch.empty(experts, 1, 4 * hidden)
         self.state = torch.empty(experts, 1, hidden)  # h
@@ -219,7 +227,13 @@ class _GMoEStepper(_WindowStepper):
         torch.baddbmm(self.head_bias, self.state, self.head_weight, out=self.experts)
         experts = self.experts.numpy().reshape(self.n_experts, self.horizon, -1)
         experts *= weights.T[:, :, None]
-        return proba, experts.sum(0)
+        motion = experts.sum(0)
+        if self.linear is not None:
+            torch.addmm(self.linear[1], self._windows[start], self.linear[0], out=self.shared)
+            motion += self.shared.numpy().reshape(self.horizon, -1)
+        if self.targets is not None:
+            motion += self._frames[start + self.window - 1, self.targets]
+        return proba, motion
 
 
 def _batch_norm_affine(norm):

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import sklearn
+import torch
 from skorch.callbacks import Callback
 from sklearn.base import clone
 from sklearn.exceptions import NotFittedError
@@ -248,12 +249,12 @@ def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording
     assert len(est.history_) == 6
     for key in ["train_loss", "train_action_loss", "train_motion_loss", "train_accuracy", "train_mae"]:
         assert all(np.isfinite(est.history_[:, key]))
-    np.testing.assert_allclose(est.history_[:, "event_lr"], [1e-3] * 5 + [9e-4])
+    np.testing.assert_allclose(est.history_[:, "event_lr"], [est.lr] * 5 + [0.9 * est.lr])
 
 
 def test_early_stopping_keeps_the_best_validation_weights(recording):
     X, y = recording
-    est = small("gmoe", max_epochs=8, patience=2, lr=0.05).fit(X, y)
+    est = small("gmoe", max_epochs=8, patience=2, lr=0.05, monitor="valid_loss", tol=0.01).fit(X, y)
     cut = round(len(X) * 0.8)
     # "best" as Keras and skorch mean it: the last epoch that improved by at least 0.01
     best = dict(est.callbacks_)["early_stopping"].best_epoch_
@@ -357,3 +358,44 @@ def test_missing_or_reordered_channels_at_predict(recording, fitted):
         fitted.predict(X[X.columns[::-1]])
     with pytest.raises(ValueError, match="X has 143 channels, but GMoERegressorClassifier was fitted with 144"):
         fitted.predict(X.to_numpy()[:, :-1])
+
+
+def test_paper_gmoe_is_the_papers_network():
+    from sklearn_gmoe import PAPER_GMOE
+    from sklearn_gmoe.channels import PAPER_TARGETS
+
+    X, y = make_recording(duration=20.0, random_state=1)
+    assert y.nunique() == 4
+    est = GMoERegressorClassifier(**PAPER_GMOE, targets=PAPER_TARGETS)
+    est.set_params(max_epochs=1, validation_fraction=0.0, random_state=0).fit(X, y)
+    assert est.n_parameters_ == 2_212_604
+    assert not est.module_.residual and est.module_.linear is None
+    assert (est.window, est.lr, est.monitor, est.motion_loss) == (5, 1e-3, "valid_loss", "mse")
+
+
+def test_the_linear_path_is_a_ridge_regression_of_the_change(recording):
+    from sklearn.linear_model import Ridge
+
+    from sklearn_gmoe.estimator import _ridge_features
+
+    X, y = recording
+    est = small("gmoe", window=3, max_epochs=1).fit(X, y)
+    assert est.linear_alpha_ in est.alphas
+    Z = est._standardize(est._check_frames(X, reset=False)).astype(np.float64)
+    targets = est.target_indices_
+    train_end = round(len(X) * 0.8)
+    t = np.arange(2, train_end - 5)  # training frames with a full window and horizon
+    windows = Z[t[:, None] + np.arange(-2, 1)]
+    change = Z[t[:, None] + np.arange(1, 6)][:, :, targets] - Z[t][:, None, targets]
+    ridge = Ridge(alpha=est.linear_alpha_).fit(_ridge_features(windows, targets), change.reshape(len(t), -1))
+    linear = est.module_.linear
+    with torch.no_grad():
+        path = linear(torch.as_tensor(windows.reshape(len(t), -1), dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(path, ridge.predict(_ridge_features(windows, targets)), rtol=1e-3, atol=1e-4)
+    assert not linear.weight.requires_grad  # fixed while the experts train
+
+
+def test_linear_path_needs_the_residual(recording):
+    X, y = recording
+    with pytest.raises(ValueError, match="residual=True"):
+        small("gmoe", residual=False).fit(X, y)

@@ -161,3 +161,82 @@ def test_the_action_part_alone_gives_the_same_actions(net):
     net.eval()
     x = torch.randn(7, 4, 6)
     torch.testing.assert_close(net.action_log_proba(x), net(x)[0])
+
+
+def _residual_gmoe(linear=False):
+    torch.manual_seed(0)
+    return GMoENetwork(6, 3, 2, window=4, horizon=5, gate_hidden=(16,), expert_hidden=8,
+                       target_indices=[4, 1], residual=True, linear=linear).eval()
+
+
+@pytest.mark.parametrize("linear", [False, True])
+def test_an_untrained_residual_network_forecasts_zero_velocity(linear):
+    net = _residual_gmoe(linear)
+    x = torch.randn(7, 4, 6)
+    _, motion = net(x)
+    expected = x[:, -1, [4, 1]][:, None, :].expand(7, 5, 2)
+    torch.testing.assert_close(motion, expected, rtol=0, atol=0)
+    # ... and an expert's output is a change from that last frame, for every expert
+    with torch.no_grad():
+        net.expert_head.bias.fill_(0.5)
+    torch.testing.assert_close(net(x)[1], expected + 0.5)
+
+
+def test_the_linear_path_is_shared_by_all_experts():
+    net = _residual_gmoe(linear=True)
+    x = torch.randn(7, 4, 6)
+    with torch.no_grad():
+        net.linear.bias.copy_(torch.arange(10.0))
+    _, motion, _, experts = net(x, return_experts=True)
+    shift = torch.arange(10.0).reshape(5, 2)
+    torch.testing.assert_close(motion, x[:, -1, [4, 1]][:, None, :] + shift)
+    torch.testing.assert_close(experts, (x[:, -1, [4, 1]][:, None, :] + shift).expand(3, 7, 5, 2))
+
+
+def test_a_residual_network_needs_its_target_positions():
+    with pytest.raises(ValueError, match="target_indices"):
+        GMoENetwork(6, 3, 2, residual=True)
+
+
+@pytest.mark.parametrize("motion_loss", ["mse", "l1"])
+def test_competitive_loss_reaches_each_expert_only_through_its_own_error(motion_loss):
+    torch.manual_seed(0)
+    log_weights = torch.log_softmax(torch.randn(4, 5, 3), dim=-1)
+    experts = torch.randn(3, 4, 5, 2, requires_grad=True)
+    motion_true = torch.randn(4, 5, 2)
+    actions = torch.zeros(4, 5, dtype=torch.int64)
+    mixture = (log_weights.exp().permute(2, 0, 1)[..., None] * experts).sum(0)
+    loss = GuidedLoss(b1=0.0, b2=1.0, mixture="competitive", motion_loss=motion_loss)
+    _, _, motion_loss_value = loss((log_weights, mixture, log_weights, experts), (actions, motion_true))
+    (grad,) = torch.autograd.grad(motion_loss_value, experts)
+    # d/dy_i of mean_n,k sum_i p_i mean_c err(y_i - y) = p_i err'(y_i - y) / (n k c)
+    error = experts.detach() - motion_true
+    derivative = 2 * error if motion_loss == "mse" else torch.sign(error)
+    weights = log_weights.exp().permute(2, 0, 1)[..., None]
+    torch.testing.assert_close(grad, weights * derivative / (4 * 5 * 2))
+    # Moving another expert's forecast leaves expert 0's gradient as it is (cooperative: not).
+    moved = experts.detach().clone()
+    moved[1:] += 3.0
+    moved.requires_grad_(True)
+    _, _, again = loss((log_weights, mixture, log_weights, moved), (actions, motion_true))
+    torch.testing.assert_close(torch.autograd.grad(again, moved)[0][0], grad[0])
+    cooperative = GuidedLoss(b1=0.0, b2=1.0, motion_loss=motion_loss)
+
+    def expert0_grad(forecasts):
+        forecasts = forecasts.detach().clone().requires_grad_(True)
+        mix = (weights * forecasts).sum(0)
+        _, _, value = cooperative((log_weights, mix), (actions, motion_true))
+        return torch.autograd.grad(value, forecasts)[0][0]
+
+    assert not torch.allclose(expert0_grad(experts), expert0_grad(moved))
+
+
+def test_competitive_loss_weighs_each_experts_error_by_its_probability():
+    log_weights = torch.log(torch.tensor([[[0.25, 0.75]]]))  # (1, 1, 2)
+    experts = torch.tensor([1.0, 3.0]).reshape(2, 1, 1, 1)
+    truth = torch.zeros(1, 1, 1)
+    actions = torch.zeros(1, 1, dtype=torch.int64)
+    for kind, expected in [("mse", 0.25 * 1 + 0.75 * 9), ("l1", 0.25 * 1 + 0.75 * 3)]:
+        loss = GuidedLoss(b1=0.0, b2=1.0, mixture="competitive", motion_loss=kind)
+        _, _, value = loss((log_weights, None, log_weights, experts), (actions, truth))
+        assert value.item() == pytest.approx(expected)

@@ -43,6 +43,10 @@ def models(recording):
     )
     return {
         "gmoe": GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, **TINY).fit(X, y),
+        # The paper's absolute experts, without the residual and the linear path.
+        "gmoe-absolute": GMoERegressorClassifier(
+            gate_hidden=(32,), expert_hidden=8, residual=False, linear_path=None, **TINY
+        ).fit(X, y),
         # Two gate layers (two batch norms to fold) and two experts per action.
         "gmoe-2x2": GMoERegressorClassifier(
             gate_hidden=(32, 16), expert_hidden=8, experts_per_action=2, **TINY
@@ -75,7 +79,7 @@ def _step_all(predictor, X):
 
 
 @pytest.mark.parametrize(
-    "model", ["gmoe", "gmoe-2x2", "lstm-array", "pipeline", "pipeline-generic"]
+    "model", ["gmoe", "gmoe-2x2", "gmoe-absolute", "lstm-array", "pipeline", "pipeline-generic"]
 )
 def test_online_equals_batch_on_every_frame(models, recording, model):
     """Frame by frame, including the padded first frames, equals the estimator on the recording."""
@@ -203,7 +207,7 @@ def _windows(X, window):
     return SlidingWindows(window).fit_transform(np.asarray(X, dtype=np.float64)).astype(np.float32)
 
 
-@pytest.mark.parametrize("model", ["gmoe-2x2", "lstm-array", "pipeline"])
+@pytest.mark.parametrize("model", ["gmoe-2x2", "gmoe-absolute", "lstm-array", "pipeline"])
 def test_onnx_round_trip_equals_estimator(models, recording, model, tmp_path):
     ort = pytest.importorskip("onnxruntime")
     estimator = models[model]

@@ -1,0 +1,250 @@
+"""Forecast quality of the default GMoE next to the paper's networks and simple references.
+
+On each recording (the two shared real lifting logs when ``../shared/data/`` is there, and the
+embedded synthetic recording), split in time 70/20/10 as the paper does: the networks train on
+the first 70 % and stop early on the next 20 %; the references fit on the 70 % and choose their
+window and penalty on the 20 %; all are scored on the last 10 %. Every model forecasts from the
+same test frames (each frame ``t`` of the test part with its whole horizon ``t+1 .. t+25`` in the
+test part; a window may reach back before it), in the standardized units of the training part,
+for the paper's 78 targets (66 joint angles, 12 shoe wrenches).
+
+Printed per recording: the 1 s MAE (mean over the 25 steps), the MAE at 40 / 200 / 400 /
+1000 ms, how many of the 25 steps are worse than zero velocity, and the accuracy of the next
+frame's action. The references:
+
+- zero velocity: the last frame repeated; constant velocity: the last frame's change (finite
+  difference of the last two frames) continued;
+- ridge: a ridge regression of the future frames on the flattened window (the issue's
+  reference), window in (1, 2, 3, 5, 10) and alpha in 1 ... 1e5 chosen on the validation MAE;
+- ridge on the change: the same, forecasting the change from the last frame, on the window with
+  the target channels relative to the last frame plus the last frame (the default GMoE's linear
+  path alone);
+- logistic regression and random forest on the flattened window (window 3) for the next
+  action, C chosen on validation accuracy; "current action continues" reads the current label.
+
+Note on the real logs (their README): each action is one block in a fixed order, so the test
+part of each log holds actions that the training part lacks (``None`` in the 2022-04-19 log,
+``stoop-back`` in the 2022-05-11 one): next-action accuracy there is 0 for every model that
+learns from labels, and the motion test is a forecast of an unseen action.
+
+Run: ``python benchmarks/quality.py`` (about 15 minutes on 2 cores); ``--quick`` caps the
+networks at 3 epochs, ``--recordings synthetic`` or a log's file name picks recordings,
+``--models GMoE,ridge`` picks rows.
+"""
+
+import argparse
+import os
+import time
+import warnings
+
+import numpy as np
+import torch
+from sklearn.ensemble import RandomForestClassifier
+from sklearn.linear_model import LogisticRegression, Ridge
+from sklearn.preprocessing import StandardScaler
+
+from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier
+from sklearn_gmoe.channels import PAPER_TARGETS
+from sklearn_gmoe.datasets import load_recording, make_recording
+from sklearn_gmoe.estimator import _ridge_features
+from sklearn_gmoe.experiment import action_codes, split_in_time
+
+DATA = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data")
+LOGS = ("lifting_2022_04_19_25hz.txt", "lifting_2022_05_11_25hz.txt")
+HORIZON = 25
+STEPS = (1, 5, 10, 25)  # 40, 200, 400, 1000 ms at 25 Hz
+WINDOWS = (1, 2, 3, 5, 10)
+ALPHAS = (1.0, 10.0, 100.0, 1e3, 1e4, 1e5)
+CS = (1e-3, 1e-2, 1e-1, 1.0)
+NETWORKS = {
+    "GMoE (default)": lambda seed: GMoERegressorClassifier(random_state=seed),
+    "GMoE (PAPER_GMOE)": lambda seed: GMoERegressorClassifier(**PAPER_GMOE, random_state=seed),
+    "LSTM (paper baseline)": lambda seed: LSTMRegressorClassifier(random_state=seed),
+}
+
+
+def recordings(names):
+    for name in names:
+        if name == "synthetic":
+            yield name, *make_recording(duration=480.0, random_state=0)
+        elif os.path.exists(os.path.join(DATA, name)):
+            X, y = load_recording(os.path.join(DATA, name))
+            yield name, X, y
+        else:
+            print(f"{name}: not found in {DATA}, skipped")
+
+
+class Split:
+    """Standardized frames, action codes and the samples of each part, for any window."""
+
+    def __init__(self, X, y):
+        self.X, self.labels = X, np.asarray(y)
+        self.parts = split_in_time(len(X))
+        values = X.to_numpy(np.float64)
+        self.Z = StandardScaler().fit(values[self.parts[0]]).transform(values)
+        self.targets = np.array([X.columns.get_loc(c) for c in PAPER_TARGETS])
+        self.classes = np.unique(self.labels[: self.parts[1].stop])
+        self.codes = action_codes(self.classes, self.labels)
+
+    def samples(self, part, window, first=None):
+        """Windows, last target frame, future targets and actions of the frames of ``part``.
+
+        Forecasts are made from the frames ``t`` in ``part`` (from ``first`` on, by default the
+        first with ``max(WINDOWS)`` frames of the part behind it; for the test part the first
+        frame of the part) whose horizon lies in the part.
+        """
+        start = part.start + (max(WINDOWS) - 1 if first is None else first)
+        t = np.arange(start, part.stop - HORIZON)
+        past = t[:, None] + np.arange(1 - window, 1)
+        future = t[:, None] + np.arange(1, HORIZON + 1)
+        windows = self.Z[past]
+        return {
+            "windows": windows,
+            "flat": windows.reshape(len(t), -1),
+            "last": self.Z[t][:, self.targets],
+            "previous": self.Z[t - 1][:, self.targets],
+            "motion": self.Z[future][:, :, self.targets],
+            "actions": self.codes[future],
+            "current": self.codes[t],
+        }
+
+    def test(self, window):
+        return self.samples(self.parts[2], window, first=0)
+
+
+def row(motion_pred, test, zero_velocity, next_action=None):
+    mae = np.abs(motion_pred - test["motion"]).mean(axis=(0, 2)) if motion_pred is not None else None
+    accuracy = None if next_action is None else float(np.mean(next_action == test["actions"][:, 0]))
+    return {"mae": mae, "worse_than_zv": None if mae is None else int((mae > zero_velocity).sum()),
+            "accuracy": accuracy}
+
+
+def ridge_reference(split, change):
+    """Window and alpha by validation MAE; forecasts of the future frames or of the change."""
+    best = None
+    for window in WINDOWS:
+        train, valid = (split.samples(p, window) for p in split.parts[:2])
+
+        def features(s):
+            return _ridge_features(s["windows"], split.targets) if change else s["flat"]
+
+        def goal(s):
+            return (s["motion"] - s["last"][:, None] if change else s["motion"]).reshape(len(s["motion"]), -1)
+
+        def forecast(model, s):
+            out = model.predict(features(s)).reshape(s["motion"].shape)
+            return out + s["last"][:, None] if change else out
+
+        for alpha in ALPHAS:
+            model = Ridge(alpha=alpha).fit(features(train), goal(train))
+            mae = np.abs(forecast(model, valid) - valid["motion"]).mean()
+            if best is None or mae < best[0]:
+                best = (mae, window, alpha, model, forecast)
+    _, window, alpha, model, forecast = best
+    return forecast(model, split.test(window)), f"window {window}, alpha {alpha:g}"
+
+
+def action_references(split, window=3):
+    train, valid = (split.samples(p, window) for p in split.parts[:2])
+    test = split.test(window)
+    out = {}
+    keep = train["actions"][:, 0] >= 0
+    best = None
+    for C in CS:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = LogisticRegression(C=C, max_iter=500).fit(train["flat"][keep], train["actions"][keep, 0])
+        accuracy = np.mean(model.predict(valid["flat"]) == valid["actions"][:, 0])
+        if best is None or accuracy > best[0]:
+            best = (accuracy, C, model)
+    out["logistic regression"] = (best[2].predict(test["flat"]), f"C {best[1]:g}")
+    forest = RandomForestClassifier(n_estimators=200, random_state=0, n_jobs=2)
+    forest.fit(train["flat"][keep], train["actions"][keep, 0])
+    out["random forest"] = (forest.predict(test["flat"]), "200 trees")
+    out["current action continues"] = (test["current"], "reads the current label")
+    return out
+
+
+def network_row(make, split, seed, max_epochs):
+    est = make(seed)
+    fit_end = split.parts[1].stop
+    params = {"targets": list(PAPER_TARGETS), "horizon": HORIZON,
+              "validation_fraction": (fit_end - split.parts[0].stop) / fit_end}
+    if max_epochs:
+        params["max_epochs"] = max_epochs
+    est.set_params(**params)
+    tic = time.perf_counter()
+    est.fit(split.X.iloc[:fit_end], split.labels[:fit_end])
+    fit_time = time.perf_counter() - tic
+    window = est.window
+    start = split.parts[2].start - window + 1  # windows of the test frames reach back
+    X_test = split.X.iloc[start:]
+    n = len(split.test(window)["motion"])
+    motion = est.predict(X_test)[window - 1 : window - 1 + n]
+    proba = est.predict_proba(X_test)[window - 1 : window - 1 + n]
+    train = split.X.iloc[split.parts[0]].to_numpy(np.float64)[:, split.targets]
+    Z_motion = (motion - train.mean(axis=0)) / train.std(axis=0)
+    next_action = proba.argmax(-1)  # codes: the estimator's classes_ are split.classes
+    return Z_motion, next_action, f"{len(est.history_)} epochs, {fit_time:.0f} s"
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--recordings", default=",".join((*LOGS, "synthetic")))
+    parser.add_argument("--models", default=None, help="comma-separated substrings of row names")
+    parser.add_argument("--seeds", type=int, default=1, help="seeds per network (mean shown)")
+    parser.add_argument("--quick", action="store_true", help="networks capped at 3 epochs")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    wanted = None if args.models is None else args.models.split(",")
+
+    def use(name):
+        return wanted is None or any(w.lower() in name.lower() for w in wanted)
+
+    for name, X, y in recordings(args.recordings.split(",")):
+        split = Split(X, y)
+        test = split.test(1)
+        zero_velocity = np.repeat(test["last"][:, None], HORIZON, axis=1)
+        zv_mae = np.abs(zero_velocity - test["motion"]).mean(axis=(0, 2))
+        rows = {}
+        for label, make in NETWORKS.items():
+            if use(label):
+                runs = [network_row(make, split, seed, 3 if args.quick else None)
+                        for seed in range(args.seeds)]
+                scored = [row(motion, test, zv_mae, action) for motion, action, _ in runs]
+                mae = np.mean([r["mae"] for r in scored], axis=0)
+                rows[label] = ({"mae": mae, "worse_than_zv": int((mae > zv_mae).sum()),
+                                "accuracy": float(np.mean([r["accuracy"] for r in scored]))},
+                               (f"mean of {args.seeds} seeds; " if args.seeds > 1 else "")
+                               + runs[0][2])
+        rows["zero velocity"] = (row(zero_velocity, test, zv_mae), "the last frame repeated")
+        steps = np.arange(1, HORIZON + 1)[None, :, None]
+        constant = test["last"][:, None] + steps * (test["last"] - test["previous"])[:, None]
+        rows["constant velocity"] = (row(constant, test, zv_mae), "last change continued")
+        for label, change in (("ridge", False), ("ridge on the change", True)):
+            if use(label):
+                predicted, note = ridge_reference(split, change)
+                rows[label] = (row(predicted, test, zv_mae), note)
+        if use("logistic") or use("forest") or use("current"):
+            for label, (predicted, note) in action_references(split).items():
+                rows[label] = (row(None, test, zv_mae, predicted), note)
+        print(f"\n{name}: {len(X)} frames, test frames {split.parts[2].start}-{len(X) - 1}, "
+              f"{len(test['motion'])} forecasts; test actions "
+              f"{sorted(set(split.labels[split.parts[2]]))}, training actions {len(split.classes)}")
+        header = (f"{'model':24s} {'1 s MAE':>8s} " + " ".join(f"{s * 40:>5d}ms" for s in STEPS)
+                  + f" {'>zv':>4s} {'acc':>6s}  note")
+        print(header)
+        print("-" * len(header))
+        for label, (r, note) in rows.items():
+            mae = r["mae"]
+            if mae is None:
+                cells = " ".join(f"{'—':>{w}s}" for w in (8, 7, 7, 7, 7, 4))
+            else:
+                cells = (f"{mae.mean():8.4f} " + " ".join(f"{mae[s - 1]:7.4f}" for s in STEPS)
+                         + f" {r['worse_than_zv']:4d}")
+            acc = f"{r['accuracy']:6.3f}" if r["accuracy"] is not None else f"{'—':>6s}"
+            print(f"{label:24s} {cells} {acc}  {note}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
