@@ -22,7 +22,7 @@ import warnings
 
 __all__ = ["main"]
 
-DEMO_TRIALS = 3
+DEMO_TRIALS = 2
 DEMO_MAX_EPOCHS = 4
 PAPER_TRIALS = 10
 PAPER_MAX_EPOCHS = 40
@@ -138,7 +138,7 @@ def _positive_float(text):
 
 # ---------------------------------------------------------------------------------- demo
 def _demo(args):
-    from .estimator import GMoERegressorClassifier, LSTMRegressorClassifier
+    from .estimator import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier
     from .experiment import PAPER_TABLE, format_table, run_experiment
 
     _threads(args)
@@ -148,6 +148,7 @@ def _demo(args):
                                      if args.quick else DEMO_MAX_EPOCHS)
     tiny = QUICK if args.quick else {"GMoE": {}, "LSTM": {}}
     networks = {"GMoE": GMoERegressorClassifier(**tiny["GMoE"]),
+                "GMoE (paper)": GMoERegressorClassifier(**{**PAPER_GMOE, **tiny["GMoE"]}),
                 "LSTM": LSTMRegressorClassifier(**tiny["LSTM"])}
     if args.logs:
         X, y, groups = _load_logs(args.logs, labels=True)
@@ -176,7 +177,8 @@ def _demo(args):
     lines = [
         f"Data: {source}: {config['frames']} frames at {config['fs']:.3g} Hz, "
         f"{len(config['actions'])} actions ({', '.join(config['actions'])}), "
-        f"{config['n_targets']} forecast channels, window {config['window']}, "
+        f"{config['n_targets']} forecast channels, window {config['window']} (the networks: "
+        f"their own), "
         f"horizon {config['horizon']} ({config['horizon'] / config['fs']:.2f} s), "
         f"b1 {config['b1']:g}, b2 {config['b2']:g}.",
         f"Split in time: train frames {split['train'][0]}-{split['train'][1] - 1}, validation "
@@ -192,6 +194,8 @@ def _demo(args):
         "",
         "Notes: total loss = b1 x cross-entropy + b2 x MSE; '—': the model does not predict "
         "that; epochs: mean epochs run / cap; fit time: wall seconds per fit.",
+        "  GMoE: the package's default (residual experts on a ridge linear path, window 3); "
+        "GMoE (paper): sklearn_gmoe.PAPER_GMOE, the paper's network and training.",
         "  ridge + logistic regression: linear models on the flattened window (ridge for the "
         "motion, one logistic regression per horizon step for the actions; "
         f"{result.config['reference_choice']}).",
@@ -257,7 +261,7 @@ def _demo_figures(args, result, X, y, groups):
         title = (f"{name} (seed {result.config['seeds'][0]}) on the test part. Lines up to t: "
                  f"estimated at each frame; circles: forecast at t; strip: annotated action")
         save(plot_snapshot(model, X_test, y_test, groups=g_test, title=title),
-             f"fig5_snapshot_{name.lower()}.png")
+             f"fig5_snapshot_{name.lower().replace(' (', '_').rstrip(')')}.png")
     return written
 
 

@@ -704,8 +704,8 @@ class GMoERegressorClassifier(_ForecastNet):
     The defaults keep the paper's structure and change what measurably forecasts better on real
     recordings (``benchmarks/quality.py``): the experts forecast the change from the last frame
     (``residual``) on top of a shared linear path fitted in closed form (``linear_path``), with a
-    window of 3 frames, the absolute error as motion loss, a learning rate of 1e-4 and early
-    stopping on the validation MAE.
+    window of 3 frames, the absolute error as motion loss, a learning rate of 1e-4 for the
+    experts (1e-3 for the gate) and early stopping on the validation MAE.
     :data:`PAPER_GMOE` holds the paper's network and training exactly:
     ``GMoERegressorClassifier(**PAPER_GMOE, targets=PAPER_TARGETS)`` has 2.21 M trainable
     parameters with 144 channels and 4 actions.
@@ -740,7 +740,11 @@ class GMoERegressorClassifier(_ForecastNet):
     motion_loss : {{"mse", "l1", "huber"}}, default="l1"
         The error in ``L2``: squared (the paper's), absolute, or Huber (delta 1, standardized
         units). The absolute error forecast best on the real logs; ``evaluate`` reports the
-        MSE as ``motion_loss`` whatever the training error.{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
+        MSE as ``motion_loss`` whatever the training error.
+    gate_lr : float or None, default=1e-3
+        Initial learning rate of the gate; the experts learn at ``lr``. The gate classifies
+        from scratch and needs the larger steps; the experts only correct the linear path. None:
+        ``lr`` for all.{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
@@ -782,6 +786,7 @@ class GMoERegressorClassifier(_ForecastNet):
         "alphas": [tuple, list],
         "mixture": [StrOptions({"cooperative", "competitive"})],
         "motion_loss": [StrOptions({"mse", "l1", "huber"})],
+        "gate_lr": [Interval(numbers.Real, 0, None, closed="neither"), None],
     }
 
     def __init__(
@@ -800,6 +805,7 @@ class GMoERegressorClassifier(_ForecastNet):
         alphas=(1.0, 10.0, 100.0, 1e3, 1e4, 1e5),
         mixture="cooperative",
         motion_loss="l1",
+        gate_lr=1e-3,
         l1=0.0,
         l2=0.0,
         validation_fraction=0.2,
@@ -842,6 +848,7 @@ class GMoERegressorClassifier(_ForecastNet):
         self.alphas = alphas
         self.mixture = mixture
         self.motion_loss = motion_loss
+        self.gate_lr = gate_lr
         self.l1 = l1
         self.l2 = l2
         self.validation_fraction = validation_fraction
@@ -871,6 +878,23 @@ class GMoERegressorClassifier(_ForecastNet):
 
     def _criterion_params(self):
         return {"mixture": self.mixture, "motion_loss": self.motion_loss}
+
+    def get_params_for_optimizer(self, prefix, named_parameters):
+        """Optimizer arguments, the gate's parameters in a group of their own at ``gate_lr``."""
+        named = list(named_parameters)
+        args, kwargs = super().get_params_for_optimizer(prefix, named)
+        if prefix != "optimizer" or self.gate_lr is None:
+            return args, kwargs
+        gate = {id(param) for name, param in named if name.startswith("gate.")}
+        groups = []
+        for group in args[0]:
+            rest = [param for param in group["params"] if id(param) not in gate]
+            if rest:
+                groups.append({**group, "params": rest})
+            mine = [param for param in group["params"] if id(param) in gate]
+            if mine:
+                groups.append({**group, "params": mine, "lr": self.gate_lr})
+        return (groups,), kwargs
 
     def infer(self, x, **fit_params):
         """The network's output; with the competitive loss, the experts' forecasts as well."""
@@ -969,6 +993,7 @@ PAPER_GMOE = {
     "linear_path": None,
     "mixture": "cooperative",
     "motion_loss": "mse",
+    "gate_lr": None,
     "validation_fraction": 0.2,
     "patience": 5,
     "monitor": "valid_loss",

@@ -675,7 +675,7 @@ def run_experiment(
     trials=3,
     networks=None,
     max_epochs=None,
-    window=5,
+    window=None,
     horizon=25,
     targets=None,
     b1=1.0,
@@ -715,8 +715,11 @@ def run_experiment(
     max_epochs : int or None, default=None
         Cap on the epochs of every network (the same for all). None keeps each network's own
         (40 by default, with early stopping after 5 epochs without improvement).
-    window, horizon : int, default=5, 25
-        Past frames in the input; future frames forecast.
+    window : int or None, default=None
+        Past frames in the input. None: each network keeps its own (the default GMoE 3, the
+        paper's networks 5) and the references use the first network's.
+    horizon : int, default=25
+        Future frames forecast.
     targets : list of str or int, default=None
         Forecast channels. None: the paper's 78 (:data:`TARGETS`: joint angles and shoe
         wrenches) when ``X`` has them, else every channel.
@@ -775,6 +778,9 @@ def run_experiment(
         networks = {"GMoE": gmoe(), "LSTM": lstm()}
     targets = _default_targets(X) if targets is None else list(targets)
     fs = _infer_fs(X, fs)
+    network_window = window
+    if window is None:
+        window = _final_estimator(next(iter(networks.values()))).window if networks else 5
     parts = split_in_time(len(X))
     train, valid, test = parts
     fit_end = valid.stop
@@ -827,8 +833,10 @@ def run_experiment(
     for trial, seed in enumerate(config["seeds"]):
         summary = []
         for name, template in networks.items():
-            params = {"window": window, "horizon": horizon, "targets": targets, "b1": b1, "b2": b2,
+            params = {"horizon": horizon, "targets": targets, "b1": b1, "b2": b2,
                       "validation_fraction": validation_fraction, "random_state": seed}
+            if network_window is not None:
+                params["window"] = network_window
             if max_epochs is not None:
                 params["max_epochs"] = max_epochs
             if progress:

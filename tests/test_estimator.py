@@ -254,7 +254,8 @@ def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording
 
 def test_early_stopping_keeps_the_best_validation_weights(recording):
     X, y = recording
-    est = small("gmoe", max_epochs=8, patience=2, lr=0.05, monitor="valid_loss", tol=0.01).fit(X, y)
+    est = small("gmoe", max_epochs=8, patience=2, lr=0.05, gate_lr=None, monitor="valid_loss",
+                tol=0.01).fit(X, y)
     cut = round(len(X) * 0.8)
     # "best" as Keras and skorch mean it: the last epoch that improved by at least 0.01
     best = dict(est.callbacks_)["early_stopping"].best_epoch_
@@ -399,3 +400,15 @@ def test_linear_path_needs_the_residual(recording):
     X, y = recording
     with pytest.raises(ValueError, match="residual=True"):
         small("gmoe", residual=False).fit(X, y)
+
+
+def test_the_gate_learns_at_its_own_rate(recording):
+    X, y = recording
+    est = small("gmoe", max_epochs=1, lr=1e-4, gate_lr=1e-3).fit(X, y)
+    groups = est.optimizer_.param_groups
+    gate = {id(p) for p in est.module_.gate.parameters()}
+    assert [g["lr"] for g in groups] == [1e-4, 1e-3]
+    assert {id(p) for p in groups[1]["params"]} == gate
+    assert not gate & {id(p) for p in groups[0]["params"]}
+    one_rate = small("gmoe", max_epochs=1, lr=1e-4, gate_lr=None).fit(X, y)
+    assert [g["lr"] for g in one_rate.optimizer_.param_groups] == [1e-4]
