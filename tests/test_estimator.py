@@ -254,8 +254,9 @@ def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording
 
 def test_early_stopping_keeps_the_best_validation_weights(recording):
     X, y = recording
+    # the paper's training (one rate, MSE, total loss watched): evaluate's total loss is its loss
     est = small("gmoe", max_epochs=8, patience=2, lr=0.05, gate_lr=None, monitor="valid_loss",
-                tol=0.01).fit(X, y)
+                tol=0.01, motion_loss="mse").fit(X, y)
     cut = round(len(X) * 0.8)
     # "best" as Keras and skorch mean it: the last epoch that improved by at least 0.01
     best = dict(est.callbacks_)["early_stopping"].best_epoch_
