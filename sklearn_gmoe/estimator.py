@@ -50,6 +50,31 @@ class _WindowDataset(torch.utils.data.Dataset):
         return self.windows[i], (self.actions[i], self.motion[i])
 
 
+class _EarlyStoppingFromStart(EarlyStopping):
+    """Early stopping on a motion score, with the experts switched off as a candidate too.
+
+    A residual network whose experts' output layers are zero forecasts its shared part (zero
+    velocity, plus the linear path), whatever the gate. If no epoch improves the validation
+    score of that forecast, the experts' output layers are set back to zero after training and
+    the gate of the best epoch is kept: the experts' corrections are used only when they help.
+    """
+
+    def on_train_begin(self, net, X=None, y=None, **kwargs):
+        super().on_train_begin(net, X=X, y=y, **kwargs)
+        valid = X[1] if isinstance(X, tuple) else None
+        self.start_score_ = np.inf if valid is None else net._validation_scores(valid)[self.monitor]
+        self.experts_off_ = False
+
+    def on_train_end(self, net, **kwargs):
+        super().on_train_end(net, **kwargs)
+        best = net.history[self.best_epoch_ - 1, self.monitor] if self.best_epoch_ else np.inf
+        if self.start_score_ <= best:
+            net.module_.switch_off_experts()
+            self.experts_off_ = True
+            self._sink("No epoch improved on the experts switched off: switched off.",
+                       verbose=net.verbose)
+
+
 class _ForecastNet(NeuralNet):
     """What the two estimators share: data checks, windowing, training loop and predictions.
 
@@ -98,6 +123,24 @@ class _ForecastNet(NeuralNet):
     def _criterion_params(self):
         """Keyword arguments of the loss besides the gains."""
         return {}
+
+    def _starts_from_forecast(self):
+        """Whether the network, its experts switched off, is a forecast worth keeping."""
+        return False
+
+    def _validation_scores(self, dataset):
+        """``valid_loss``, ``valid_motion_loss`` and ``valid_mae`` of the network as it is."""
+        sums, count = np.zeros(3), 0
+        for batch in self.get_iterator(dataset, training=False):
+            _, (actions, motion) = batch
+            y_pred = self.evaluation_step(batch, training=False)
+            with torch.no_grad():
+                total, _, motion_loss = self.criterion_(y_pred, (actions, motion))
+                mae = (y_pred[1] - motion).abs().mean()
+                total = total + self._penalty()
+            sums += len(motion) * np.array([float(total), float(motion_loss), float(mae)])
+            count += len(motion)
+        return dict(zip(("valid_loss", "valid_motion_loss", "valid_mae"), sums / count))
 
     # ------------------------------------------------------------------ skorch hooks
     def initialize_module(self):
@@ -148,10 +191,12 @@ class _ForecastNet(NeuralNet):
             ("lr_decay", LRScheduler(torch.optim.lr_scheduler.StepLR, step_size=5, gamma=0.9))
         )
         if self.validation_fraction > 0:
+            from_start = self._starts_from_forecast() and self.monitor != "valid_loss"
+            stopping = _EarlyStoppingFromStart if from_start else EarlyStopping
             callbacks.append(
                 (
                     "early_stopping",
-                    EarlyStopping(
+                    stopping(
                         monitor=self.monitor,
                         patience=self.patience,
                         threshold=self.tol,
@@ -879,6 +924,9 @@ class GMoERegressorClassifier(_ForecastNet):
     def _criterion_params(self):
         return {"mixture": self.mixture, "motion_loss": self.motion_loss}
 
+    def _starts_from_forecast(self):
+        return bool(self.residual)
+
     def get_params_for_optimizer(self, prefix, named_parameters):
         """Optimizer arguments, the gate's parameters in a group of their own at ``gate_lr``."""
         named = list(named_parameters)
@@ -950,7 +998,7 @@ def _fold_ridge_features(coef, window, n_channels, targets):
 
 
 def _fit_ridge(features, change, valid, alphas):
-    """Ridge regression for every alpha from one SVD; the alpha with the best validation MAE.
+    """Ridge regression for every alpha from one eigendecomposition; the best validation MAE.
 
     Returns ``(coef (out, in), intercept (out,), alpha)``. Without validation samples, alpha is
     chosen by generalized cross-validation (:class:`~sklearn.linear_model.RidgeCV`).
@@ -959,11 +1007,14 @@ def _fit_ridge(features, change, valid, alphas):
     if valid is None:
         alphas = [RidgeCV(alphas=alphas).fit(features, change).alpha_]
     feature_mean, change_mean = features.mean(axis=0), change.mean(axis=0)
-    u, singular, vt = np.linalg.svd(features - feature_mean, full_matrices=False)
-    projected = u.T @ (change - change_mean)
+    centered = features - feature_mean
+    # (F'F + alpha I)^-1 F'D for every alpha from F'F = V diag(eigenvalues) V' (an SVD of F
+    # costs 50x more here)
+    eigenvalues, vectors = np.linalg.eigh(centered.T @ centered)
+    projected = vectors.T @ (centered.T @ (change - change_mean))
     best = None
     for alpha in alphas:
-        coef = (vt.T * (singular / (singular**2 + alpha))) @ projected  # (in, out)
+        coef = vectors @ (projected / (np.maximum(eigenvalues, 0.0) + alpha)[:, None])  # (in, out)
         intercept = change_mean - feature_mean @ coef
         if valid is None:
             return coef.T, intercept, alpha

@@ -198,6 +198,13 @@ class GMoENetwork(nn.Module):
             nn.init.zeros_(self.linear.weight)
             nn.init.zeros_(self.linear.bias)
 
+    def switch_off_experts(self):
+        """Set the experts' output layers to zero: a residual network then forecasts its shared
+        part (the last frame, plus the linear path) whatever the gate says."""
+        with torch.no_grad():
+            self.expert_head.weight.zero_()
+            self.expert_head.bias.zero_()
+
     def _gate_log_weights(self, x):
         """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""
         logits = self.gate(x).reshape(x.shape[0], self.horizon, self.n_experts)

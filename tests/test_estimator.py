@@ -413,3 +413,28 @@ def test_the_gate_learns_at_its_own_rate(recording):
     assert not gate & {id(p) for p in groups[0]["params"]}
     one_rate = small("gmoe", max_epochs=1, lr=1e-4, gate_lr=None).fit(X, y)
     assert [g["lr"] for g in one_rate.optimizer_.param_groups] == [1e-4]
+
+
+def test_experts_that_never_help_are_switched_off(recording):
+    X, y = recording
+    # Steps far too large: every epoch's experts forecast worse than the linear path alone.
+    est = small("gmoe", window=3, max_epochs=3, lr=10.0).fit(X, y)
+    stopping = dict(est.callbacks_)["early_stopping"]
+    assert stopping.experts_off_
+    assert min(est.history_[:, "valid_mae"]) > stopping.start_score_
+    head = est.module_.expert_head
+    assert torch.all(head.weight == 0) and torch.all(head.bias == 0)
+    # The forecast is then the last frame plus the linear path, whatever the gate says.
+    Z = torch.as_tensor(est._standardize(est._check_frames(X, reset=False)))
+    window = Z[100:103][None]
+    with torch.no_grad():
+        expected = est.module_._shared(window)[0].numpy()
+    np.testing.assert_allclose(est._to_units(expected), est.predict(X)[102], rtol=1e-5, atol=1e-5)
+
+
+def test_experts_that_help_are_kept(recording):
+    X, y = recording
+    est = small("gmoe", window=3, max_epochs=3, lr=1e-3).fit(X, y)
+    stopping = dict(est.callbacks_)["early_stopping"]
+    assert min(est.history_[:, "valid_mae"]) < stopping.start_score_
+    assert not stopping.experts_off_ and torch.any(est.module_.expert_head.weight != 0)
