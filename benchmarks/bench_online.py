@@ -1,8 +1,9 @@
 """Frame-by-frame latency and memory of the online predictor, on one CPU thread (issue #5).
 
-The paper's configuration: 144 channels, 4 actions, 78 targets (66 joint angles and 12 shoe
-wrench channels), window 5, horizon 25, default GMoE parameters (2.21 M parameters). The network
-is trained for one epoch on a short synthetic recording: latency does not depend on the weights.
+The paper's problem: 144 channels, 4 actions, 78 targets (66 joint angles and 12 shoe wrench
+channels), horizon 25; the default GMoE (window 3, residual experts on a linear path) and, for
+comparison, the paper's network (``PAPER_GMOE``, window 5, 2.21 M parameters). The networks are
+trained for one epoch on a short synthetic recording: latency does not depend on the weights.
 
 Prints, each beside its reference:
 
@@ -33,7 +34,7 @@ import torch
 from sklearn.pipeline import make_pipeline
 from threadpoolctl import threadpool_limits
 
-from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
+from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier
 from sklearn_gmoe.channels import ANGLES, WRENCHES
 from sklearn_gmoe.datasets import make_recording
 from sklearn_gmoe.online import OnlinePredictor, export_onnx
@@ -103,9 +104,10 @@ def main():
     windows = windows.unfold(0, gmoe.window, 1).transpose(1, 2).contiguous()
     with torch.inference_mode():
         report("plain module_ forward, one window", *timed(lambda w: module(w[None]), windows, 500))
-    blocks = [X.iloc[t - 5 : t] for t in range(5, 200)]
+    w = gmoe.window
+    blocks = [X.iloc[t - w : t] for t in range(w, 200)]
     report(
-        "predict + predict_action_proba, 5 frames",
+        f"predict + predict_action_proba, {w} frames",
         *timed(lambda b: (gmoe.predict(b), gmoe.predict_action_proba(b)), blocks, 200),
     )
 
@@ -117,6 +119,10 @@ def main():
         BodyWeightNormalizer(), GMoERegressorClassifier(targets=targets, max_epochs=1, random_state=0)
     ).fit(X, y)
     report("Pipeline(BodyWeightNormalizer, GMoE).step", *stepping(OnlinePredictor(pipeline), series, 1000))
+    paper = GMoERegressorClassifier(**{**PAPER_GMOE, "max_epochs": 1}, targets=targets, random_state=0)
+    paper.fit(X, y)
+    report(f"PAPER_GMOE ({paper.n_parameters_ / 1e6:.2f} M).step, array frame",
+           *stepping(OnlinePredictor(paper), arrays, 5000), REFERENCES)
     lstm = LSTMRegressorClassifier(targets=targets, max_epochs=1, random_state=0).fit(X, y)
     report(
         f"LSTM baseline ({lstm.n_parameters_ / 1e6:.2f} M).step, network as is",
@@ -146,7 +152,7 @@ def main():
         options.intra_op_num_threads = options.inter_op_num_threads = 1
         session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
         size = os.path.getsize(path) / 2**20
-    raw = np.stack([arrays[max(0, t - 4) : t + 1] for t in range(4, 1000)]).astype(np.float32)
+    raw = np.stack([arrays[t - w + 1 : t + 1] for t in range(w - 1, 1000)]).astype(np.float32)
     report(
         "onnxruntime, one window (1 thread)",
         *timed(lambda w: session.run(None, {"frames": w[None]}), raw, 2000),
@@ -155,9 +161,9 @@ def main():
     frames = X.iloc[:1000]
     print(
         f"ONNX export {seconds:.1f} s, {size:.1f} MiB; largest difference to the estimator: "
-        f"action_proba {np.abs(proba - gmoe.predict_action_proba(frames)[4:]).max():.1e}, "
-        f"motion {np.abs(motion - gmoe.predict(frames)[4:]).max():.1e} (units of X; "
-        f"relative {np.max(np.abs(motion - gmoe.predict(frames)[4:]) / (1 + np.abs(motion))):.1e})"
+        f"action_proba {np.abs(proba - gmoe.predict_action_proba(frames)[w - 1 :]).max():.1e}, "
+        f"motion {np.abs(motion - gmoe.predict(frames)[w - 1 :]).max():.1e} (units of X; "
+        f"relative {np.max(np.abs(motion - gmoe.predict(frames)[w - 1 :]) / (1 + np.abs(motion))):.1e})"
     )
 
 

@@ -71,7 +71,7 @@ class _EarlyStoppingFromStart(EarlyStopping):
         if self.start_score_ <= best:
             net.module_.switch_off_experts()
             self.experts_off_ = True
-            self._sink("No epoch improved on the experts switched off: switched off.",
+            self._sink("Experts switched off: no epoch improved on their shared part alone.",
                        verbose=net.verbose)
 
 
