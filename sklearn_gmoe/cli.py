@@ -22,7 +22,7 @@ import warnings
 
 __all__ = ["main"]
 
-DEMO_TRIALS = 2
+DEMO_TRIALS = 1
 DEMO_MAX_EPOCHS = 4
 PAPER_TRIALS = 10
 PAPER_MAX_EPOCHS = 40
