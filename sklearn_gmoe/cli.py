@@ -177,18 +177,20 @@ def _demo(args):
     lines = [
         f"Data: {source}: {config['frames']} frames at {config['fs']:.3g} Hz, "
         f"{len(config['actions'])} actions ({', '.join(config['actions'])}), "
-        f"{config['n_targets']} forecast channels, window {config['window']} (the networks: "
-        f"their own), "
+        f"{config['n_targets']} forecast channels, window {config['window']} for the references "
+        f"(each network its own), "
         f"horizon {config['horizon']} ({config['horizon'] / config['fs']:.2f} s), "
         f"b1 {config['b1']:g}, b2 {config['b2']:g}.",
         f"Split in time: train frames {split['train'][0]}-{split['train'][1] - 1}, validation "
         f"(early stopping) {split['validation'][0]}-{split['validation'][1] - 1}, test "
         f"{split['test'][0]}-{split['test'][1] - 1} (70/20/10).",
-        f"Networks: {trials} trials (seeds {config['seeds'][0]}-{config['seeds'][-1]}), "
-        f"max_epochs {max_epochs} for both ({cap}), early stopping patience 5."
+        (f"Networks: {trials} trials (seeds {config['seeds'][0]}-{config['seeds'][-1]}), "
+         if trials > 1 else f"Networks: one trial (seed {config['seeds'][0]}; --trials for more), ")
+        + f"max_epochs {max_epochs} for each ({cap}), early stopping patience 5."
         + (" QUICK: tiny networks, a smoke test, not results." if args.quick else ""),
-        "Test-set scores (last 10 %), standardized units; mean ± std over trials "
-        "(references: computed once, they do not depend on the seed):",
+        "Test-set scores (last 10 %), standardized units"
+        + ("; mean ± std over trials " if trials > 1 else " ")
+        + "(references: computed once, they do not depend on the seed):",
         "",
         format_table(result.table),
         "",
