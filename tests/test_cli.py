@@ -54,13 +54,13 @@ def test_demo_quick_prints_the_table_and_writes_results(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--quick", "--quiet", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    for row in ("GMoE", "LSTM", "ridge + logistic regression", "zero velocity",
+    for row in ("GMoE ", "GMoE (paper)", "LSTM", "ridge + logistic regression", "zero velocity",
                 "current action continues", "mean + class prior"):
         assert any(line.startswith(row) for line in printed.splitlines()), row
-    assert "max_epochs 2 for both" in printed
+    assert "max_epochs 2 for each" in printed
     table = pd.read_csv(out / "results.csv", index_col="model")
-    assert table.loc[["GMoE", "LSTM"], "max_epochs"].tolist() == [2, 2]
-    assert table.loc[["GMoE", "LSTM"], "trials"].tolist() == [2, 2]
+    assert table.loc[["GMoE", "GMoE (paper)", "LSTM"], "max_epochs"].tolist() == [2, 2, 2]
+    assert table.loc[["GMoE", "GMoE (paper)", "LSTM"], "trials"].tolist() == [2, 2, 2]
     assert np.isnan(table.loc["zero velocity", "accuracy"])
     # the printed numbers are the saved ones
     gmoe = next(line for line in printed.splitlines() if line.startswith("GMoE"))
@@ -71,7 +71,7 @@ def test_demo_quick_prints_the_table_and_writes_results(tmp_path, capsys):
     per_step = pd.read_csv(out / "per_step.csv")
     assert per_step["lookahead_s"].max() == pytest.approx(1.0)
     for name in ("fig4_training.png", "horizon.png", "fig5_snapshot_gmoe.png",
-                 "fig5_snapshot_lstm.png"):
+                 "fig5_snapshot_gmoe_paper.png", "fig5_snapshot_lstm.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
 
 
