@@ -230,7 +230,7 @@ def main(argv=None):
                 rows[label] = (row(None, test, zv_mae, predicted), note)
         print(f"\n{name}: {len(X)} frames, test frames {split.parts[2].start}-{len(X) - 1}, "
               f"{len(test['motion'])} forecasts; test actions "
-              f"{sorted(set(split.labels[split.parts[2]]))}, training actions {len(split.classes)}")
+              f"{sorted(set(split.labels[split.parts[2]]))}; {len(split.classes)} actions before the test part")
         header = (f"{'model':24s} {'1 s MAE':>8s} " + " ".join(f"{s * 40:>5d}ms" for s in STEPS)
                   + f" {'>zv':>4s} {'acc':>6s}  note")
         print(header)
