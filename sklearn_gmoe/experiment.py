@@ -710,8 +710,10 @@ def run_experiment(
     trials : int, default=3
         Fits of each network, each with its own seed.
     networks : dict of str to estimator, default=None
-        The networks to compare, unfitted (cloned for every trial). None: the paper's,
-        ``{"GMoE": GMoERegressorClassifier(), "LSTM": LSTMRegressorClassifier()}``.
+        The networks to compare, unfitted (cloned for every trial). None: the package's default
+        GMoE, the paper's GMoE and the paper's LSTM baseline, ``{"GMoE":
+        GMoERegressorClassifier(), "GMoE (paper)": GMoERegressorClassifier(**PAPER_GMOE),
+        "LSTM": LSTMRegressorClassifier()}``.
     max_epochs : int or None, default=None
         Cap on the epochs of every network (the same for all). None keeps each network's own
         (40 by default, with early stopping after 5 epochs without improvement).
@@ -774,8 +776,10 @@ def run_experiment(
         raise ValueError(f"trials must be at least 1, got {trials}")
     trials = int(trials)
     if networks is None:
+        from .estimator import PAPER_GMOE
+
         gmoe, lstm = _estimators()
-        networks = {"GMoE": gmoe(), "LSTM": lstm()}
+        networks = {"GMoE": gmoe(), "GMoE (paper)": gmoe(**PAPER_GMOE), "LSTM": lstm()}
     targets = _default_targets(X) if targets is None else list(targets)
     fs = _infer_fs(X, fs)
     network_window = window
