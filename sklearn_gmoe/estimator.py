@@ -54,24 +54,31 @@ class _EarlyStoppingFromStart(EarlyStopping):
     """Early stopping on a motion score, with the experts switched off as a candidate too.
 
     A residual network whose experts' output layers are zero forecasts its shared part (zero
-    velocity, plus the linear path), whatever the gate. If no epoch improves the validation
-    score of that forecast, the experts' output layers are set back to zero after training and
-    the gate of the best epoch is kept: the experts' corrections are used only when they help.
+    velocity, plus the linear path), whatever the gate. After training, at every horizon step
+    where the best epoch's validation MAE is not below that of the shared part alone, the
+    experts' outputs are set back to zero (the gate of the best epoch is kept): the experts'
+    corrections are used only at the steps where they helped on validation.
     """
 
     def on_train_begin(self, net, X=None, y=None, **kwargs):
         super().on_train_begin(net, X=X, y=y, **kwargs)
-        valid = X[1] if isinstance(X, tuple) else None
-        self.start_score_ = np.inf if valid is None else net._validation_scores(valid)[self.monitor]
-        self.experts_off_ = False
+        self._valid = X[1] if isinstance(X, tuple) else None
+        self.start_score_ = np.inf
+        self.experts_off_ = np.zeros(net.horizon, dtype=bool)
+        if self._valid is not None:
+            scores = net._validation_scores(self._valid)
+            self.start_score_, self._start_steps = scores[self.monitor], scores["mae_per_step"]
 
     def on_train_end(self, net, **kwargs):
         super().on_train_end(net, **kwargs)
-        best = net.history[self.best_epoch_ - 1, self.monitor] if self.best_epoch_ else np.inf
-        if self.start_score_ <= best:
-            net.module_.switch_off_experts()
-            self.experts_off_ = True
-            self._sink("Experts switched off: no epoch improved on their shared part alone.",
+        valid, self._valid = self._valid, None  # no copy of the data in the fitted estimator
+        if valid is None:
+            return
+        self.experts_off_ = net._validation_scores(valid)["mae_per_step"] >= self._start_steps
+        if self.experts_off_.any():
+            net.module_.switch_off_experts(np.flatnonzero(self.experts_off_))
+            self._sink(f"Experts switched off at {int(self.experts_off_.sum())} of {net.horizon} "
+                       f"horizon steps (no better than their shared part on validation).",
                        verbose=net.verbose)
 
 
@@ -129,18 +136,21 @@ class _ForecastNet(NeuralNet):
         return False
 
     def _validation_scores(self, dataset):
-        """``valid_loss``, ``valid_motion_loss`` and ``valid_mae`` of the network as it is."""
-        sums, count = np.zeros(3), 0
+        """``valid_loss``, ``valid_motion_loss``, ``valid_mae`` and ``mae_per_step`` (horizon,)
+        of the network as it is."""
+        sums, steps, count = np.zeros(3), 0.0, 0
         for batch in self.get_iterator(dataset, training=False):
             _, (actions, motion) = batch
             y_pred = self.evaluation_step(batch, training=False)
             with torch.no_grad():
                 total, _, motion_loss = self.criterion_(y_pred, (actions, motion))
-                mae = (y_pred[1] - motion).abs().mean()
+                error = (y_pred[1] - motion).abs()
                 total = total + self._penalty()
-            sums += len(motion) * np.array([float(total), float(motion_loss), float(mae)])
+            sums += len(motion) * np.array([float(total), float(motion_loss), float(error.mean())])
+            steps = steps + error.mean(dim=2).sum(dim=0).cpu().numpy().astype(np.float64)
             count += len(motion)
-        return dict(zip(("valid_loss", "valid_motion_loss", "valid_mae"), sums / count))
+        scores = dict(zip(("valid_loss", "valid_motion_loss", "valid_mae"), sums / count))
+        return {**scores, "mae_per_step": steps / count}
 
     # ------------------------------------------------------------------ skorch hooks
     def initialize_module(self):

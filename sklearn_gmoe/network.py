@@ -198,12 +198,17 @@ class GMoENetwork(nn.Module):
             nn.init.zeros_(self.linear.weight)
             nn.init.zeros_(self.linear.bias)
 
-    def switch_off_experts(self):
-        """Set the experts' output layers to zero: a residual network then forecasts its shared
-        part (the last frame, plus the linear path) whatever the gate says."""
+    def switch_off_experts(self, steps=None):
+        """Set the experts' outputs at the horizon ``steps`` (all when None) to zero: a residual
+        network then forecasts its shared part there (the last frame, plus the linear path),
+        whatever the gate says."""
+        columns = torch.arange(self.horizon * self.n_targets).reshape(self.horizon, self.n_targets)
+        if steps is not None:
+            columns = columns[torch.as_tensor(steps, dtype=torch.int64)]
+        columns = columns.flatten()
         with torch.no_grad():
-            self.expert_head.weight.zero_()
-            self.expert_head.bias.zero_()
+            self.expert_head.weight[:, :, columns] = 0.0
+            self.expert_head.bias[:, columns] = 0.0
 
     def _gate_log_weights(self, x):
         """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""

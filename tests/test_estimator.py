@@ -420,7 +420,7 @@ def test_experts_that_never_help_are_switched_off(recording):
     # Steps far too large: every epoch's experts forecast worse than the linear path alone.
     est = small("gmoe", window=3, max_epochs=3, lr=10.0).fit(X, y)
     stopping = dict(est.callbacks_)["early_stopping"]
-    assert stopping.experts_off_
+    assert stopping.experts_off_.all() and len(stopping.experts_off_) == est.horizon
     assert min(est.history_[:, "valid_mae"]) > stopping.start_score_
     head = est.module_.expert_head
     assert torch.all(head.weight == 0) and torch.all(head.bias == 0)
@@ -437,4 +437,9 @@ def test_experts_that_help_are_kept(recording):
     est = small("gmoe", window=3, max_epochs=3, lr=1e-3).fit(X, y)
     stopping = dict(est.callbacks_)["early_stopping"]
     assert min(est.history_[:, "valid_mae"]) < stopping.start_score_
-    assert not stopping.experts_off_ and torch.any(est.module_.expert_head.weight != 0)
+    assert not stopping.experts_off_.all() and torch.any(est.module_.expert_head.weight != 0)
+    # Where the experts stay on, they beat the shared part on validation; elsewhere they are 0.
+    head = est.module_.expert_head.weight.detach().reshape(*est.module_.expert_head.weight.shape[:2],
+                                                           est.horizon, -1)
+    off = torch.as_tensor(stopping.experts_off_)
+    assert torch.all(head[:, :, off] == 0) and torch.any(head[:, :, ~off] != 0)

@@ -240,3 +240,18 @@ def test_competitive_loss_weighs_each_experts_error_by_its_probability():
         loss = GuidedLoss(b1=0.0, b2=1.0, mixture="competitive", motion_loss=kind)
         _, _, value = loss((log_weights, None, log_weights, experts), (actions, truth))
         assert value.item() == pytest.approx(expected)
+
+
+def test_switching_off_the_experts_at_some_steps_leaves_the_shared_part_there():
+    net = _residual_gmoe(linear=True)
+    with torch.no_grad():
+        net.expert_head.weight.normal_()
+        net.linear.bias.normal_()
+    x = torch.randn(7, 4, 6)
+    before = net(x)[1]
+    net.switch_off_experts([0, 3])
+    after = net(x)[1]
+    shared = net._shared(x).expand(7, 5, 2)
+    torch.testing.assert_close(after[:, [0, 3]], shared[:, [0, 3]])
+    torch.testing.assert_close(after[:, [1, 2, 4]], before[:, [1, 2, 4]])
+    assert not torch.allclose(before[:, 0], shared[:, 0])
