@@ -136,21 +136,20 @@ class _ForecastNet(NeuralNet):
         return False
 
     def _validation_scores(self, dataset):
-        """``valid_loss``, ``valid_motion_loss``, ``valid_mae`` and ``mae_per_step`` (horizon,)
-        of the network as it is."""
-        sums, steps, count = np.zeros(3), 0.0, 0
+        """The motion scores of the network as it is: ``valid_motion_loss``, ``valid_mae`` and
+        ``mae_per_step`` (horizon,)."""
+        motion_loss, steps, count = 0.0, 0.0, 0
         for batch in self.get_iterator(dataset, training=False):
             _, (actions, motion) = batch
             y_pred = self.evaluation_step(batch, training=False)
             with torch.no_grad():
-                total, _, motion_loss = self.criterion_(y_pred, (actions, motion))
-                error = (y_pred[1] - motion).abs()
-                total = total + self._penalty()
-            sums += len(motion) * np.array([float(total), float(motion_loss), float(error.mean())])
-            steps = steps + error.mean(dim=2).sum(dim=0).cpu().numpy().astype(np.float64)
+                motion_loss += len(motion) * float(self.criterion_(y_pred, (actions, motion))[2])
+                error = (y_pred[1] - motion).abs().mean(dim=2)  # (batch, horizon)
+            steps = steps + error.sum(dim=0).cpu().numpy().astype(np.float64)
             count += len(motion)
-        scores = dict(zip(("valid_loss", "valid_motion_loss", "valid_mae"), sums / count))
-        return {**scores, "mae_per_step": steps / count}
+        steps = steps / count
+        return {"valid_motion_loss": motion_loss / count, "valid_mae": float(steps.mean()),
+                "mae_per_step": steps}
 
     # ------------------------------------------------------------------ skorch hooks
     def initialize_module(self):
@@ -467,12 +466,13 @@ class _ForecastNet(NeuralNet):
                 torch.manual_seed(seed)
             if not self.warm_start or not self.initialized_:
                 self.initialize()
-                self._initialize_from_data(Xs, past_rows, future_rows, train, valid)
+                self._initialize_from_data(*datasets)
             self.partial_fit(datasets, None)
         return self
 
-    def _initialize_from_data(self, Xs, past_rows, future_rows, train, valid):
-        """Set what the network computes in closed form before training (nothing here)."""
+    def _initialize_from_data(self, train, valid):
+        """Set what the network computes in closed form from the training and validation
+        datasets (``valid`` may be None) before training (nothing here)."""
 
     def _network_output(self, X, groups=None, motion=True):
         """Action log-probabilities and standardized motion (None unless ``motion``) per frame."""
@@ -960,21 +960,20 @@ class GMoERegressorClassifier(_ForecastNet):
             fit_params = {**fit_params, "return_experts": True}
         return super().infer(x, **fit_params)
 
-    def _initialize_from_data(self, Xs, past_rows, future_rows, train, valid):
+    def _initialize_from_data(self, train, valid):
         """Fit the linear path in closed form (a ridge regression of the change)."""
         self.linear_alpha_ = None
         if self.linear_path is None:
             return
         targets = self.target_indices_
 
-        def samples(mask):
-            windows = Xs[past_rows[mask]].astype(np.float64)
-            last = windows[:, -1, targets]
-            change = Xs[future_rows[mask]][:, :, targets] - last[:, None, :]
+        def samples(dataset):  # the windows and future motion the network trains on
+            windows = dataset.windows.numpy().astype(np.float64)
+            change = dataset.motion.numpy() - windows[:, -1:, targets]
             return _ridge_features(windows, targets), change.reshape(len(windows), -1)
 
         coef, intercept, self.linear_alpha_ = _fit_ridge(
-            *samples(train), samples(valid) if valid.any() else None, self.alphas
+            *samples(train), None if valid is None else samples(valid), self.alphas
         )
         weight = _fold_ridge_features(coef, self.window, self.n_features_in_, targets)
         linear = self.module_.linear
