@@ -789,6 +789,16 @@ class GMoERegressorClassifier(_ForecastNet):
         path (the paper).
     alphas : tuple of float, default=(1, 10, 100, 1e3, 1e4, 1e5)
         Ridge penalties tried for the linear path.
+    linear_gate : {{"logistic"}} or None, default="logistic"
+        A linear map of the window inside the gate, to which its dense layers add corrections
+        (their last layer starts at zero). "logistic": fitted before the networks train, as a
+        multinomial logistic regression of the action at each horizon step on the window, with
+        the inverse penalty ``C`` from ``Cs`` chosen by the cross-entropy on the validation part
+        (the middle of ``Cs`` without one); then kept fixed. None: the gate's dense layers alone
+        (the paper).
+    Cs : tuple of float, default=(0.1, 1, 10)
+        Inverse penalties tried for the gate's linear path, as ``C`` of
+        :class:`~sklearn.linear_model.LogisticRegression`.
     mixture : {{"cooperative", "competitive"}}, default="cooperative"
         The motion loss ``L2``: the error of the mixture (the paper's), or each expert's own
         error weighted by its gate probability (see :class:`~sklearn_gmoe.network.GuidedLoss`).
@@ -803,6 +813,8 @@ class GMoERegressorClassifier(_ForecastNet):
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
+    gate_C_ : float or None
+        Inverse penalty chosen for the gate's linear path (None without one).
 
     See Also
     --------
@@ -839,6 +851,8 @@ class GMoERegressorClassifier(_ForecastNet):
         "residual": ["boolean"],
         "linear_path": [StrOptions({"ridge"}), None],
         "alphas": [tuple, list],
+        "linear_gate": [StrOptions({"logistic"}), None],
+        "Cs": [tuple, list],
         "mixture": [StrOptions({"cooperative", "competitive"})],
         "motion_loss": [StrOptions({"mse", "l1", "huber"})],
         "gate_lr": [Interval(numbers.Real, 0, None, closed="neither"), None],
@@ -858,6 +872,8 @@ class GMoERegressorClassifier(_ForecastNet):
         residual=True,
         linear_path="ridge",
         alphas=(1.0, 10.0, 100.0, 1e3, 1e4, 1e5),
+        linear_gate="logistic",
+        Cs=(0.1, 1.0, 10.0),
         mixture="cooperative",
         motion_loss="l1",
         gate_lr=1e-3,
@@ -901,6 +917,8 @@ class GMoERegressorClassifier(_ForecastNet):
         self.residual = residual
         self.linear_path = linear_path
         self.alphas = alphas
+        self.linear_gate = linear_gate
+        self.Cs = Cs
         self.mixture = mixture
         self.motion_loss = motion_loss
         self.gate_lr = gate_lr
@@ -929,6 +947,7 @@ class GMoERegressorClassifier(_ForecastNet):
             "target_indices": tuple(int(i) for i in self.target_indices_),
             "residual": bool(self.residual),
             "linear": self.linear_path is not None,
+            "linear_gate": self.linear_gate is not None,
         }
 
     def _criterion_params(self):
@@ -961,8 +980,19 @@ class GMoERegressorClassifier(_ForecastNet):
         return super().infer(x, **fit_params)
 
     def _initialize_from_data(self, train, valid):
-        """Fit the linear path in closed form (a ridge regression of the change)."""
-        self.linear_alpha_ = None
+        """Fit the linear paths of the experts (a ridge regression of the change, in closed
+        form) and of the gate (a logistic regression of the actions)."""
+        self.linear_alpha_ = self.gate_C_ = None
+        if self.linear_gate is not None:
+            coef, intercept, self.gate_C_ = _fit_logistic(
+                *(None if d is None else (d.windows.flatten(1), d.actions) for d in (train, valid)),
+                len(self.classes_), self.Cs,
+            )
+            # The experts of an action share its logit: their summed weight is its probability.
+            shape = (self.horizon, len(self.classes_), 1, -1)
+            self._freeze(self.module_.linear_gate,
+                         coef.reshape(shape).expand(-1, -1, self.experts_per_action, -1).flatten(0, 2),
+                         intercept.reshape(shape[:-1]).expand(-1, -1, self.experts_per_action).flatten())
         if self.linear_path is None:
             return
         targets = self.target_indices_
@@ -976,11 +1006,15 @@ class GMoERegressorClassifier(_ForecastNet):
             *samples(train), None if valid is None else samples(valid), self.alphas
         )
         weight = _fold_ridge_features(coef, self.window, self.n_features_in_, targets)
-        linear = self.module_.linear
+        self._freeze(self.module_.linear, torch.as_tensor(weight), torch.as_tensor(intercept))
+
+    @staticmethod
+    def _freeze(layer, weight, bias):
+        """Set a linear layer to a fitted ``weight (out, in)`` and ``bias``, kept fixed."""
         with torch.no_grad():
-            linear.weight.copy_(torch.as_tensor(weight, dtype=torch.float32))
-            linear.bias.copy_(torch.as_tensor(intercept, dtype=torch.float32))
-        linear.requires_grad_(False)
+            layer.weight.copy_(weight)
+            layer.bias.copy_(bias)
+        layer.requires_grad_(False)
 
 
 def _ridge_features(windows, targets):
@@ -1033,6 +1067,50 @@ def _fit_ridge(features, change, valid, alphas):
     return best[1:]
 
 
+def _fit_logistic(train, valid, n_classes, Cs, max_iter=40):
+    """Multinomial logistic regression of the action at every horizon step on the flattened
+    window, one ``C`` for all steps: the best validation cross-entropy (the middle ``C``
+    without validation).
+
+    ``train`` and ``valid`` are ``(features (n, in), codes (n, horizon))`` tensors. The
+    objective is scikit-learn's, ``sum(W ** 2) / 2 + C * sum(cross-entropy)``, minimized by
+    L-BFGS from the strongest penalty to the weakest, each fit starting from the last. Returns
+    ``(coef (horizon * classes, in), intercept (horizon * classes,), C)``, with the classes
+    of each step together.
+    """
+    Cs = sorted(float(c) for c in Cs)
+    if valid is None:
+        Cs = [Cs[len(Cs) // 2]]
+    features, codes = train[0].float(), train[1]
+    weight = torch.zeros(features.shape[1], codes.shape[1] * n_classes, dtype=torch.float32,
+                         requires_grad=True)
+    bias = torch.zeros(weight.shape[1], dtype=torch.float32, requires_grad=True)
+
+    def cross_entropy(x, y):
+        logits = (x @ weight + bias).reshape(len(x), -1, n_classes)
+        return torch.nn.functional.cross_entropy(logits.flatten(0, 1), y.flatten(), reduction="sum")
+
+    best = None
+    for C in Cs:
+        optimizer = torch.optim.LBFGS([weight, bias], max_iter=max_iter,
+                                      line_search_fn="strong_wolfe")
+
+        def closure():
+            optimizer.zero_grad()
+            loss = (weight.square().sum() / 2 + C * cross_entropy(features, codes)) / len(features)
+            loss.backward()
+            return loss
+
+        optimizer.step(closure)
+        score = 0.0
+        if valid is not None:
+            with torch.no_grad():
+                score = float(cross_entropy(valid[0].float(), valid[1]))
+        if best is None or score < best[0]:
+            best = (score, weight.detach().T.clone(), bias.detach().clone(), C)
+    return best[1:]
+
+
 #: The paper's GMoE network and training, as keyword arguments of
 #: :class:`GMoERegressorClassifier`: ``GMoERegressorClassifier(**PAPER_GMOE, targets=PAPER_TARGETS)``
 #: is the network of the paper's Table I (2,212,604 trainable parameters with 144 channels and
@@ -1051,6 +1129,7 @@ PAPER_GMOE = {
     "dropout": 0.4,
     "residual": False,
     "linear_path": None,
+    "linear_gate": None,
     "mixture": "cooperative",
     "motion_loss": "mse",
     "gate_lr": None,

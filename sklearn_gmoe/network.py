@@ -123,6 +123,11 @@ class GMoENetwork(nn.Module):
       it in closed form, as a ridge regression, before training), the experts adding
       action-specific corrections: ``y_i = x_last + linear(X) + d_i``.
 
+    A third option does the same for the gate: with ``linear_gate``, the gate's logits are a
+    linear map of the flattened window (the estimator fits it as a multinomial logistic
+    regression before training) plus the dense layers' output, whose last layer starts at zero,
+    so that an untrained gate is that logistic regression.
+
     Parameters
     ----------
     n_channels : int
@@ -149,6 +154,8 @@ class GMoENetwork(nn.Module):
         Forecast the change from the last frame (see above).
     linear : bool, default=False
         Add the shared linear path (see above), initialized at zero.
+    linear_gate : bool, default=False
+        Add the gate's linear path (see above), initialized at zero.
     """
 
     def __init__(
@@ -165,6 +172,7 @@ class GMoENetwork(nn.Module):
         target_indices=None,
         residual=False,
         linear=False,
+        linear_gate=False,
     ):
         super().__init__()
         self.n_classes = n_classes
@@ -186,6 +194,11 @@ class GMoENetwork(nn.Module):
             width = units
         layers.append(_dense(width, horizon * n_experts))
         self.gate = nn.Sequential(*layers)
+        self.linear_gate = None
+        if linear_gate:  # the dense layers correct the linear gate, from zero
+            self.linear_gate = nn.Linear(window * n_channels, horizon * n_experts)
+            for param in (*self.linear_gate.parameters(), layers[-1].weight):
+                nn.init.zeros_(param)
 
         self.expert_lstm = _LSTM(n_channels, expert_hidden, n_experts)
         self.expert_norm = _ExpertBatchNorm(n_experts, expert_hidden)
@@ -212,7 +225,10 @@ class GMoENetwork(nn.Module):
 
     def _gate_log_weights(self, x):
         """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""
-        logits = self.gate(x).reshape(x.shape[0], self.horizon, self.n_experts)
+        logits = self.gate(x)
+        if self.linear_gate is not None:
+            logits = logits + self.linear_gate(x.flatten(1))
+        logits = logits.reshape(x.shape[0], self.horizon, self.n_experts)
         return torch.log_softmax(logits, dim=-1)
 
     def _action_log_proba(self, log_weights):

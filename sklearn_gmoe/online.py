@@ -127,8 +127,9 @@ class _GMoEStepper(_WindowStepper):
       by 1/2 (exact in floating point), so that one ``tanh`` gives all the gates:
       ``sigmoid(x) = (1 + tanh(x / 2)) / 2``;
     - the outputs go into preallocated buffers;
-    - a residual network adds the last frame's targets, and the linear path one product of the
-      window (already contiguous in the ring buffer) with its weights.
+    - a residual network adds the last frame's targets, and each linear path (of the experts,
+      of the gate) one product of the window (already contiguous in the ring buffer) with its
+      weights.
 
     :meth:`build` returns None for a network it does not know; the predictor then runs
     the network itself (:class:`_WindowStepper`).
@@ -170,11 +171,15 @@ class _GMoEStepper(_WindowStepper):
             self.head_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
             self.head_bias += module.expert_head.bias.detach().cpu()[:, None]
         self.targets = module.target_indices.cpu().numpy() if module.residual else None
-        self.linear = None
-        if module.linear is not None:
-            self.linear = (module.linear.weight.detach().cpu().T.contiguous(),
-                           module.linear.bias.detach().cpu().clone())
+        self.linear, self.linear_gate = (
+            None if layer is None
+            else (layer.weight.detach().cpu().T.contiguous(), layer.bias.detach().cpu().clone())
+            for layer in (module.linear, module.linear_gate)
+        )
+        if self.linear is not None:
             self.shared = torch.empty(1, self.linear[1].shape[0])
+        if self.linear_gate is not None:
+            self.gate_linear_out = torch.empty(1, self.linear_gate[1].shape[0])
         self.projections = torch.zeros(self.window, experts, 1, 4 * hidden)
         self.gates = torch.empty(experts, 1, 4 * hidden)
         self.state = torch.empty(experts, 1, hidden)  # h
@@ -201,6 +206,9 @@ class _GMoEStepper(_WindowStepper):
             x = torch.addmm(bias, x, weight, out=out)
             if relu:
                 x.relu_()
+        if self.linear_gate is not None:
+            x += torch.addmm(self.linear_gate[1], self._windows[start], self.linear_gate[0],
+                             out=self.gate_linear_out)
         weights = torch.softmax(x.view(self.horizon, self.n_experts), dim=-1).numpy()
         proba = weights
         if self.n_experts > self.n_classes:  # an action's probability is that of its experts

@@ -397,6 +397,43 @@ def test_the_linear_path_is_a_ridge_regression_of_the_change(recording):
     assert not linear.weight.requires_grad  # fixed while the experts train
 
 
+def test_the_linear_gate_is_a_logistic_regression_of_the_actions(recording):
+    from sklearn.linear_model import LogisticRegression
+
+    X, y = recording
+    # One horizon step, so that the gate's linear path is one scikit-learn LogisticRegression.
+    est = small("gmoe", window=2, horizon=1, Cs=(0.01,), max_epochs=1, validation_fraction=0.0,
+                experts_per_action=2).fit(X, y)
+    assert est.gate_C_ == 0.01
+    Z = est._standardize(est._check_frames(X, reset=False)).astype(np.float64)
+    t = np.arange(1, len(X) - 1)  # frames with a full window and horizon
+    windows = Z[t[:, None] + np.arange(-1, 1)].reshape(len(t), -1)
+    codes = np.searchsorted(est.classes_, np.asarray(y)[t + 1])
+    logistic = LogisticRegression(C=0.01, max_iter=1000, tol=1e-8).fit(windows, codes)
+    gate = est.module_.linear_gate
+    with torch.no_grad():
+        logits = gate(torch.as_tensor(windows, dtype=torch.float32)).numpy().astype(np.float64)
+    # Both experts of an action carry its logit: summed, their weights are its probability.
+    np.testing.assert_array_equal(logits[:, 0::2], logits[:, 1::2])
+    proba = np.exp(logits[:, 0::2]) / np.exp(logits[:, 0::2]).sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(proba, logistic.predict_proba(windows), atol=1e-3)
+    assert not gate.weight.requires_grad  # fixed while the gate's dense layers train
+
+
+def test_the_linear_gate_penalty_is_chosen_on_validation(recording):
+    from sklearn_gmoe.estimator import _fit_logistic
+
+    X, y = recording
+    est = small("gmoe", Cs=(1e-4, 0.1), max_epochs=1).fit(X, y)
+    # The weaker penalty forecasts the actions of this recording far better (as the fit shows
+    # on its validation part): an all-but-flat gate is never chosen.
+    assert est.gate_C_ == 0.1
+    features = torch.randn(50, 3)
+    codes = torch.zeros(50, 2, dtype=torch.int64)
+    _, _, C = _fit_logistic((features, codes), None, 2, (10.0, 0.1, 1.0))
+    assert C == 1.0  # without validation, the middle one
+
+
 def test_linear_path_needs_the_residual(recording):
     X, y = recording
     with pytest.raises(ValueError, match="residual=True"):

@@ -193,6 +193,23 @@ def test_the_linear_path_is_shared_by_all_experts():
     torch.testing.assert_close(experts, (x[:, -1, [4, 1]][:, None, :] + shift).expand(3, 7, 5, 2))
 
 
+@pytest.mark.parametrize("experts_per_action", [1, 2])
+def test_an_untrained_linear_gate_is_its_linear_path(experts_per_action):
+    torch.manual_seed(0)
+    net = GMoENetwork(6, 3, 2, window=4, horizon=5, gate_hidden=(16,), expert_hidden=8,
+                      experts_per_action=experts_per_action, linear_gate=True).eval()
+    x = torch.randn(7, 4, 6)
+    weight = torch.randn(5 * 3 * experts_per_action, 24)
+    with torch.no_grad():
+        net.linear_gate.weight.copy_(weight)
+    expected = torch.log_softmax((x.flatten(1) @ weight.T).reshape(7, 5, 3 * experts_per_action), dim=-1)
+    log_proba, _, log_weights, _ = net(x, return_experts=True)
+    torch.testing.assert_close(log_weights, expected)
+    actions = torch.logsumexp(expected.reshape(7, 5, 3, experts_per_action), dim=-1)
+    torch.testing.assert_close(log_proba, actions)
+    torch.testing.assert_close(net.action_log_proba(x), actions)
+
+
 def test_a_residual_network_needs_its_target_positions():
     with pytest.raises(ValueError, match="target_indices"):
         GMoENetwork(6, 3, 2, residual=True)
