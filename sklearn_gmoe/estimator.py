@@ -793,10 +793,10 @@ class GMoERegressorClassifier(_ForecastNet):
         A linear map of the window inside the gate, to which its dense layers add corrections
         (their last layer starts at zero). "logistic": fitted before the networks train, as a
         multinomial logistic regression of the action at each horizon step on the window, with
-        the inverse penalty ``C`` from ``Cs`` chosen by the cross-entropy on the validation part
-        (the middle of ``Cs`` without one); then kept fixed. None: the gate's dense layers alone
-        (the paper).
-    Cs : tuple of float, default=(0.1, 1, 10)
+        the inverse penalty ``C`` of each step from ``Cs``, chosen by the cross-entropy on the
+        validation part (the middle of ``Cs`` without one); then kept fixed. None: the gate's
+        dense layers alone (the paper).
+    Cs : tuple of float, default=(0.01, 0.1, 1)
         Inverse penalties tried for the gate's linear path, as ``C`` of
         :class:`~sklearn.linear_model.LogisticRegression`.
     mixture : {{"cooperative", "competitive"}}, default="cooperative"
@@ -813,8 +813,9 @@ class GMoERegressorClassifier(_ForecastNet):
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
-    gate_C_ : float or None
-        Inverse penalty chosen for the gate's linear path (None without one).
+    gate_C_ : ndarray of shape (horizon,) or None
+        Inverse penalty chosen for the gate's linear path at each horizon step (None without
+        one).
 
     See Also
     --------
@@ -873,7 +874,7 @@ class GMoERegressorClassifier(_ForecastNet):
         linear_path="ridge",
         alphas=(1.0, 10.0, 100.0, 1e3, 1e4, 1e5),
         linear_gate="logistic",
-        Cs=(0.1, 1.0, 10.0),
+        Cs=(0.01, 0.1, 1.0),
         mixture="cooperative",
         motion_loss="l1",
         gate_lr=1e-3,
@@ -1068,46 +1069,48 @@ def _fit_ridge(features, change, valid, alphas):
 
 
 def _fit_logistic(train, valid, n_classes, Cs, max_iter=40):
-    """Multinomial logistic regression of the action at every horizon step on the flattened
-    window, one ``C`` for all steps: the best validation cross-entropy (the middle ``C``
+    """Multinomial logistic regressions of the action at each horizon step on the flattened
+    window, each step with the ``C`` of the best validation cross-entropy (the middle ``C``
     without validation).
 
     ``train`` and ``valid`` are ``(features (n, in), codes (n, horizon))`` tensors. The
-    objective is scikit-learn's, ``sum(W ** 2) / 2 + C * sum(cross-entropy)``, minimized by
-    L-BFGS from the strongest penalty to the weakest, each fit starting from the last. Returns
-    ``(coef (horizon * classes, in), intercept (horizon * classes,), C)``, with the classes
-    of each step together.
+    objective of each step is scikit-learn's, ``sum(W ** 2) / 2 + C * sum(cross-entropy)``; the
+    steps are fitted together by L-BFGS, from the strongest penalty to the weakest, each fit
+    starting from the last. Returns ``(coef (horizon * classes, in), intercept (horizon *
+    classes,), C (horizon,))``, with the classes of each step together.
     """
     Cs = sorted(float(c) for c in Cs)
     if valid is None:
         Cs = [Cs[len(Cs) // 2]]
     features, codes = train[0].float(), train[1]
-    weight = torch.zeros(features.shape[1], codes.shape[1] * n_classes, dtype=torch.float32,
-                         requires_grad=True)
-    bias = torch.zeros(weight.shape[1], dtype=torch.float32, requires_grad=True)
+    horizon = codes.shape[1]
+    weight = torch.zeros(features.shape[1], horizon * n_classes, requires_grad=True)
+    bias = torch.zeros(weight.shape[1], requires_grad=True)
 
-    def cross_entropy(x, y):
-        logits = (x @ weight + bias).reshape(len(x), -1, n_classes)
-        return torch.nn.functional.cross_entropy(logits.flatten(0, 1), y.flatten(), reduction="sum")
+    def cross_entropy(x, y):  # summed over the samples, per step
+        logits = (x @ weight + bias).reshape(len(x), horizon, n_classes)
+        return torch.nn.functional.cross_entropy(logits.transpose(1, 2), y, reduction="none").sum(0)
 
-    best = None
+    best = [np.inf] * horizon, torch.zeros_like(weight.T), torch.zeros_like(bias), np.zeros(horizon)
     for C in Cs:
-        optimizer = torch.optim.LBFGS([weight, bias], max_iter=max_iter,
-                                      line_search_fn="strong_wolfe")
+        optimizer = torch.optim.LBFGS([weight, bias], max_iter=max_iter, line_search_fn="strong_wolfe")
 
         def closure():
             optimizer.zero_grad()
-            loss = (weight.square().sum() / 2 + C * cross_entropy(features, codes)) / len(features)
+            loss = (weight.square().sum() / 2 + C * cross_entropy(features, codes).sum()) / len(features)
             loss.backward()
             return loss
 
         optimizer.step(closure)
-        score = 0.0
-        if valid is not None:
-            with torch.no_grad():
-                score = float(cross_entropy(valid[0].float(), valid[1]))
-        if best is None or score < best[0]:
-            best = (score, weight.detach().T.clone(), bias.detach().clone(), C)
+        with torch.no_grad():
+            scores = cross_entropy(valid[0].float(), valid[1]) if valid is not None else [0.0] * horizon
+            for step, score in enumerate(scores):
+                if score < best[0][step]:
+                    columns = slice(step * n_classes, (step + 1) * n_classes)
+                    best[0][step] = float(score)
+                    best[1][columns] = weight[:, columns].T
+                    best[2][columns] = bias[columns]
+                    best[3][step] = C
     return best[1:]
 
 

@@ -404,7 +404,7 @@ def test_the_linear_gate_is_a_logistic_regression_of_the_actions(recording):
     # One horizon step, so that the gate's linear path is one scikit-learn LogisticRegression.
     est = small("gmoe", window=2, horizon=1, Cs=(0.01,), max_epochs=1, validation_fraction=0.0,
                 experts_per_action=2).fit(X, y)
-    assert est.gate_C_ == 0.01
+    np.testing.assert_array_equal(est.gate_C_, [0.01])
     Z = est._standardize(est._check_frames(X, reset=False)).astype(np.float64)
     t = np.arange(1, len(X) - 1)  # frames with a full window and horizon
     windows = Z[t[:, None] + np.arange(-1, 1)].reshape(len(t), -1)
@@ -425,13 +425,29 @@ def test_the_linear_gate_penalty_is_chosen_on_validation(recording):
 
     X, y = recording
     est = small("gmoe", Cs=(1e-4, 0.1), max_epochs=1).fit(X, y)
-    # The weaker penalty forecasts the actions of this recording far better (as the fit shows
-    # on its validation part): an all-but-flat gate is never chosen.
-    assert est.gate_C_ == 0.1
+    # The weaker penalty forecasts the actions of this recording far better at every step (as
+    # the fit shows on its validation part): an all-but-flat gate is never chosen.
+    np.testing.assert_array_equal(est.gate_C_, [0.1] * est.horizon)
     features = torch.randn(50, 3)
     codes = torch.zeros(50, 2, dtype=torch.int64)
     _, _, C = _fit_logistic((features, codes), None, 2, (10.0, 0.1, 1.0))
-    assert C == 1.0  # without validation, the middle one
+    np.testing.assert_array_equal(C, [1.0, 1.0])  # without validation, the middle one
+
+
+def test_each_step_of_the_linear_gate_has_its_own_penalty():
+    from sklearn_gmoe.estimator import _fit_logistic
+
+    # Step 0's action follows the first feature, step 1's is noise: on validation, step 0 wants
+    # the weak penalty, step 1 the strong one (its best gate is the class prior).
+    generator = torch.Generator().manual_seed(0)
+    # 30 features for 100 training samples: the weak penalty fits step 1's noise.
+    features = torch.randn(400, 30, generator=generator)
+    codes = torch.stack([(features[:, 0] > 0).long(), torch.randint(0, 2, (400,), generator=generator)], 1)
+    train, valid = (features[:100], codes[:100]), (features[100:], codes[100:])
+    coef, intercept, C = _fit_logistic(train, valid, 2, (1e-4, 10.0))
+    np.testing.assert_array_equal(C, [10.0, 1e-4])
+    assert abs(coef[1, 0] - coef[0, 0]) > 1.0  # step 0: a steep boundary on the first feature
+    assert float(coef[2:].abs().max()) < 1e-2  # step 1: all but flat
 
 
 def test_linear_path_needs_the_residual(recording):
