@@ -42,6 +42,26 @@ class UsageError(Exception):
 
 
 # ---------------------------------------------------------------------------------- helpers
+def _check_out(path):
+    """Fail before any work when the output file's folder does not exist."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise UsageError(f"{path}: the folder {folder} does not exist")
+
+
+def _write_atomically(path, write):
+    """``write(temporary_path)``, then the temporary file replaces ``path``: an existing file
+    is never left half-written, whatever interrupts the writing."""
+    temporary = os.path.join(os.path.dirname(os.path.abspath(path)),
+                             f".{os.path.basename(path)}.{os.getpid()}.tmp")
+    try:
+        write(temporary)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+
+
 def _say(args, *text):
     if not args.quiet:
         print(*text, file=sys.stderr)
@@ -273,6 +293,7 @@ def _train(args):
     from .experiment import EpochProgress, make_model
 
     _threads(args)
+    _check_out(args.out)
     X, y, groups = _load_logs(args.logs, labels=True)
     targets = [c for c in ANGLES + WRENCHES if c in X.columns]
     callbacks = None if args.quiet else [("progress", EpochProgress("training", leave=True))]
@@ -282,18 +303,24 @@ def _train(args):
                        random_state=args.seed, callbacks=callbacks)
     start = time.perf_counter()
     try:
-        model.fit(X, y, gmoeregressorclassifier__groups=groups)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Training interrupted")  # said below
+            model.fit(X, y, gmoeregressorclassifier__groups=groups)
     except ValueError as error:
         raise UsageError(str(error)) from None
     fit_time = time.perf_counter() - start
     estimator = model[-1]
+    history = estimator.history_
+    if estimator.interrupted_:
+        print(f"gmoe: interrupted after {len(history)} complete epoch(s): training did not finish, "
+              f"{args.out} not written", file=sys.stderr)
+        return 130
     if callbacks:
         estimator.set_params(callbacks=None)  # the saved model keeps no progress bar
     import joblib
 
-    joblib.dump(model, args.out)
-    history = estimator.history_
-    best = min(range(len(history)), key=lambda e: history[e].get("valid_loss", history[e]["train_loss"]))
+    _write_atomically(args.out, lambda path: joblib.dump(model, path))
+    best = (estimator.best_epoch() or len(history)) - 1
     row = history[best]
     print(f"Trained GMoE on {len(X)} frames of {len(args.logs)} log(s), "
           f"{len(estimator.classes_)} actions ({', '.join(map(str, estimator.classes_))}), "
@@ -354,6 +381,7 @@ The CSV has one row per frame and horizon step:
 def _predict(args):
     from .experiment import forecast_table
 
+    _check_out(args.out)
     model = _load_model(args.model)
     X, _, groups = _load_logs([args.log], labels=False)
     try:

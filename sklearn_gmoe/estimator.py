@@ -17,7 +17,7 @@ from skorch import NeuralNet
 from skorch.callbacks import EarlyStopping, LRScheduler, PassthroughScoring
 from sklearn.base import BaseEstimator
 from sklearn.pipeline import Pipeline
-from sklearn.preprocessing import LabelEncoder, StandardScaler
+from sklearn.preprocessing import StandardScaler
 from sklearn.linear_model import RidgeCV
 from sklearn.utils._param_validation import Interval, StrOptions, validate_parameter_constraints
 from sklearn.utils.validation import check_array, check_is_fitted, check_random_state
@@ -48,6 +48,32 @@ class _WindowDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, i):
         return self.windows[i], (self.actions[i], self.motion[i])
+
+
+class _NoSingletonBatches(torch.utils.data.Sampler):
+    """Mini-batches of ``batch_size`` indices of ``sampler``, none of a single index.
+
+    Batch normalization cannot train on one sample. Where the last batch would hold one index,
+    the batch before it gives it one of its own (sizes ``batch_size - 1`` and 2); a dataset of
+    one sample gives the batch ``[i, i]``, whose mean loss is that sample's. Every other batch
+    is what ``DataLoader(batch_size=batch_size)`` gives, in the same order.
+    """
+
+    def __init__(self, sampler, batch_size):
+        self.sampler = sampler
+        self.batch_size = batch_size
+
+    def __iter__(self):
+        batches = list(torch.utils.data.BatchSampler(self.sampler, self.batch_size, drop_last=False))
+        if batches and len(batches[-1]) == 1:
+            if len(batches) > 1:
+                batches[-1].insert(0, batches[-2].pop())
+            else:
+                batches[-1].append(batches[-1][0])
+        return iter(batches)
+
+    def __len__(self):
+        return -(-len(self.sampler) // self.batch_size)
 
 
 class _EarlyStoppingFromStart(EarlyStopping):
@@ -92,6 +118,7 @@ class _ForecastNet(NeuralNet):
         "window": [Interval(numbers.Integral, 1, None, closed="left")],
         "horizon": [Interval(numbers.Integral, 1, None, closed="left")],
         "targets": [list, tuple, np.ndarray, pd.Index, None],
+        "classes": ["array-like", None],
         "b1": [Interval(numbers.Real, 0, None, closed="left")],
         "b2": [Interval(numbers.Real, 0, None, closed="left")],
         "l1": [Interval(numbers.Real, 0, None, closed="left")],
@@ -165,6 +192,17 @@ class _ForecastNet(NeuralNet):
         }
         self.module_ = self.initialized_instance(self.module, kwargs)
         return self
+
+    def get_iterator(self, dataset, training=False):
+        """skorch's iterators; the training one never yields a batch of one sample."""
+        if not training:
+            return super().get_iterator(dataset, training=False)
+        kwargs = self.get_params_for("iterator_train")
+        batch_size = kwargs.pop("batch_size", self.batch_size)
+        batch_size = len(dataset) if batch_size == -1 else batch_size
+        shuffle = kwargs.pop("shuffle", False)
+        sampler = (torch.utils.data.RandomSampler if shuffle else torch.utils.data.SequentialSampler)(dataset)
+        return self.iterator_train(dataset, batch_sampler=_NoSingletonBatches(sampler, batch_size), **kwargs)
 
     def initialize_criterion(self):
         """Build the loss ``b1 * L1 + b2 * L2`` with this estimator's gains."""
@@ -289,6 +327,10 @@ class _ForecastNet(NeuralNet):
             names = np.asarray(X.columns, dtype=object)
             if not all(isinstance(name, str) for name in names):
                 names = None
+            elif X.columns.has_duplicates:
+                duplicated = list(dict.fromkeys(X.columns[X.columns.duplicated()]))
+                raise ValueError(f"X has duplicate channel names {duplicated[:5]}: each channel "
+                                 f"needs a name of its own.")
             values = X.to_numpy(dtype=np.float64)
         else:
             values = check_array(X, dtype=np.float64, ensure_all_finite=False)
@@ -359,6 +401,22 @@ class _ForecastNet(NeuralNet):
             )
         return labels
 
+    def _codes(self, labels, warm=False):
+        """Index of each label in ``classes_``; an error for a label not in them."""
+        codes = np.searchsorted(self.classes_, labels)
+        unknown = (codes == len(self.classes_)) | (self.classes_[np.minimum(codes, len(self.classes_) - 1)] != labels)
+        if unknown.any():
+            new = list(dict.fromkeys(labels[unknown]))
+            where = ("the network trained on" if warm else "classes=")
+            raise ValueError(
+                f"y has actions not in {where} {list(self.classes_)}: {new[:5]} (first at row "
+                f"{int(np.flatnonzero(unknown)[0])}). "
+                + ("warm_start=True continues training with the actions of the first fit: fit "
+                   "without warm_start, or declare every action with classes=." if warm
+                   else "Declare every action in classes.")
+            )
+        return codes
+
     def _check_groups(self, groups, n_frames):
         if groups is None:
             return None
@@ -400,6 +458,11 @@ class _ForecastNet(NeuralNet):
         Training uses every frame with a full window of history and a full horizon of future
         within its recording.
 
+        With ``warm_start=True`` (a skorch parameter), each ``fit`` after the first continues
+        training the network it has, with the channels, targets, actions (``classes_``) and
+        standardization (``scaler_``) of the first; an action the first did not know is an
+        error (declare all of them with ``classes``).
+
         Parameters
         ----------
         X : array-like or DataFrame of shape (n_frames, n_channels)
@@ -416,19 +479,21 @@ class _ForecastNet(NeuralNet):
             The fitted estimator.
         """
         self._check_params()
-        values = self._check_frames(X, reset=True)
+        # warm_start continues the network it has: same channels, actions and standardization
+        warm = self.warm_start and self.initialized_ and hasattr(self, "scaler_")
+        values = self._check_frames(X, reset=not warm)
         labels = self._check_labels(y, len(values))
         groups = self._check_groups(groups, len(values))
-        names = getattr(self, "feature_names_in_", None)
-        self.target_indices_ = _resolve_channels(self.targets, names, values.shape[1], "targets")
-        self.target_names_ = (
-            names[self.target_indices_]
-            if names is not None
-            else np.array([f"x{i}" for i in self.target_indices_], dtype=object)
-        )
-        encoder = LabelEncoder().fit(labels)
-        self.classes_ = encoder.classes_
-        codes = encoder.transform(labels)
+        if not warm:
+            names = getattr(self, "feature_names_in_", None)
+            self.target_indices_ = _resolve_channels(self.targets, names, values.shape[1], "targets")
+            self.target_names_ = (
+                names[self.target_indices_]
+                if names is not None
+                else np.array([f"x{i}" for i in self.target_indices_], dtype=object)
+            )
+            self.classes_ = np.unique(labels if self.classes is None else np.asarray(self.classes))
+        codes = self._codes(labels, warm)
 
         n_frames = len(values)
         validation = np.arange(n_frames) >= round(n_frames * (1 - self.validation_fraction))
@@ -450,7 +515,8 @@ class _ForecastNet(NeuralNet):
                 f"window + horizon = {self.window + self.horizon}: use more frames or a larger "
                 f"validation_fraction."
             )
-        self.scaler_ = StandardScaler().fit(values[~validation])
+        if not warm:
+            self.scaler_ = StandardScaler().fit(values[~validation])
         Xs = self._standardize(values)
 
         def dataset(mask):
@@ -464,11 +530,49 @@ class _ForecastNet(NeuralNet):
         with torch.random.fork_rng(devices=[]):
             if seed is not None:
                 torch.manual_seed(seed)
-            if not self.warm_start or not self.initialized_:
+            if not warm:
                 self.initialize()
                 self._initialize_from_data(*datasets)
-            self.partial_fit(datasets, None)
+            self.interrupted_ = False
+            super().partial_fit(datasets, None)  # skorch's loop; it catches a KeyboardInterrupt
+        if self.interrupted_:
+            # early stopping has restored the best weights; the unfinished epoch leaves no row
+            if len(self.history_) and "train_loss" not in self.history_[-1]:
+                del self.history_[-1]
+            best = self.best_epoch()
+            kept = (f"the weights of epoch {best} (best on validation so far)" if best is not None
+                    else "the weights reached when interrupted")
+            warnings.warn(f"Training interrupted after {len(self.history_)} complete epoch(s): the "
+                          f"network keeps {kept}.", UserWarning, stacklevel=2)
         return self
+
+    def fit_loop(self, X, y=None, epochs=None, **fit_params):
+        """skorch's training loop, noting an interruption."""
+        try:
+            return super().fit_loop(X, y, epochs=epochs, **fit_params)
+        except KeyboardInterrupt:
+            self.interrupted_ = True
+            raise
+
+    def partial_fit(self, X, y=None, classes=None, **fit_params):
+        """Not supported: windows, the scaler and the actions are set up by :meth:`fit`.
+
+        ``warm_start=True`` makes each :meth:`fit` continue training the network it has (same
+        actions, same standardization).
+        """
+        raise NotImplementedError(
+            f"{type(self).__name__} does not support partial_fit: fit builds the windows, the "
+            f"standardization and the actions from whole recordings. Use warm_start=True to "
+            f"continue training with each fit."
+        )
+
+    def best_epoch(self):
+        """The epoch (from 1) whose weights the network kept: the best on ``monitor``, or
+        None when no epoch was validated."""
+        check_is_fitted(self)
+        key = f"{self.monitor}_best"
+        best = [row["epoch"] for row in self.history_ if row.get(key)]
+        return best[-1] if best else None
 
     def _initialize_from_data(self, train, valid):
         """Set what the network computes in closed form from the training and validation
@@ -679,6 +783,10 @@ _COMMON_PARAMETERS = """
         Future frames to forecast (``T = 25``: 1 s at 25 Hz).
     targets : list of str or int, or None, default=None
         Channels to forecast, by name (X a DataFrame) or position; None forecasts every channel.
+    classes : array-like or None, default=None
+        Every action, declared up front: ``classes_`` and the columns of the probabilities
+        follow it even where ``fit`` sees only some of them (a cross-validation fold, a
+        recording); a label of ``y`` not in it is an error. None: the actions ``fit`` sees.
     b1 : float, default=1.0
         Gain of the action loss ``L1`` (cross-entropy) in ``L = b1 L1 + b2 L2``.
     b2 : float, default=0.2
@@ -711,7 +819,9 @@ _TRAINING_PARAMETERS = """
     max_epochs : int, default=40
         Most epochs to train.
     batch_size : int, default=32
-        Windows per mini-batch; mini-batches are shuffled within the training part.
+        Windows per mini-batch; mini-batches are shuffled within the training part (a last
+        mini-batch of one window takes one from the batch before it: batch normalization
+        cannot train on a single window).
     callbacks : list of (name, callback) or None, default=None
         Extra skorch callbacks.
     verbose : int, default=0
@@ -744,6 +854,9 @@ _ATTRIBUTES = """
         ``event_lr`` (learning rate) and ``dur`` (seconds).
     n_parameters_ : int
         Trainable parameters of the network.
+    interrupted_ : bool
+        Whether the last :meth:`fit` was interrupted (Ctrl-C): it then returns normally, with a
+        warning, and the network keeps the best weights so far.
 """
 
 
@@ -864,6 +977,7 @@ class GMoERegressorClassifier(_ForecastNet):
         window=3,
         horizon=25,
         targets=None,
+        classes=None,
         b1=1.0,
         b2=0.2,
         experts_per_action=1,
@@ -909,6 +1023,7 @@ class GMoERegressorClassifier(_ForecastNet):
         self.window = window
         self.horizon = horizon
         self.targets = targets
+        self.classes = classes
         self.b1 = b1
         self.b2 = b2
         self.experts_per_action = experts_per_action
@@ -1188,6 +1303,7 @@ class LSTMRegressorClassifier(_ForecastNet):
         window=5,
         horizon=25,
         targets=None,
+        classes=None,
         b1=1.0,
         b2=0.2,
         action_hidden=(512, 256, 128, 16),
@@ -1223,6 +1339,7 @@ class LSTMRegressorClassifier(_ForecastNet):
         self.window = window
         self.horizon = horizon
         self.targets = targets
+        self.classes = classes
         self.b1 = b1
         self.b2 = b2
         self.action_hidden = action_hidden

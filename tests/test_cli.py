@@ -182,3 +182,31 @@ def test_python_dash_m_runs_the_command():
     assert done.returncode == 0
     for command in ("demo", "train", "evaluate", "predict", "replay"):
         assert command in done.stdout
+
+
+def test_interrupted_training_leaves_an_existing_model_file_alone(logs, tmp_path, capsys, monkeypatch):
+    from skorch import NeuralNet
+
+    out = tmp_path / "model.joblib"
+    out.write_bytes(b"the model of yesterday")
+    calls = []
+
+    def interrupted_epoch(self, *args, **kwargs):
+        calls.append(1)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(NeuralNet, "run_single_epoch", interrupted_epoch)
+    status, lines = run_error(["train", str(logs[0]), "--mass", "70", "--out", str(out), *TINY], capsys)
+    assert calls and status == 130
+    assert len(lines) == 1 and "not written" in lines[0] and "Traceback" not in lines[0]
+    assert out.read_bytes() == b"the model of yesterday"
+    assert [p.name for p in tmp_path.iterdir()] == ["model.joblib"]  # no temporary file left
+
+
+@pytest.mark.parametrize("command", ["train", "predict"])
+def test_an_output_in_a_missing_folder_fails_before_any_work(model_file, logs, tmp_path, capsys, command):
+    out = tmp_path / "no-such-folder" / "file"
+    argv = (["train", str(logs[0]), "--mass", "70", *TINY] if command == "train"
+            else ["predict", str(model_file), str(logs[0]), "--quiet"])
+    status, lines = run_error([*argv, "--out", str(out)], capsys)
+    assert status == 2 and len(lines) == 1 and "does not exist" in lines[0]

@@ -487,7 +487,9 @@ def test_experts_that_never_help_are_switched_off(recording):
 
 def test_experts_that_help_are_kept(recording):
     X, y = recording
-    est = small("gmoe", window=3, max_epochs=3, lr=1e-3).fit(X, y)
+    # A setting in which the experts do help on this short recording (with the gate's linear
+    # path they do at only two of the five steps).
+    est = small("gmoe", window=3, max_epochs=3, lr=1e-3, linear_gate=None).fit(X, y)
     stopping = dict(est.callbacks_)["early_stopping"]
     assert min(est.history_[:, "valid_mae"]) < stopping.start_score_
     assert not stopping.experts_off_.all() and torch.any(est.module_.expert_head.weight != 0)
@@ -496,3 +498,91 @@ def test_experts_that_help_are_kept(recording):
                                                            est.horizon, -1)
     off = torch.as_tensor(stopping.experts_off_)
     assert torch.all(head[:, :, off] == 0) and torch.any(head[:, :, ~off] != 0)
+
+
+def test_no_training_batch_holds_a_single_window():
+    from sklearn_gmoe.estimator import _NoSingletonBatches
+
+    for n in range(1, 100):
+        batches = list(_NoSingletonBatches(range(n), 32))
+        assert min(len(b) for b in batches) >= 2, n
+        assert len(batches) == -(-n // 32)
+        if n > 1:  # every window once
+            assert sorted(i for b in batches for i in b) == list(range(n))
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+@pytest.mark.parametrize("n_windows", [1, 33, 65])
+def test_fit_works_when_the_last_batch_would_hold_one_window(recording, kind, n_windows):
+    X, y = recording
+    # window 5 and horizon 5: a recording of n frames has n - 9 full windows
+    n = n_windows + 9
+    est = small(kind, max_epochs=1, validation_fraction=0.0, batch_size=32).fit(X.iloc[:n], y.iloc[:n])
+    assert np.isfinite(est.history_[-1, "train_loss"])
+    assert np.isfinite(est.predict(X.iloc[:n])).all()
+
+
+class _InterruptAfter(Callback):
+    """Raises KeyboardInterrupt (as Ctrl-C does) after ``n`` training batches."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def on_batch_end(self, net, training=False, **kwargs):
+        if training:
+            self.n -= 1
+            if self.n == 0:
+                raise KeyboardInterrupt
+
+
+def test_an_interrupted_fit_keeps_the_best_weights_and_warns(recording):
+    X, y = recording
+    one_epoch = small("gmoe", max_epochs=1).fit(X, y)
+    batches = one_epoch.history_[-1, "train_batch_count"]
+    est = small("gmoe", max_epochs=3, callbacks=[("stop", _InterruptAfter(batches + 3))])
+    with pytest.warns(UserWarning, match=r"interrupted after 1 complete epoch\(s\).*epoch 1"):
+        est.fit(X, y)
+    assert est.interrupted_ and len(est.history_) == 1 and est.best_epoch() == 1
+    # the three updates of epoch 2 are undone: the network is that of one epoch
+    np.testing.assert_array_equal(est.predict(X), one_epoch.predict(X))
+    assert not one_epoch.interrupted_
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_partial_fit_says_to_use_warm_start(recording, kind):
+    X, y = recording
+    with pytest.raises(NotImplementedError, match="warm_start=True"):
+        small(kind).partial_fit(X, y)
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_declared_classes_fix_the_outputs_whatever_fit_sees(recording, kind):
+    X, y = recording
+    actions = sorted(y.unique())
+    part = y != actions[0]  # a fold that lacks one action
+    est = small(kind, max_epochs=1, classes=actions).fit(X[part.to_numpy()], y[part])
+    assert list(est.classes_) == actions
+    assert est.predict_proba(X).shape == (len(X), len(actions))
+    assert set(est.predict_action(X).ravel()) <= set(actions)
+    with pytest.raises(ValueError, match=r"not in classes=.*\['jumping'\] \(first at row 3\)"):
+        small(kind, classes=actions).fit(X.iloc[:50], y.iloc[:50].where(np.arange(50) != 3, "jumping"))
+
+
+def test_warm_start_keeps_the_actions_and_standardization(recording):
+    X, y = recording
+    first = y != "walking"
+    est = small("gmoe", max_epochs=1, warm_start=True).fit(X[first.to_numpy()], y[first])
+    classes, mean = est.classes_.copy(), est.scaler_.mean_.copy()
+    est.fit(X.iloc[:800][first.to_numpy()[:800]], y.iloc[:800][first.iloc[:800]])
+    assert len(est.history_) == 2  # the second fit continued the first
+    np.testing.assert_array_equal(est.classes_, classes)
+    np.testing.assert_array_equal(est.scaler_.mean_, mean)
+    with pytest.raises(ValueError, match=r"actions not in the network trained on.*'walking'"):
+        est.fit(X, y)
+
+
+def test_duplicate_channel_names_are_an_error(recording):
+    X, y = recording
+    twice = X.rename(columns={X.columns[1]: X.columns[0]})
+    with pytest.raises(ValueError, match=rf"duplicate channel names \['{X.columns[0]}'\]"):
+        small("gmoe").fit(twice, y)
