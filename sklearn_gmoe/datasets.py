@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from sklearn.utils import check_random_state
 
-from .channels import CHANNELS, JOINTS, WRENCHES
+from .channels import ANGLES, CHANNELS, JOINTS, WRENCHES
 
 __all__ = ["RecordingGapWarning", "load_recording", "make_recording"]
 
@@ -49,7 +49,7 @@ class RecordingGapWarning(UserWarning):
 # Loading logs
 # --------------------------------------------------------------------------------------------------
 
-def load_recording(path, *, fs=None, return_segments=False):
+def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
     """Load a log of the paper's pipeline (joint states and shoe wrenches, one file per session).
 
     Parameters
@@ -65,6 +65,14 @@ def load_recording(path, *, fs=None, return_segments=False):
         the value of the nearest frame. Each contiguous segment (see gaps below) is resampled on its
         own grid starting at its first frame, so nothing is interpolated across a gap. ``None`` keeps
         the frames of the file.
+    wrap_angles : bool, default=True
+        Bring each joint angle channel to one turn: unwrapped in time (no jump of more than π
+        between frames; at 25 Hz no joint turns that fast), then shifted by whole turns so that
+        its median lies within (-π, π], in each contiguous segment. An angle is defined up to
+        whole turns, and the pipeline sometimes logs a channel one turn off (the 2022-05-11
+        lifting log's left knee, around ±6.3 rad): standardized with statistics of other
+        sessions, such a channel would look like an extreme posture. The motion within a segment
+        is unchanged (velocities are not touched). False keeps the values of the file.
     return_segments : bool, default=False
         Also return the segment id of each frame.
 
@@ -85,8 +93,8 @@ def load_recording(path, *, fs=None, return_segments=False):
     ValueError
         If the file is empty or has no data rows, misses required columns (they are named), holds a
         value that is not a finite number (column, row and line are named), an empty label, a row
-        with more fields than the header, or times that do not strictly increase; or if ``fs`` is not
-        a positive number.
+        with more fields than the header, a column name given twice, or times that do not strictly
+        increase; or if ``fs`` is not a positive number.
 
     Warns
     -----
@@ -129,6 +137,14 @@ def load_recording(path, *, fs=None, return_segments=False):
 
     required = ("time",) + CHANNELS
     present = set(frame.columns)
+    # pandas renames a repeated column "name" to "name.1", "name.2", ...
+    repeated = [c for c in frame.columns
+                if isinstance(c, str) and "." in c and c.rsplit(".", 1)[1].isdigit()
+                and c.rsplit(".", 1)[0] in present]
+    if repeated:
+        twice = list(dict.fromkeys(c.rsplit(".", 1)[0] for c in repeated))
+        raise ValueError(f"{where}column(s) named more than once in the header: "
+                         f"{', '.join(map(repr, twice[:5]))}; each column needs a name of its own")
     missing = [column for column in required if column not in present]
     if missing:
         shown = ", ".join(repr(column) for column in missing[:12])
@@ -175,6 +191,8 @@ def load_recording(path, *, fs=None, return_segments=False):
     if is_gap.any():
         _warn_gaps(time, np.flatnonzero(is_gap), nominal, where)
 
+    if wrap_angles:
+        channels[:, : len(ANGLES)] = _wrap_angles(channels[:, : len(ANGLES)], segments)
     if fs is not None:
         time, channels, labels, segments = _resample(time, channels, labels, segments, fs)
 
@@ -249,6 +267,18 @@ def _warn_gaps(time, starts, nominal, where):
                f"period of {nominal:.4g} s (times from the start): {shown}{more}. The recording is "
                f"split into {len(gaps) + 1} segments; use return_segments=True to get their ids.")
     warnings.warn(RecordingGapWarning(message, gaps), stacklevel=3)
+
+
+def _wrap_angles(angles, segments):
+    """Each angle channel unwrapped in time and shifted by whole turns to a median within
+    (-π, π], per segment."""
+    out = np.empty_like(angles)
+    bounds = np.flatnonzero(np.diff(segments)) + 1
+    for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, len(angles)]):
+        block = np.unwrap(angles[lo:hi], axis=0)
+        turns = np.ceil((np.median(block, axis=0) - np.pi) / (2 * np.pi))  # median - 2π turns in (-π, π]
+        out[lo:hi] = block - 2 * np.pi * turns
+    return out
 
 
 def _resample(time, channels, labels, segments, fs):

@@ -555,7 +555,7 @@ def test_resample_100hz_to_25hz(tmp_path):
     X = pd.DataFrame(values, columns=list(CHANNELS), index=pd.Index(t, name="time"))
     labels = np.where(t < 2.337, "standing", np.where(t < 4.0, "walking", "None"))
     path = write_log(tmp_path / "log100.txt", X, labels, time=t)
-    X25, y25 = load_recording(path, fs=25.0)
+    X25, y25 = load_recording(path, fs=25.0, wrap_angles=False)  # straight lines, not angles
     expected_time = np.arange(int(np.floor(t[-1] * 25.0)) + 1) / 25.0
     assert len(X25) == len(expected_time) == 150
     np.testing.assert_allclose(X25.index.to_numpy(), expected_time, atol=1e-6)
@@ -720,3 +720,51 @@ def test_joints_and_channels_agree():
     assert len(JOINTS) == 66 and len(CHANNELS) == 144
     assert RIGHT_KNEE_FLEXION in ANGLES and LEFT_KNEE_FLEXION in ANGLES
     assert LEFT_SHOE_VERTICAL_FORCE == "l_shoe_fz" and RIGHT_SHOE_VERTICAL_FORCE == "r_shoe_fz"
+
+
+# --------------------------------------------------------------------------------------------------
+# load_recording: angles brought to one turn, duplicate columns
+# --------------------------------------------------------------------------------------------------
+
+def test_angles_one_turn_off_or_wrapping_in_time_are_brought_to_one_turn(tmp_path):
+    X, y = make_recording(duration=8.0, random_state=0)
+    odd = X.copy()
+    odd["jLeftKnee_rotx_val"] -= 2 * np.pi  # one turn off, as in the 2022-05-11 log
+    odd["jLeftKnee_rotz_val"] += 4 * np.pi
+    # a channel that crosses +-pi: logged wrapped into (-pi, pi]
+    crossing = np.linspace(2.8, 3.6, len(X))
+    odd["jT9T8_rotx_val"] = np.angle(np.exp(1j * crossing))
+    path = write_log(tmp_path / "odd.txt", odd, y)
+    loaded, _ = load_recording(path)
+    np.testing.assert_allclose(loaded["jLeftKnee_rotx_val"], X["jLeftKnee_rotx_val"], atol=1e-12)
+    np.testing.assert_allclose(loaded["jLeftKnee_rotz_val"], X["jLeftKnee_rotz_val"], atol=1e-12)
+    # continuous; its median 3.2 is beyond pi: one turn down
+    np.testing.assert_allclose(loaded["jT9T8_rotx_val"], crossing - 2 * np.pi, atol=1e-12)
+    others = [c for c in X.columns if c not in ("jLeftKnee_rotx_val", "jLeftKnee_rotz_val", "jT9T8_rotx_val")]
+    np.testing.assert_allclose(loaded[others].to_numpy(), X[others].to_numpy(), rtol=0, atol=1e-12)
+    as_logged, _ = load_recording(path, wrap_angles=False)
+    np.testing.assert_allclose(as_logged["jLeftKnee_rotx_val"], odd["jLeftKnee_rotx_val"])
+    np.testing.assert_allclose(as_logged["jT9T8_rotx_val"], odd["jT9T8_rotx_val"])
+
+
+def test_a_median_of_exactly_minus_pi_becomes_pi():
+    angles = np.full((5, 1), -np.pi)
+    np.testing.assert_allclose(datasets._wrap_angles(angles, np.zeros(5, int)), np.pi)
+
+
+@pytest.mark.skipif(not (DATA / "lifting_2022_05_11_25hz.txt").exists(), reason="shared logs absent")
+def test_the_shared_log_one_turn_off_is_brought_to_one_turn():
+    X, _ = load_recording(DATA / "lifting_2022_05_11_25hz.txt")
+    raw, _ = load_recording(DATA / "lifting_2022_05_11_25hz.txt", wrap_angles=False)
+    angles = list(ANGLES)
+    assert (raw[angles].median().abs() > np.pi).sum() == 2
+    assert (X[angles].median().abs() <= np.pi).all()
+    np.testing.assert_allclose(np.diff(X[angles], axis=0), np.diff(raw[angles], axis=0), atol=1e-9)
+
+
+def test_a_column_named_twice_is_an_error(tmp_path):
+    X, y = make_recording(duration=2.0, random_state=0)
+    twice = X.rename(columns={"l_shoe_fx": "l_shoe_fz"})
+    path = write_log(tmp_path / "twice.txt", twice, y)
+    with pytest.raises(ValueError, match=r"twice.txt: column\(s\) named more than once in the header: 'l_shoe_fz'"):
+        load_recording(path)
