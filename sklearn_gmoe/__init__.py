@@ -5,13 +5,17 @@ move and push on the ground (joint motion and shoe wrenches) over the next secon
 scikit-learn estimators.
 """
 
-__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE"]
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "save", "load"]
 __version__ = "0.1.0"
 
 
 def __getattr__(name):
     # The estimators pull in torch and skorch (seconds to import): load them on first use, so
     # that `gmoe --help` and the datasets answer at once.
+    if name in ("save", "load"):
+        from . import persistence
+
+        return getattr(persistence, name)
     if name in __all__:
         from . import estimator
 

@@ -3,7 +3,7 @@
 ::
 
     gmoe demo [LOG ...] [--trials N] [--max-epochs N] [--paper] [--quick] [--out DIR]
-    gmoe train LOG [LOG ...] [--mass KG] [--window 5] [--horizon 25] [--out model.joblib]
+    gmoe train LOG [LOG ...] [--mass KG] [--window 5] [--horizon 25] [--out model.safetensors]
     gmoe evaluate MODEL LOG [LOG ...]
     gmoe predict MODEL LOG [--out predictions.csv]
     gmoe replay MODEL LOG [--rate 25]
@@ -100,17 +100,33 @@ def _load_logs(paths, *, labels):
     return X, y, np.concatenate(groups)
 
 
+# Model files by these extensions are joblib pickles: loading one runs the code it holds.
+_PICKLES = (".joblib", ".pkl", ".pickle")
+
+
+def _is_pickle(path):
+    return os.fspath(path).lower().endswith(_PICKLES)
+
+
 def _load_model(path):
     _check_file(path)
-    import joblib
-
     from .estimator import split_pipeline
 
-    try:
-        model = joblib.load(path)
-    except Exception as error:  # a pickle can fail in many ways; none is the user's fault here
-        raise UsageError(f"{path}: not a model file written by 'gmoe train' "
-                         f"({type(error).__name__})") from None
+    if _is_pickle(path):
+        import joblib
+
+        try:
+            model = joblib.load(path)
+        except Exception as error:  # a pickle can fail in many ways; none is the user's fault here
+            raise UsageError(f"{path}: not a model file written by 'gmoe train' "
+                             f"({type(error).__name__})") from None
+    else:
+        from .persistence import load
+
+        try:
+            model = load(path)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
     try:
         _, estimator = split_pipeline(model, fitted=False)
     except TypeError:
@@ -317,9 +333,14 @@ def _train(args):
         return 130
     if callbacks:
         estimator.set_params(callbacks=None)  # the saved model keeps no progress bar
-    import joblib
+    if _is_pickle(args.out):
+        import joblib
 
-    _write_atomically(args.out, lambda path: joblib.dump(model, path))
+        _write_atomically(args.out, lambda path: joblib.dump(model, path))
+    else:
+        from .persistence import save
+
+        _write_atomically(args.out, lambda path: save(model, path))
     best = (estimator.best_epoch() or len(history)) - 1
     row = history[best]
     print(f"Trained GMoE on {len(X)} frames of {len(args.logs)} log(s), "
@@ -455,7 +476,9 @@ def _parser():
         description="Train GMoE (the paper's network, forecasting the 66 joint angles and 12 "
                     "shoe wrenches) on one or more labelled logs; several logs are several "
                     "recordings. The last 20 % of the frames stop training early. Saves "
-                    "Pipeline(BodyWeightNormalizer(mass), GMoERegressorClassifier) with joblib.",
+                    "Pipeline(BodyWeightNormalizer(mass), GMoERegressorClassifier) as a "
+                    "safetensors model file (no code runs on load); an --out ending in .joblib "
+                    "writes a pickle instead (load only pickles you trust).",
     )
     train.add_argument("logs", nargs="+", metavar="LOG")
     train.add_argument("--mass", type=_positive_float, default=79.0,
@@ -471,7 +494,8 @@ def _parser():
                        help=f"most epochs (default {PAPER_MAX_EPOCHS}, early stopping)")
     train.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     train.add_argument("--threads", type=_positive_int, help="torch threads")
-    train.add_argument("--out", default="model.joblib", help="model file (default model.joblib)")
+    train.add_argument("--out", default="model.safetensors",
+                       help="model file (default model.safetensors; .joblib: a pickle)")
     train.set_defaults(run=_train)
 
     evaluate = commands.add_parser(
@@ -535,8 +559,8 @@ def main(argv=None):
     Examples
     --------
     >>> from sklearn_gmoe.cli import main
-    >>> main(["evaluate", "no-such-model.joblib", "log.txt"])  # doctest: +SKIP
-    gmoe: error: no-such-model.joblib: no such file
+    >>> main(["evaluate", "no-such-model.safetensors", "log.txt"])  # doctest: +SKIP
+    gmoe: error: no-such-model.safetensors: no such file
     2
     """
     parser = _parser()

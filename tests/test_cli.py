@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from sklearn_gmoe import load
 from sklearn_gmoe.cli import main
 from sklearn_gmoe.datasets import load_recording, make_recording
 from sklearn_gmoe.experiment import forecast
@@ -38,7 +39,7 @@ def logs(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def model_file(logs, tmp_path_factory):
-    path = tmp_path_factory.mktemp("model") / "model.joblib"
+    path = tmp_path_factory.mktemp("model") / "model.safetensors"
     assert main(["train", str(logs[0]), str(logs[1]), "--mass", "70", "--out", str(path), *TINY]) == 0
     return path
 
@@ -93,7 +94,7 @@ def test_demo_runs_on_the_users_logs_even_without_matplotlib(logs, tmp_path, cap
 
 
 def test_train_saves_a_pipeline_that_evaluate_scores(model_file, logs, capsys):
-    model = joblib.load(model_file)
+    model = load(model_file)
     assert [name for name, _ in model.steps] == ["bodyweightnormalizer", "gmoeregressorclassifier"]
     assert model[0].mass == 70.0 and model[-1].horizon == 5
     assert len(model[-1].target_names_) == 78
@@ -113,7 +114,7 @@ def test_predict_writes_the_forecast_in_log_units(model_file, logs, tmp_path):
     X, _ = load_recording(logs[0])
     assert len(table) == len(X) * 5
     assert list(table.columns[:4]) == ["time", "step", "action", "probability"]
-    expected = forecast(joblib.load(model_file), X)
+    expected = forecast(load(model_file), X)
     at = table[(table["step"] == 2)]
     np.testing.assert_allclose(at["time"], X.index, atol=1e-6)
     k = list(expected.targets).index("l_shoe_fz")
@@ -152,7 +153,10 @@ def test_bad_model_files_are_one_line_errors(logs, capsys, tmp_path):
     text.write_text("not a model\n")
     other = tmp_path / "other.joblib"
     joblib.dump({"weights": [1, 2]}, other)
-    for path, message in ((text, "not a model file"), (other, "holds a dict")):
+    fake = tmp_path / "fake.safetensors"
+    fake.write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00{}      ")
+    for path, message in ((text, "not a model file"), (other, "holds a dict"),
+                          (fake, "not a sklearn-gmoe model file")):
         status, lines = run_error(["predict", str(path), str(logs[0])], capsys)
         assert status == 2 and len(lines) == 1 and message in lines[0]
 
@@ -187,7 +191,7 @@ def test_python_dash_m_runs_the_command():
 def test_interrupted_training_leaves_an_existing_model_file_alone(logs, tmp_path, capsys, monkeypatch):
     from skorch import NeuralNet
 
-    out = tmp_path / "model.joblib"
+    out = tmp_path / "model.safetensors"
     out.write_bytes(b"the model of yesterday")
     calls = []
 
@@ -200,7 +204,7 @@ def test_interrupted_training_leaves_an_existing_model_file_alone(logs, tmp_path
     assert calls and status == 130
     assert len(lines) == 1 and "not written" in lines[0] and "Traceback" not in lines[0]
     assert out.read_bytes() == b"the model of yesterday"
-    assert [p.name for p in tmp_path.iterdir()] == ["model.joblib"]  # no temporary file left
+    assert [p.name for p in tmp_path.iterdir()] == ["model.safetensors"]  # no temporary file left
 
 
 @pytest.mark.parametrize("command", ["train", "predict"])
