@@ -1,9 +1,13 @@
 """The paper's metrics as scikit-learn scorers, for ``GridSearchCV(scoring=...)``.
 
-Each scorer is called as ``scorer(estimator, X, y)`` where ``estimator`` is a fitted
-:class:`~sklearn_gmoe.GMoERegressorClassifier`, :class:`~sklearn_gmoe.LSTMRegressorClassifier`
-or a Pipeline ending in one; the metrics are those of the estimator's ``evaluate`` (the columns
-of the paper's Table I). Greater is better for every scorer, so errors are negated.
+Each scorer is called as ``scorer(estimator, X, y, groups=None)`` where ``estimator`` is a
+fitted :class:`~sklearn_gmoe.GMoERegressorClassifier`,
+:class:`~sklearn_gmoe.LSTMRegressorClassifier` or a Pipeline ending in one; the metrics are
+those of the estimator's ``evaluate`` (the columns of the paper's Table I), on the same windows
+(``groups``: the recording of each frame, so that no window straddles two). Greater is better
+for every scorer, so errors are negated. With ``sklearn.set_config(enable_metadata_routing=True)``
+the scorers request ``groups``: ``cross_validate(..., params={"groups": groups})`` and
+``GridSearchCV(...).fit(X, y, groups=groups)`` pass each test fold's groups to them.
 
 Examples
 --------
@@ -13,6 +17,9 @@ Examples
 ['accuracy', 'neg_mae', 'neg_total_loss']
 >>> search = GridSearchCV(None, {}, scoring=SCORERS, refit="neg_mae", cv=TimeSeriesSplit(3))
 """
+
+from sklearn.metrics._scorer import _BaseScorer
+from sklearn.utils.metadata_routing import MetadataRequest
 
 __all__ = ["evaluate", "accuracy_scorer", "neg_mae_scorer", "neg_total_loss_scorer", "SCORERS"]
 
@@ -48,54 +55,46 @@ def evaluate(model, X, y, groups=None, per_step=False):
     return estimator.evaluate(X, y, groups=groups, per_step=per_step)
 
 
-def accuracy_scorer(estimator, X, y):
-    """Action accuracy over all horizon steps (the paper's *accuracy*).
+class _TableIScorer(_BaseScorer):
+    """A Table I metric as a scorer: ``scorer(estimator, X, y, groups=None)``.
 
-    Parameters
-    ----------
-    estimator : fitted estimator or Pipeline
-    X : array-like of shape (n_frames, n_channels)
-    y : array-like of shape (n_frames,)
-
-    Returns
-    -------
-    accuracy : float
+    A scikit-learn scorer object (so that multi-metric searches route metadata to it) that
+    requests ``groups`` under metadata routing: with several recordings in a test fold, it
+    scores the windows :func:`evaluate` scores, none straddling two recordings.
     """
-    return evaluate(estimator, X, y)["accuracy"]
+
+    def __init__(self, metric, sign):
+        # (response_method is never called: the metrics come from evaluate)
+        super().__init__(score_func=evaluate, sign=sign, kwargs={}, response_method="predict")
+        self._metric = metric
+
+    def __call__(self, estimator, X, y, groups=None):
+        return self._score(None, estimator, X, y, groups=groups)
+
+    def _score(self, method_caller, estimator, X, y_true, groups=None, **kwargs):
+        if kwargs.get("sample_weight") is not None:
+            raise ValueError("sample_weight is not supported: every window counts the same.")
+        return self._sign * float(evaluate(estimator, X, y_true, groups=groups)[self._metric])
+
+    def _get_metadata_request(self):
+        request = MetadataRequest(owner=self)
+        request.score.add_request(param="groups", alias=True)
+        return request
+
+    def __repr__(self):
+        return f"{'' if self._sign > 0 else 'neg_'}{self._metric}_scorer"
 
 
-def neg_mae_scorer(estimator, X, y):
-    """Negated motion MAE in standardized units over targets and horizon (the paper's *mae*).
+#: Action accuracy over all horizon steps (the paper's *accuracy*):
+#: ``accuracy_scorer(estimator, X, y, groups=None)``.
+accuracy_scorer = _TableIScorer("accuracy", 1)
 
-    Parameters
-    ----------
-    estimator : fitted estimator or Pipeline
-    X : array-like of shape (n_frames, n_channels)
-    y : array-like of shape (n_frames,)
+#: Negated motion MAE in standardized units over targets and horizon (the paper's *mae*).
+neg_mae_scorer = _TableIScorer("mae", -1)
 
-    Returns
-    -------
-    neg_mae : float
-    """
-    return -evaluate(estimator, X, y)["mae"]
-
-
-def neg_total_loss_scorer(estimator, X, y):
-    """Negated total loss ``b1 L1 + b2 L2`` plus penalties (the paper's *total loss*).
-
-    Not comparable across different ``b1``, ``b2``: prefer accuracy and MAE to choose gains.
-
-    Parameters
-    ----------
-    estimator : fitted estimator or Pipeline
-    X : array-like of shape (n_frames, n_channels)
-    y : array-like of shape (n_frames,)
-
-    Returns
-    -------
-    neg_total_loss : float
-    """
-    return -evaluate(estimator, X, y)["total_loss"]
+#: Negated total loss ``b1 L1 + b2 L2`` plus penalties (the paper's *total loss*); not
+#: comparable across different ``b1``, ``b2``: prefer accuracy and MAE to choose gains.
+neg_total_loss_scorer = _TableIScorer("total_loss", -1)
 
 
 #: All scorers by name, for multi-metric search: ``GridSearchCV(scoring=SCORERS, refit=...)``.

@@ -586,3 +586,33 @@ def test_duplicate_channel_names_are_an_error(recording):
     twice = X.rename(columns={X.columns[1]: X.columns[0]})
     with pytest.raises(ValueError, match=rf"duplicate channel names \['{X.columns[0]}'\]"):
         small("gmoe").fit(twice, y)
+
+
+def test_scorers_take_groups_directly_and_through_metadata_routing(recording, fitted):
+    X, y = recording
+    groups = np.repeat([0, 1], [len(X) // 2, len(X) - len(X) // 2])
+    for name, scorer in SCORERS.items():
+        metric = {"accuracy": "accuracy", "neg_mae": "mae", "neg_total_loss": "total_loss"}[name]
+        sign = 1 if name == "accuracy" else -1
+        assert scorer(fitted, X, y, groups=groups) == sign * fitted.evaluate(X, y, groups=groups)[metric]
+    # the windows across the boundary are left out: not the score of one recording
+    assert neg_mae_scorer(fitted, X, y, groups=groups) != neg_mae_scorer(fitted, X, y)
+    # cross-validation over recordings gives each test fold's groups to the scorers
+    recordings = np.repeat([0, 1, 2], len(X) // 3)
+    test = recordings != 0
+    seen = []
+
+    def splits():  # one fold: train on recording 0, test on recordings 1 and 2
+        yield np.flatnonzero(~test), np.flatnonzero(test)
+
+    with sklearn.config_context(enable_metadata_routing=True):
+        est = small("gmoe", max_epochs=1).set_fit_request(groups=True).set_score_request(groups=True)
+        result = cross_validate(est, X, y, cv=list(splits()), scoring=SCORERS, params={"groups": recordings},
+                                return_estimator=True)
+        single = cross_validate(est, X, y, cv=list(splits()), scoring=neg_mae_scorer,
+                                params={"groups": recordings}, return_estimator=True)
+    model = result["estimator"][0]
+    expected = model.evaluate(X[test], y[test], groups=recordings[test])
+    assert result["test_neg_mae"][0] == -expected["mae"]
+    assert result["test_accuracy"][0] == expected["accuracy"]
+    assert single["test_score"][0] == -single["estimator"][0].evaluate(X[test], y[test], groups=recordings[test])["mae"]
