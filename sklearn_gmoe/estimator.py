@@ -446,8 +446,8 @@ class _ForecastNet(NeuralNet):
         return past_rows, future_rows, past_complete & future_complete
 
     def _targets(self, Xs, codes, future_rows, samples):
-        motion = Xs[:, self.target_indices_][future_rows[samples]]
-        return codes[future_rows[samples]], motion
+        rows = future_rows[samples]
+        return codes[rows], Xs[rows[:, :, None], self.target_indices_]
 
     # ------------------------------------------------------------------ public API
     def fit(self, X, y, groups=None):
@@ -578,32 +578,38 @@ class _ForecastNet(NeuralNet):
         """Set what the network computes in closed form from the training and validation
         datasets (``valid`` may be None) before training (nothing here)."""
 
-    def _network_output(self, X, groups=None, motion=True):
-        """Action log-probabilities and standardized motion (None unless ``motion``) per frame."""
+    def _frames(self, X, groups=None):
+        """Standardized frames and the rows of each frame's window."""
         check_is_fitted(self)
         Xs = self._standardize(self._check_frames(X, reset=False))
         groups = self._check_groups(groups, len(Xs))
         rows, _ = self._windows()[0].window_indices(len(Xs), groups)
-        return self._forward(Xs[rows], motion=motion)
+        return Xs, rows
 
-    def _forward(self, windows, motion=True):
-        # Without motion, only the action part of the network runs (the GMoE's gate).
+    def _forward(self, Xs, rows, motion=True):
+        """The network on the windows ``Xs[rows]``, chunk by chunk (memory bounded by a chunk
+        besides what the caller keeps): yields ``(rows slice, action log-probabilities,
+        standardized motion or None)``. Without motion only the action part runs (the gate)."""
         module = self.module_
         module.eval()
-        outputs = []
-        with torch.inference_mode():
-            for start in range(0, len(windows), _PREDICT_CHUNK):
-                batch = torch.from_numpy(windows[start : start + _PREDICT_CHUNK]).to(self.device)
-                chunk = module(batch) if motion else (module.action_log_proba(batch),)
-                outputs.append([part.cpu().numpy() for part in chunk])
-        log_proba, *rest = (np.concatenate(parts) for parts in zip(*outputs))
-        return log_proba, (rest[0] if motion else None)
+        for start in range(0, len(rows), _PREDICT_CHUNK):
+            with torch.inference_mode():
+                batch = torch.from_numpy(Xs[rows[start : start + _PREDICT_CHUNK]]).to(self.device)
+                out = module(batch) if motion else (module.action_log_proba(batch),)
+                out = [part.cpu().numpy() for part in out]
+            yield slice(start, start + len(batch)), out[0], (out[1] if motion else None)
 
-    def _to_units(self, motion):
-        """Standardized motion back to the units of X."""
+    def _action_log_proba(self, X, groups=None):
+        Xs, rows = self._frames(X, groups)
+        return np.concatenate([log_proba for _, log_proba, _ in self._forward(Xs, rows, motion=False)])
+
+    def _to_units(self, motion, out=None):
+        """Standardized motion back to the units of X (into ``out`` if given)."""
         scale = self.scaler_.scale_[self.target_indices_]
         mean = self.scaler_.mean_[self.target_indices_]
-        return motion.astype(np.float64) * scale + mean
+        out = np.multiply(motion, scale, out=out, dtype=np.float64)
+        out += mean
+        return out
 
     def predict(self, X, groups=None):
         """Forecast the target channels of the next ``horizon`` frames after each frame.
@@ -624,7 +630,11 @@ class _ForecastNet(NeuralNet):
         motion : ndarray of shape (n_frames, horizon, n_targets)
             ``motion[t, k]`` forecasts frame ``t + k + 1``, in the units of X.
         """
-        return self._to_units(self._network_output(X, groups)[1])
+        Xs, rows = self._frames(X, groups)
+        out = np.empty((len(rows), self.horizon, len(self.target_indices_)))
+        for part, _, motion in self._forward(Xs, rows):
+            self._to_units(motion, out=out[part])
+        return out
 
     def predict_action_proba(self, X, groups=None):
         """Probabilities of the actions at each of the next ``horizon`` frames.
@@ -641,8 +651,7 @@ class _ForecastNet(NeuralNet):
         proba : ndarray of shape (n_frames, horizon, n_classes)
             Columns in the order of ``classes_``; each ``proba[t, k]`` sums to 1.
         """
-        log_proba, _ = self._network_output(X, groups, motion=False)
-        return np.exp(log_proba.astype(np.float64))
+        return np.exp(self._action_log_proba(X, groups).astype(np.float64))
 
     def predict_proba(self, X, groups=None):
         """Probabilities of the next frame's action, ``P(a_{t+1} | frames t-window+1..t)``.
@@ -676,8 +685,7 @@ class _ForecastNet(NeuralNet):
         actions : ndarray of shape (n_frames, horizon)
             Labels from ``classes_``.
         """
-        log_proba, _ = self._network_output(X, groups, motion=False)
-        return self.classes_[log_proba.argmax(-1)]
+        return self.classes_[self._action_log_proba(X, groups).argmax(-1)]
 
     def evaluate(self, X, y, groups=None, per_step=False):
         """The paper's test metrics (Table I) on labelled frames.
@@ -725,21 +733,36 @@ class _ForecastNet(NeuralNet):
                 f"No frame has a full window of history and horizon of future: each recording "
                 f"needs at least window + horizon = {self.window + self.horizon} frames."
             )
-        actions, motion = self._targets(Xs, codes, future_rows, samples)
-        log_proba, predicted = self._forward(Xs[past_rows[samples]])
-        axis = 0 if per_step else None
-        seen = actions >= 0
-        step_log_proba = np.take_along_axis(log_proba, np.maximum(actions, 0)[..., None], axis=-1)
-        action_loss = -(step_log_proba[..., 0] * seen).sum(axis=axis) / seen.sum(axis=axis)
-        motion_loss = ((predicted - motion) ** 2).mean(axis=(0, 2) if per_step else None)
-        mae = np.abs(predicted - motion).mean(axis=(0, 2) if per_step else None)
+        # Sums per horizon step, chunk by chunk: memory bounded by a chunk, not the recording.
+        sums = dict.fromkeys(("log_loss", "seen", "correct", "squared", "absolute"), 0.0)
+        frames = np.flatnonzero(samples)
+        for part, log_proba, predicted in self._forward(Xs, past_rows[frames]):
+            actions, motion = self._targets(Xs, codes, future_rows, frames[part])
+            seen = actions >= 0
+            picked = np.take_along_axis(log_proba, np.maximum(actions, 0)[..., None], axis=-1)[..., 0]
+            error = predicted.astype(np.float64) - motion
+            sums["log_loss"] = sums["log_loss"] - (picked * seen).sum(axis=0, dtype=np.float64)
+            sums["seen"] = sums["seen"] + seen.sum(axis=0)
+            sums["correct"] = sums["correct"] + (log_proba.argmax(-1) == actions).sum(axis=0)
+            sums["squared"] = sums["squared"] + np.square(error).sum(axis=(0, 2))
+            sums["absolute"] = sums["absolute"] + np.abs(error).sum(axis=(0, 2))
+        n, n_targets = len(frames), len(self.target_indices_)
+        if per_step:
+            action_loss = sums["log_loss"] / sums["seen"]
+            accuracy = sums["correct"] / n
+            motion_loss, mae = sums["squared"] / (n * n_targets), sums["absolute"] / (n * n_targets)
+        else:
+            action_loss = sums["log_loss"].sum() / sums["seen"].sum()
+            accuracy = sums["correct"].sum() / (n * self.horizon)
+            motion_loss = sums["squared"].sum() / (n * self.horizon * n_targets)
+            mae = sums["absolute"].sum() / (n * self.horizon * n_targets)
         with torch.no_grad():
             penalty = float(self._penalty())
         metrics = {
             "total_loss": self.b1 * action_loss + self.b2 * motion_loss + penalty,
             "action_loss": action_loss,
             "motion_loss": motion_loss,
-            "accuracy": (log_proba.argmax(-1) == actions).mean(axis=axis),
+            "accuracy": accuracy,
             "mae": mae,
         }
         return {
