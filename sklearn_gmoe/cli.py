@@ -406,11 +406,18 @@ def _predict(args):
     model = _load_model(args.model)
     X, _, groups = _load_logs([args.log], labels=False)
     try:
-        table = forecast_table(model, X, groups=groups)
+        table = forecast_table(model, X, groups=groups, steps=args.steps)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    table.to_csv(args.out, index=False, float_format="%.6g")
-    _say(args, f"Wrote {len(table)} rows ({len(X)} frames x {table['step'].max()} steps, "
+    if args.out.lower().endswith(".parquet"):
+        try:
+            table.to_parquet(args.out, index=False)
+        except ImportError:
+            raise UsageError(f"{args.out}: writing Parquet needs pyarrow (python -m pip install "
+                             f"pyarrow), or give a .csv file") from None
+    else:
+        table.to_csv(args.out, index=False, float_format="%.6g")
+    _say(args, f"Wrote {len(table)} rows ({len(X)} frames x {table['step'].nunique()} steps, "
                f"{table.shape[1] - 4} channels) to {args.out}")
     return 0
 
@@ -517,7 +524,10 @@ def _parser():
     predict.add_argument("model", metavar="MODEL")
     predict.add_argument("log", metavar="LOG")
     predict.add_argument("--out", default="predictions.csv",
-                         help="CSV file (default predictions.csv)")
+                         help="CSV file (default predictions.csv); a name ending in .parquet "
+                              "writes Parquet (needs pyarrow: the extra sklearn-gmoe[parquet])")
+    predict.add_argument("--steps", type=_int_list, default=None, metavar="K,K",
+                         help="only these horizon steps, 1 = the next frame (default: all)")
     predict.set_defaults(run=_predict)
 
     replay = commands.add_parser(

@@ -603,15 +603,16 @@ class _ForecastNet(NeuralNet):
         Xs, rows = self._frames(X, groups)
         return np.concatenate([log_proba for _, log_proba, _ in self._forward(Xs, rows, motion=False)])
 
-    def _to_units(self, motion, out=None):
-        """Standardized motion back to the units of X (into ``out`` if given)."""
-        scale = self.scaler_.scale_[self.target_indices_]
-        mean = self.scaler_.mean_[self.target_indices_]
+    def _to_units(self, motion, out=None, targets=slice(None)):
+        """Standardized motion (of the ``targets`` positions among the forecast channels) back
+        to the units of X, into ``out`` if given."""
+        scale = self.scaler_.scale_[self.target_indices_[targets]]
+        mean = self.scaler_.mean_[self.target_indices_[targets]]
         out = np.multiply(motion, scale, out=out, dtype=np.float64)
         out += mean
         return out
 
-    def predict(self, X, groups=None):
+    def predict(self, X, groups=None, *, steps=None, targets=None):
         """Forecast the target channels of the next ``horizon`` frames after each frame.
 
         Row ``t`` is predicted from frames ``t - window + 1 ... t``; frames without a full
@@ -624,17 +625,38 @@ class _ForecastNet(NeuralNet):
             Frames in time order, with the channels seen in :meth:`fit`.
         groups : array-like of shape (n_frames,), default=None
             Recording of each frame.
+        steps : sequence of int or None, default=None
+            Only these horizon steps (1 is the next frame), in this order; None: all. The output
+            holds only them, which bounds its memory on long recordings.
+        targets : sequence of str or int, or None, default=None
+            Only these forecast channels (names of ``target_names_`` or positions among them),
+            in this order; None: all.
 
         Returns
         -------
-        motion : ndarray of shape (n_frames, horizon, n_targets)
-            ``motion[t, k]`` forecasts frame ``t + k + 1``, in the units of X.
+        motion : ndarray of shape (n_frames, n_steps, n_targets)
+            ``motion[t, k]`` forecasts frame ``t + k + 1`` (``t + steps[k]``), in the units of X.
         """
+        step_index = self._horizon_steps(steps)
+        target_index = _resolve_channels(targets, np.asarray(self.target_names_, dtype=object),
+                                         len(self.target_indices_), "targets")
         Xs, rows = self._frames(X, groups)
-        out = np.empty((len(rows), self.horizon, len(self.target_indices_)))
+        out = np.empty((len(rows), len(step_index), len(target_index)))
         for part, _, motion in self._forward(Xs, rows):
-            self._to_units(motion, out=out[part])
+            self._to_units(motion[:, step_index][:, :, target_index], out=out[part],
+                           targets=target_index)
         return out
+
+    def _horizon_steps(self, steps):
+        """0-based positions of the 1-based horizon ``steps`` (all when None)."""
+        if steps is None:
+            return np.arange(self.horizon)
+        values = np.asarray(steps)
+        if values.ndim != 1 or values.size == 0 or values.dtype.kind not in "iu" \
+                or values.min() < 1 or values.max() > self.horizon:
+            raise ValueError(f"steps must be horizon steps from 1 to {self.horizon} (1 is the next "
+                             f"frame); got {steps!r}.")
+        return values - 1
 
     def predict_action_proba(self, X, groups=None):
         """Probabilities of the actions at each of the next ``horizon`` frames.

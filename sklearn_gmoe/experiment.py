@@ -154,7 +154,7 @@ def _fit(model, X, y, groups):
     return model.fit(X, y, **params)
 
 
-def forecast(model, X, groups=None):
+def forecast(model, X, groups=None, steps=None):
     """Action probabilities and motion forecast of every frame, the motion in the units of ``X``.
 
     Parameters
@@ -167,6 +167,8 @@ def forecast(model, X, groups=None):
         Frames in time order.
     groups : array-like of shape (n_frames,), default=None
         Recording of each frame.
+    steps : sequence of int or None, default=None
+        Only these horizon steps (1 is the next frame); None: all.
 
     Returns
     -------
@@ -191,8 +193,8 @@ def forecast(model, X, groups=None):
     """
     estimator = _final_estimator(model)
     Xt = _transform(model, X)
-    proba = estimator.predict_action_proba(Xt, groups=groups)
-    motion = estimator.predict(Xt, groups=groups)
+    motion = estimator.predict(Xt, groups=groups, steps=steps)
+    proba = estimator.predict_action_proba(Xt, groups=groups)[:, estimator._horizon_steps(steps)]
     if isinstance(model, Pipeline) and len(model.steps) > 1:
         # Per-channel affine maps: two probe frames (zeros and ones) give offset and scale.
         probe = np.zeros((2, estimator.n_features_in_))
@@ -207,10 +209,11 @@ def forecast(model, X, groups=None):
         motion=motion,
         classes=np.asarray(estimator.classes_),
         targets=np.asarray(estimator.target_names_),
+        steps=estimator._horizon_steps(steps) + 1,
     )
 
 
-def forecast_table(model, X, groups=None):
+def forecast_table(model, X, groups=None, steps=None):
     """The forecast of every frame as a tidy table, one row per frame and horizon step.
 
     Parameters
@@ -222,10 +225,12 @@ def forecast_table(model, X, groups=None):
         :func:`~sklearn_gmoe.datasets.load_recording` gives) is the time.
     groups : array-like of shape (n_frames,), default=None
         Recording of each frame.
+    steps : sequence of int or None, default=None
+        Only these horizon steps (1 is the next frame); None: all.
 
     Returns
     -------
-    table : DataFrame of n_frames * horizon rows
+    table : DataFrame of n_frames * horizon rows (n_frames * len(steps))
         ``time``: the frame the forecast is made at (the window ends there; the first
         ``window - 1`` frames of a recording have a window padded with its first frame);
         ``step``: 1 to ``horizon``, the forecast frame is ``step`` frames later;
@@ -245,14 +250,14 @@ def forecast_table(model, X, groups=None):
     >>> list(table.columns)
     ['time', 'step', 'action', 'probability', 'l_shoe_fz']
     """
-    result = forecast(model, X, groups=groups)
+    result = forecast(model, X, groups=groups, steps=steps)
     n_frames, horizon, n_targets = result.motion.shape
     time_index = X.index.to_numpy() if isinstance(X, pd.DataFrame) else np.arange(n_frames)
     best = result.proba.argmax(-1)
     table = pd.DataFrame(
         {
             "time": np.repeat(time_index, horizon),
-            "step": np.tile(np.arange(1, horizon + 1), n_frames),
+            "step": np.tile(result.steps, n_frames),
             "action": result.classes[best].ravel(),
             "probability": np.take_along_axis(result.proba, best[..., None], -1).ravel(),
         }

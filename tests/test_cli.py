@@ -214,3 +214,29 @@ def test_an_output_in_a_missing_folder_fails_before_any_work(model_file, logs, t
             else ["predict", str(model_file), str(logs[0]), "--quiet"])
     status, lines = run_error([*argv, "--out", str(out)], capsys)
     assert status == 2 and len(lines) == 1 and "does not exist" in lines[0]
+
+
+def test_predict_writes_only_the_steps_asked_for(model_file, logs, tmp_path):
+    out = tmp_path / "few.csv"
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--steps", "5,1", "--quiet"]) == 0
+    table = pd.read_csv(out)
+    X, _ = load_recording(logs[0])
+    assert len(table) == 2 * len(X) and list(table["step"][:2]) == [5, 1]
+    full = forecast(load(model_file), X)
+    k = list(full.targets).index("l_shoe_fz")
+    np.testing.assert_allclose(table[table["step"] == 5]["l_shoe_fz"], full.motion[:, 4, k], rtol=1e-5)
+
+
+def test_predict_steps_beyond_the_horizon_are_a_one_line_error(model_file, logs, tmp_path, capsys):
+    status, lines = run_error(["predict", str(model_file), str(logs[0]), "--out", str(tmp_path / "p.csv"),
+                               "--steps", "6"], capsys)
+    assert status == 2 and len(lines) == 1 and "steps must be horizon steps from 1 to 5" in lines[0]
+
+
+def test_predict_writes_parquet(model_file, logs, tmp_path):
+    pytest.importorskip("pyarrow")
+    out = tmp_path / "p.parquet"
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--steps", "1", "--quiet"]) == 0
+    table = pd.read_parquet(out)
+    X, _ = load_recording(logs[0])
+    assert len(table) == len(X) and list(table.columns[:4]) == ["time", "step", "action", "probability"]

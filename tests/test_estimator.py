@@ -616,3 +616,16 @@ def test_scorers_take_groups_directly_and_through_metadata_routing(recording, fi
     assert result["test_neg_mae"][0] == -expected["mae"]
     assert result["test_accuracy"][0] == expected["accuracy"]
     assert single["test_score"][0] == -single["estimator"][0].evaluate(X[test], y[test], groups=recordings[test])["mae"]
+
+
+def test_predict_returns_only_the_steps_and_targets_asked_for(recording, fitted):
+    X, _ = recording
+    full = fitted.predict(X)
+    names = list(fitted.target_names_)
+    part = fitted.predict(X, steps=[5, 1], targets=[names[2], names[0]])
+    np.testing.assert_array_equal(part, full[:, [4, 0]][:, :, [2, 0]])
+    np.testing.assert_array_equal(fitted.predict(X, targets=[1]), full[:, :, [1]])
+    with pytest.raises(ValueError, match="steps must be horizon steps from 1 to 5"):
+        fitted.predict(X, steps=[0])
+    with pytest.raises(ValueError, match="targets names channels that are not in"):
+        fitted.predict(X, targets=["l_shoe_tz"])

@@ -120,3 +120,31 @@ def test_what_cannot_be_saved_safely_is_named(recording, tmp_path):
         save(gmoe(max_epochs=1, callbacks=[("log", PrintLog())]).fit(X, y), tmp_path / "m.safetensors")
     with pytest.raises(ValueError, match="not an estimator of sklearn-gmoe"):
         save(make_pipeline(StandardScaler()).fit(X), tmp_path / "m.safetensors")
+
+
+class _Marker:
+    """Unpickling this creates a file: the proof that a loader ran the file's code."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_a_pickle_that_would_run_code_is_never_unpickled(tmp_path, capsys):
+    import joblib
+
+    from sklearn_gmoe.cli import main
+
+    marker = tmp_path / "code-ran"
+    crafted = tmp_path / "model.safetensors"
+    joblib.dump(_Marker(str(marker)), crafted)
+    with pytest.raises(ValueError, match="model.safetensors: not a sklearn-gmoe model file"):
+        load(crafted)
+    log = tmp_path / "log.txt"
+    X, y = make_recording(duration=4.0, random_state=0)
+    X.assign(label=y).reset_index().to_csv(log, sep=" ", index=False)
+    assert main(["evaluate", str(crafted), str(log)]) == 2
+    assert "not a sklearn-gmoe model file" in capsys.readouterr().err
+    assert not marker.exists()
