@@ -74,13 +74,16 @@ def test_the_optimizer_state_is_saved_only_when_asked(recording, tmp_path):
     np.testing.assert_array_equal(loaded.predict(X), est.predict(X))
 
 
-def test_loading_runs_no_class_the_file_names_outside_the_libraries(recording, tmp_path):
+def saved_contents(recording, path):
+    """The tensors and metadata of a freshly saved small model, to tamper with."""
     X, y = recording
-    path = tmp_path / "model.safetensors"
     save(gmoe(max_epochs=1).fit(X, y), path)
     with safe_open(path, framework="pt") as handle:
-        metadata = handle.metadata()
-        tensors = {k: handle.get_tensor(k) for k in handle.keys()}
+        return {k: handle.get_tensor(k) for k in handle.keys()}, handle.metadata()
+
+
+def test_loading_runs_no_class_the_file_names_outside_the_libraries(recording, tmp_path):
+    tensors, metadata = saved_contents(recording, tmp_path / "model.safetensors")
     header = json.loads(metadata["model"])
     header["estimator"]["class"] = "os.system"
     evil = tmp_path / "evil.safetensors"
@@ -98,12 +101,7 @@ def test_files_that_are_not_models_are_clear_errors(recording, tmp_path):
     save_file({}, bare)
     with pytest.raises(ValueError, match=r"bare.safetensors: not a sklearn-gmoe model file"):
         load(bare)
-    X, y = recording
-    path = tmp_path / "model.safetensors"
-    save(gmoe(max_epochs=1).fit(X, y), path)
-    with safe_open(path, framework="pt") as handle:
-        metadata = handle.metadata()
-        tensors = {k: handle.get_tensor(k) for k in handle.keys()}
+    tensors, metadata = saved_contents(recording, tmp_path / "model.safetensors")
     future = tmp_path / "future.safetensors"
     save_file(tensors, future, metadata={**metadata, "format_version": "99"})
     with pytest.raises(ValueError, match=r"future.safetensors: written in model file format '99'"):
