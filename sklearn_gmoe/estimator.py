@@ -637,10 +637,10 @@ class _ForecastNet(NeuralNet):
         motion : ndarray of shape (n_frames, n_steps, n_targets)
             ``motion[t, k]`` forecasts frame ``t + k + 1`` (``t + steps[k]``), in the units of X.
         """
+        Xs, rows = self._frames(X, groups)
         step_index = self._horizon_steps(steps)
         target_index = _resolve_channels(targets, np.asarray(self.target_names_, dtype=object),
                                          len(self.target_indices_), "targets")
-        Xs, rows = self._frames(X, groups)
         out = np.empty((len(rows), len(step_index), len(target_index)))
         for part, _, motion in self._forward(Xs, rows):
             self._to_units(motion[:, step_index][:, :, target_index], out=out[part],
