@@ -56,6 +56,9 @@ def _write_atomically(path, write):
                              f".{os.path.basename(path)}.{os.getpid()}.tmp")
     try:
         write(temporary)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # as a file opened for writing would be
         os.replace(temporary, path)
     finally:
         if os.path.exists(temporary):
