@@ -22,6 +22,11 @@ frame's action. The references:
 - logistic regression and random forest on the flattened window (window 3) for the next
   action, C chosen on validation accuracy; "current action continues" reads the current label.
 
+Across logs (both shared logs present): each model fitted as above on the first 90 % of one log
+forecasts every frame of the other (with a full window of 10 frames behind it and its horizon),
+in the standardized units of the training log, next to zero velocity and the ridge references
+(window and alpha chosen on the training log's validation part).
+
 Note on the real logs (their README): each action is one block in a fixed order, so the test
 part of each log holds actions that the training part lacks (``None`` in the 2022-04-19 log,
 ``stoop-back`` in the 2022-05-11 one): next-action accuracy there is 0 for every model that
@@ -81,7 +86,9 @@ class Split:
         self.X, self.labels = X, np.asarray(y)
         self.parts = split_in_time(len(X))
         values = X.to_numpy(np.float64)
-        self.Z = StandardScaler().fit(values[self.parts[0]]).transform(values)
+        scaler = StandardScaler().fit(values[self.parts[0]])
+        self.mean, self.scale = scaler.mean_, scaler.scale_
+        self.Z = scaler.transform(values)
         self.targets = np.array([X.columns.get_loc(c) for c in PAPER_TARGETS])
         self.classes = np.unique(self.labels[: self.parts[1].stop])
         self.codes = action_codes(self.classes, self.labels)
@@ -111,6 +118,16 @@ class Split:
     def test(self, window):
         return self.samples(self.parts[2], window, first=0)
 
+    def other(self, X, window):
+        """The samples of every frame of another recording ``X`` (from its 10th frame on), in
+        this split's standardized units."""
+        values = X[self.X.columns].to_numpy(np.float64)
+        other = Split.__new__(Split)
+        other.X, other.targets = X, self.targets
+        other.Z = (values - self.mean) / self.scale
+        other.codes = np.full(len(X), -1)
+        return other.samples(range(0, len(X)), window)
+
 
 def row(motion_pred, test, zero_velocity, next_action=None):
     mae = np.abs(motion_pred - test["motion"]).mean(axis=(0, 2)) if motion_pred is not None else None
@@ -119,8 +136,9 @@ def row(motion_pred, test, zero_velocity, next_action=None):
             "accuracy": accuracy}
 
 
-def ridge_reference(split, change):
-    """Window and alpha by validation MAE; forecasts of the future frames or of the change."""
+def ridge_reference(split, change, test=None):
+    """Window and alpha by validation MAE; forecasts of the future frames or of the change, of
+    the test part (or of ``test(window)``'s samples)."""
     best = None
     for window in WINDOWS:
         train, valid = (split.samples(p, window) for p in split.parts[:2])
@@ -141,7 +159,8 @@ def ridge_reference(split, change):
             if best is None or mae < best[0]:
                 best = (mae, window, alpha, model, forecast)
     _, window, alpha, model, forecast = best
-    return forecast(model, split.test(window)), f"window {window}, alpha {alpha:g}"
+    samples = split.test(window) if test is None else test(window)
+    return forecast(model, samples), f"window {window}, alpha {alpha:g}"
 
 
 def action_references(split, window=3):
@@ -165,7 +184,7 @@ def action_references(split, window=3):
     return out
 
 
-def network_row(make, split, seed, max_epochs):
+def fit_network(make, split, seed, max_epochs):
     est = make(seed)
     fit_end = split.parts[1].stop
     params = {"targets": list(PAPER_TARGETS), "horizon": HORIZON,
@@ -175,17 +194,62 @@ def network_row(make, split, seed, max_epochs):
     est.set_params(**params)
     tic = time.perf_counter()
     est.fit(split.X.iloc[:fit_end], split.labels[:fit_end])
-    fit_time = time.perf_counter() - tic
+    return est, f"{len(est.history_)} epochs, {time.perf_counter() - tic:.0f} s"
+
+
+def standardized_motion(est, split, X):
+    train = split.X.iloc[split.parts[0]].to_numpy(np.float64)[:, split.targets]
+    return (est.predict(X) - train.mean(axis=0)) / train.std(axis=0)
+
+
+def across_logs(splits, wanted, max_epochs):
+    """Rows of each model fitted on one log and scored on every frame of the other."""
+    for (name, split), (other_name, other) in ((splits[0], splits[1]), (splits[1], splits[0])):
+        test = split.other(other.X, 1)
+        zero_velocity = np.repeat(test["last"][:, None], HORIZON, axis=1)
+        zv_mae = np.abs(zero_velocity - test["motion"]).mean(axis=(0, 2))
+        rows = {}
+        for label, make in NETWORKS.items():
+            if wanted(label):
+                est, note = fit_network(make, split, 0, max_epochs)
+                first = max(WINDOWS) - 1  # the frames Split.samples forecasts from
+                motion = standardized_motion(est, split, other.X)[first : first + len(test["motion"])]
+                rows[label] = (row(motion, test, zv_mae), note)
+        rows["zero velocity"] = (row(zero_velocity, test, zv_mae), "the last frame repeated")
+        for label, change in (("ridge", False), ("ridge on the change", True)):
+            if wanted(label):
+                predicted, note = ridge_reference(split, change, lambda w: split.other(other.X, w))
+                rows[label] = (row(predicted, test, zv_mae), note)
+        yield f"trained on {name} (first 90 %), tested on all of {other_name}, {len(test['motion'])} forecasts", rows
+
+
+def network_row(make, split, seed, max_epochs):
+    est, note = fit_network(make, split, seed, max_epochs)
     window = est.window
     start = split.parts[2].start - window + 1  # windows of the test frames reach back
     X_test = split.X.iloc[start:]
     n = len(split.test(window)["motion"])
-    motion = est.predict(X_test)[window - 1 : window - 1 + n]
+    motion = standardized_motion(est, split, X_test)[window - 1 : window - 1 + n]
     proba = est.predict_proba(X_test)[window - 1 : window - 1 + n]
-    train = split.X.iloc[split.parts[0]].to_numpy(np.float64)[:, split.targets]
-    Z_motion = (motion - train.mean(axis=0)) / train.std(axis=0)
     next_action = proba.argmax(-1)  # codes: the estimator's classes_ are split.classes
-    return Z_motion, next_action, f"{len(est.history_)} epochs, {fit_time:.0f} s"
+    return motion, next_action, note
+
+
+def print_table(title, rows):
+    print(f"\n{title}")
+    header = (f"{'model':24s} {'1 s MAE':>8s} " + " ".join(f"{s * 40:>5d}ms" for s in STEPS)
+              + f" {'>zv':>4s} {'acc':>6s}  note")
+    print(header)
+    print("-" * len(header))
+    for label, (r, note) in rows.items():
+        mae = r["mae"]
+        if mae is None:
+            cells = " ".join(f"{'—':>{w}s}" for w in (8, 7, 7, 7, 7, 4))
+        else:
+            cells = (f"{mae.mean():8.4f} " + " ".join(f"{mae[s - 1]:7.4f}" for s in STEPS)
+                     + f" {r['worse_than_zv']:4d}")
+        acc = f"{r['accuracy']:6.3f}" if r["accuracy"] is not None else f"{'—':>6s}"
+        print(f"{label:24s} {cells} {acc}  {note}", flush=True)
 
 
 def main(argv=None):
@@ -201,6 +265,7 @@ def main(argv=None):
     def use(name):
         return wanted is None or any(w.lower() in name.lower() for w in wanted)
 
+    logs = []
     for name, X, y in recordings(args.recordings.split(",")):
         split = Split(X, y)
         test = split.test(1)
@@ -228,22 +293,15 @@ def main(argv=None):
         if use("logistic") or use("forest") or use("current"):
             for label, (predicted, note) in action_references(split).items():
                 rows[label] = (row(None, test, zv_mae, predicted), note)
-        print(f"\n{name}: {len(X)} frames, test frames {split.parts[2].start}-{len(X) - 1}, "
-              f"{len(test['motion'])} forecasts; test actions "
-              f"{sorted(set(split.labels[split.parts[2]]))}; {len(split.classes)} actions before the test part")
-        header = (f"{'model':24s} {'1 s MAE':>8s} " + " ".join(f"{s * 40:>5d}ms" for s in STEPS)
-                  + f" {'>zv':>4s} {'acc':>6s}  note")
-        print(header)
-        print("-" * len(header))
-        for label, (r, note) in rows.items():
-            mae = r["mae"]
-            if mae is None:
-                cells = " ".join(f"{'—':>{w}s}" for w in (8, 7, 7, 7, 7, 4))
-            else:
-                cells = (f"{mae.mean():8.4f} " + " ".join(f"{mae[s - 1]:7.4f}" for s in STEPS)
-                         + f" {r['worse_than_zv']:4d}")
-            acc = f"{r['accuracy']:6.3f}" if r["accuracy"] is not None else f"{'—':>6s}"
-            print(f"{label:24s} {cells} {acc}  {note}", flush=True)
+        print_table(f"{name}: {len(X)} frames, test frames {split.parts[2].start}-{len(X) - 1}, "
+                    f"{len(test['motion'])} forecasts; test actions "
+                    f"{sorted(set(split.labels[split.parts[2]]))}; {len(split.classes)} actions "
+                    f"before the test part", rows)
+        if name in LOGS:
+            logs.append((name, split))
+    if len(logs) == 2:
+        for title, rows in across_logs(logs, use, 3 if args.quick else None):
+            print_table(f"Across logs: {title}", rows)
 
 
 if __name__ == "__main__":
