@@ -269,12 +269,17 @@ def _warn_gaps(time, starts, nominal, where):
     warnings.warn(RecordingGapWarning(message, gaps), stacklevel=3)
 
 
+def _segment_bounds(segments):
+    """``(first, stop)`` rows of each run of equal segment ids."""
+    bounds = np.flatnonzero(np.diff(segments)) + 1
+    return zip(np.r_[0, bounds], np.r_[bounds, len(segments)])
+
+
 def _wrap_angles(angles, segments):
     """Each angle channel unwrapped in time and shifted by whole turns to a median within
     (-π, π], per segment."""
     out = np.empty_like(angles)
-    bounds = np.flatnonzero(np.diff(segments)) + 1
-    for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, len(angles)]):
+    for lo, hi in _segment_bounds(segments):
         block = np.unwrap(angles[lo:hi], axis=0)
         turns = np.ceil((np.median(block, axis=0) - np.pi) / (2 * np.pi))  # median - 2π turns in (-π, π]
         out[lo:hi] = block - 2 * np.pi * turns
@@ -284,8 +289,7 @@ def _wrap_angles(angles, segments):
 def _resample(time, channels, labels, segments, fs):
     """Resample each segment on its own uniform grid (linear channels, nearest labels)."""
     out_time, out_channels, out_labels, out_segments = [], [], [], []
-    bounds = np.flatnonzero(np.diff(segments)) + 1
-    for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, len(time)]):
+    for lo, hi in _segment_bounds(segments):
         t = time[lo:hi]
         count = int(np.floor((t[-1] - t[0]) * fs + 1e-6)) + 1
         grid = t[0] + np.arange(count) / fs

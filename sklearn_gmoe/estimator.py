@@ -50,6 +50,12 @@ class _WindowDataset(torch.utils.data.Dataset):
         return self.windows[i], (self.actions[i], self.motion[i])
 
 
+def _action_codes(classes, labels):
+    """Index of each label in the sorted ``classes``, -1 for a label not in them."""
+    classes, labels = np.asarray(classes), np.asarray(labels)
+    return np.where(np.isin(labels, classes), np.searchsorted(classes, labels), -1)
+
+
 class _NoSingletonBatches(torch.utils.data.Sampler):
     """Mini-batches of ``batch_size`` indices of ``sampler``, none of a single index.
 
@@ -403,8 +409,8 @@ class _ForecastNet(NeuralNet):
 
     def _codes(self, labels, warm=False):
         """Index of each label in ``classes_``; an error for a label not in them."""
-        codes = np.searchsorted(self.classes_, labels)
-        unknown = (codes == len(self.classes_)) | (self.classes_[np.minimum(codes, len(self.classes_) - 1)] != labels)
+        codes = _action_codes(self.classes_, labels)
+        unknown = codes < 0
         if unknown.any():
             new = list(dict.fromkeys(labels[unknown]))
             where = ("the network trained on" if warm else "classes=")
@@ -738,17 +744,15 @@ class _ForecastNet(NeuralNet):
         Xs = self._standardize(self._check_frames(X, reset=False))
         labels = self._check_labels(y, len(Xs))
         groups = self._check_groups(groups, len(Xs))
-        known = np.isin(labels, self.classes_)
-        if not known.all():
+        codes = _action_codes(self.classes_, labels)  # -1, which no prediction matches
+        if (codes < 0).any():
             warnings.warn(
-                f"y has actions not seen in fit: {sorted(set(labels[~known].tolist()))[:5]} "
+                f"y has actions not seen in fit: {sorted(set(labels[codes < 0].tolist()))[:5]} "
                 f"(known: {list(self.classes_)}). The network cannot predict them: they count as "
                 f"errors in the accuracy and are left out of the action loss.",
                 UserWarning,
                 stacklevel=2,
             )
-        # unseen actions get code -1, which no prediction matches
-        codes = np.where(known, np.searchsorted(self.classes_, labels), -1)
         past_rows, future_rows, samples = self._samples(len(Xs), groups)
         if not samples.any():
             raise ValueError(
@@ -768,16 +772,13 @@ class _ForecastNet(NeuralNet):
             sums["correct"] = sums["correct"] + (log_proba.argmax(-1) == actions).sum(axis=0)
             sums["squared"] = sums["squared"] + np.square(error).sum(axis=(0, 2))
             sums["absolute"] = sums["absolute"] + np.abs(error).sum(axis=(0, 2))
-        n, n_targets = len(frames), len(self.target_indices_)
-        if per_step:
-            action_loss = sums["log_loss"] / sums["seen"]
-            accuracy = sums["correct"] / n
-            motion_loss, mae = sums["squared"] / (n * n_targets), sums["absolute"] / (n * n_targets)
-        else:
-            action_loss = sums["log_loss"].sum() / sums["seen"].sum()
-            accuracy = sums["correct"].sum() / (n * self.horizon)
-            motion_loss = sums["squared"].sum() / (n * self.horizon * n_targets)
-            mae = sums["absolute"].sum() / (n * self.horizon * n_targets)
+        if not per_step:  # over all steps at once
+            sums = {name: value.sum() for name, value in sums.items()}
+        forecasts = len(frames) * (1 if per_step else self.horizon)
+        action_loss = sums["log_loss"] / sums["seen"]
+        accuracy = sums["correct"] / forecasts
+        motion_loss, mae = (sums[name] / (forecasts * len(self.target_indices_))
+                            for name in ("squared", "absolute"))
         with torch.no_grad():
             penalty = float(self._penalty())
         metrics = {

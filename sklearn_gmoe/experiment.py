@@ -382,9 +382,9 @@ def action_codes(classes, labels):
     >>> action_codes(np.array(["standing", "walking"]), ["walking", "running", "standing"])
     array([ 1, -1,  0])
     """
-    classes, labels = np.asarray(classes), np.asarray(labels)
-    known = np.isin(labels, classes)
-    return np.where(known, np.searchsorted(classes, labels), -1)
+    from .estimator import _action_codes
+
+    return _action_codes(classes, labels)
 
 
 def _cross_entropy(proba, codes):

@@ -108,16 +108,20 @@ def _fitted_attributes(obj):
             if name.endswith("_") and not name.startswith("_")}
 
 
+def _encode_items(items, kind, name, tensors):
+    """``{key: value}`` of a step's parameters or fitted attributes (``kind``) as JSON."""
+    return {k: _encode(v, f"{kind} {k!r} of step {name!r}", tensors, f"{name}/{kind}/{k}")
+            for k, v in items}
+
+
 def _encode_transformer(step, name, tensors):
     if not _class_name(type(step)).startswith(("sklearn.", "sklearn_gmoe.")):
         raise ValueError(f"cannot save step {name!r}: {type(step).__name__} is not a scikit-learn "
                          f"or sklearn-gmoe transformer (use joblib for files you trust).")
     return {
         "class": _class_name(type(step)),
-        "params": {k: _encode(v, f"parameter {k!r} of step {name!r}", tensors, f"{name}/params/{k}")
-                   for k, v in step.get_params(deep=False).items()},
-        "fitted": {k: _encode(v, f"attribute {k!r} of step {name!r}", tensors, f"{name}/fitted/{k}")
-                   for k, v in _fitted_attributes(step).items()},
+        "params": _encode_items(step.get_params(deep=False).items(), "parameter", name, tensors),
+        "fitted": _encode_items(_fitted_attributes(step).items(), "attribute", name, tensors),
         # set_output(transform="pandas"), which keeps the channel names for the next step
         "output": getattr(step, "_sklearn_output_config", {}).get("transform"),
     }
@@ -141,10 +145,10 @@ def _encode_estimator(est, name, tensors, optimizer):
     scaler = est.scaler_
     header = {
         "class": _class_name(type(est)),
-        "params": {k: _encode(v, f"parameter {k!r} of step {name!r}", tensors, f"{name}/params/{k}")
-                   for k, v in params.items() if not k.startswith("_")},  # skorch's own
-        "fitted": {k: _encode(v, f"attribute {k!r} of step {name!r}", tensors, f"{name}/fitted/{k}")
-                   for k, v in vars(est).items() if k in _FITTED},
+        "params": _encode_items(((k, v) for k, v in params.items() if not k.startswith("_")),
+                                "parameter", name, tensors),  # without skorch's own
+        "fitted": _encode_items(((k, v) for k, v in vars(est).items() if k in _FITTED),
+                                "attribute", name, tensors),
         "scaler": _encode_transformer(scaler, f"{name}.scaler_", tensors),
         "frozen": [k for k, p in est.module_.named_parameters() if not p.requires_grad],
         "history": json.loads(json.dumps(list(est.history_), default=_json_default)),
@@ -183,11 +187,9 @@ def _decode_transformer(header, tensors, path):
 
 
 def _decode_estimator(header, name, tensors, path):
-    est = _decode_transformer({**header, "fitted": {}}, tensors, path)
+    est = _decode_transformer(header, tensors, path)
     if not _is_network_estimator(est):
         raise ValueError(f"{path}: {header['class']!r} is not an estimator of sklearn-gmoe")
-    for key, value in header["fitted"].items():
-        setattr(est, key, _decode(value, tensors, path))
     est.scaler_ = _decode_transformer(header["scaler"], tensors, path)
     est.initialize()
     prefix = f"{name}/module/"
