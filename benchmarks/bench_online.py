@@ -7,8 +7,8 @@ trained for one epoch on a short synthetic recording: latency does not depend on
 
 Prints, each beside its reference:
 
-- ``OnlinePredictor.step`` (array frame; dict and Series frames; a Pipeline with a
-  BodyWeightNormalizer; the LSTM baseline): median and p99 per step, the share of the 40 ms
+- ``OnlinePredictor.step`` (array frame; dict and Series frames; the body-weight
+  normalization inside, ``body_mass``; the LSTM baseline): median and p99 per step, the share of the 40 ms
   budget of a 25 Hz frame (target: median <= 1 ms; the paper reports 30 ms per step, the same
   network in Keras takes about 65 ms on this machine class);
 - the ways it could be done without the predictor: a plain ``module_`` forward of one window
@@ -31,14 +31,13 @@ import time
 
 import numpy as np
 import torch
-from sklearn.pipeline import make_pipeline
 from threadpoolctl import threadpool_limits
 
 from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier
 from sklearn_gmoe.channels import ANGLES, WRENCHES
 from sklearn_gmoe.datasets import make_recording
-from sklearn_gmoe.online import OnlinePredictor, export_onnx
-from sklearn_gmoe.preprocessing import BodyWeightNormalizer
+from sklearn_gmoe.export import export_onnx
+from sklearn_gmoe.online import OnlinePredictor
 
 BUDGET_MS = 40.0  # one frame at 25 Hz
 REFERENCES = "[target <= 1 ms; paper 30 ms, Keras 65 ms]"
@@ -100,7 +99,7 @@ def main():
 
     # Without the predictor: the network on one window, and the estimator's public API.
     module = gmoe.module_.eval()
-    windows = torch.from_numpy(gmoe.scaler_.transform(arrays).astype(np.float32))
+    windows = torch.from_numpy(gmoe._inputs(arrays)[0])
     windows = windows.unfold(0, gmoe.window, 1).transpose(1, 2).contiguous()
     with torch.inference_mode():
         report("plain module_ forward, one window", *timed(lambda w: module(w[None]), windows, 500))
@@ -115,10 +114,9 @@ def main():
     report("OnlinePredictor.step, array frame", *stepping(online, arrays, 5000), REFERENCES)
     report("OnlinePredictor.step, dict frame", *stepping(online, dicts, 2000))
     report("OnlinePredictor.step, Series frame", *stepping(online, series, 2000))
-    pipeline = make_pipeline(
-        BodyWeightNormalizer(), GMoERegressorClassifier(targets=targets, max_epochs=1, random_state=0)
-    ).fit(X, y)
-    report("Pipeline(BodyWeightNormalizer, GMoE).step", *stepping(OnlinePredictor(pipeline), series, 1000))
+    weighted = GMoERegressorClassifier(targets=targets, body_mass=79.0, max_epochs=1, random_state=0)
+    weighted.fit(X, y)
+    report("GMoE(body_mass=79).step, array frame", *stepping(OnlinePredictor(weighted), arrays, 2000))
     paper = GMoERegressorClassifier(**{**PAPER_GMOE, "max_epochs": 1}, targets=targets, random_state=0)
     paper.fit(X, y)
     report(f"PAPER_GMOE ({paper.n_parameters_ / 1e6:.2f} M).step, array frame",

@@ -52,7 +52,8 @@ from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClass
 from sklearn_gmoe.channels import PAPER_TARGETS
 from sklearn_gmoe.datasets import load_recording, make_recording
 from sklearn_gmoe.estimator import _ridge_features
-from sklearn_gmoe.experiment import action_codes, split_in_time
+from sklearn_gmoe.experiment import split_in_time
+from sklearn_gmoe.metrics import action_codes
 
 DATA = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data")
 LOGS = ("lifting_2022_04_19_25hz.txt", "lifting_2022_05_11_25hz.txt")

@@ -4,8 +4,8 @@ Grid search over the loss gains b1 and b2
 
 The GMoE loss is ``b1 L1 + b2 L2``: ``L1`` the cross-entropy of the actions, ``L2`` the mean
 squared error of the motion. This example searches the two gains with scikit-learn's
-:class:`~sklearn.model_selection.GridSearchCV` on a pipeline that first normalizes the shoe
-wrenches by the body weight, as the paper does, and scores every setting with the paper's
+:class:`~sklearn.model_selection.GridSearchCV` on an estimator that normalizes the shoe
+wrenches by the body weight inside, as the paper does, and scores every setting with the paper's
 metrics (:data:`sklearn_gmoe.metrics.SCORERS`).
 
 With a single recording, the folds must respect time: a
@@ -19,35 +19,31 @@ it, each fit on 8 minutes of data takes minutes.
 """
 
 # %%
-# Data and pipeline
-# -----------------
+# Data and estimator
+# ------------------
 import matplotlib.pyplot as plt
 import pandas as pd
 from sklearn.model_selection import GridSearchCV, TimeSeriesSplit
-from sklearn.pipeline import make_pipeline
 
 from sklearn_gmoe import GMoERegressorClassifier
 from sklearn_gmoe.channels import ANGLES, WRENCHES
 from sklearn_gmoe.datasets import make_recording
 from sklearn_gmoe.metrics import SCORERS
-from sklearn_gmoe.preprocessing import BodyWeightNormalizer
 
 mass = 79.0
 X, y = make_recording(duration=100.0, mass=mass, random_state=5)
 
-pipe = make_pipeline(
-    BodyWeightNormalizer(mass=mass),
-    GMoERegressorClassifier(
-        targets=ANGLES + WRENCHES,
-        gate_hidden=(64, 32),
-        expert_hidden=16,
-        lr=3e-3,
-        batch_size=64,
-        max_epochs=3,
-        random_state=0,
-    ),
+est = GMoERegressorClassifier(
+    targets=ANGLES + WRENCHES,
+    body_mass=mass,  # the shoe wrenches per body weight inside; forecasts in N and N m
+    gate_hidden=(64, 32),
+    expert_hidden=16,
+    lr=3e-3,
+    batch_size=64,
+    max_epochs=3,
+    random_state=0,
 )
-pipe
+est
 
 # %%
 # Search
@@ -60,18 +56,15 @@ pipe
 # Every action should appear in every training part of the split (``evaluate`` counts actions
 # never seen in ``fit`` as errors, with a warning); this recording has all four in its first
 # third.
-grid = {
-    "gmoeregressorclassifier__b1": [0.02, 1.0],
-    "gmoeregressorclassifier__b2": [0.2, 5.0],
-}
-search = GridSearchCV(pipe, grid, scoring=SCORERS, refit="neg_mae", cv=TimeSeriesSplit(2))
+grid = {"b1": [0.02, 1.0], "b2": [0.2, 5.0]}
+search = GridSearchCV(est, grid, scoring=SCORERS, refit="neg_mae", cv=TimeSeriesSplit(2))
 search.fit(X, y)
 print("best:", search.best_params_)
 
 # %%
 # The results, one row per setting:
 results = pd.DataFrame(search.cv_results_)
-results = results.rename(columns=lambda c: c.replace("param_gmoeregressorclassifier__", ""))
+results = results.rename(columns=lambda c: c.replace("param_", ""))
 columns = ["b1", "b2", "mean_test_accuracy", "mean_test_neg_mae", "mean_test_neg_total_loss",
            "rank_test_neg_mae", "mean_fit_time"]
 results[columns].round(3)

@@ -18,8 +18,9 @@ and 4 epochs. The estimator's defaults are the paper's network and training.
 # Four recordings, four subjects
 # ------------------------------
 # Each recording comes from a subject of a different body mass. The shoe forces scale with the
-# mass, so each recording's wrenches are divided by its subject's body weight before stacking
-# (:class:`~sklearn_gmoe.preprocessing.BodyWeightNormalizer`), as the paper normalizes them.
+# mass, so each frame carries its subject's body mass in a ``body_mass`` channel and the
+# estimator divides the wrenches by it (``body_mass="body_mass"``), as the paper normalizes
+# them; its forecasts come back in N and N m.
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
@@ -29,13 +30,12 @@ from sklearn.model_selection import GroupKFold, cross_validate
 from sklearn_gmoe import GMoERegressorClassifier
 from sklearn_gmoe.channels import ANGLES, WRENCHES
 from sklearn_gmoe.datasets import make_recording
-from sklearn_gmoe.preprocessing import BodyWeightNormalizer
 
 masses = [62.0, 71.0, 79.0, 93.0]
 frames, labels, groups = [], [], []
 for subject, mass in enumerate(masses):
     X_rec, y_rec = make_recording(duration=40.0, mass=mass, random_state=10 + subject)
-    frames.append(BodyWeightNormalizer(mass=mass).fit_transform(X_rec))
+    frames.append(X_rec.assign(body_mass=mass))
     labels.append(y_rec)
     groups.append(np.full(len(X_rec), subject))
 X = pd.concat(frames, ignore_index=True)
@@ -55,6 +55,7 @@ sklearn.set_config(enable_metadata_routing=True)
 
 est = GMoERegressorClassifier(
     targets=ANGLES + WRENCHES,
+    body_mass="body_mass",
     gate_hidden=(64, 32),
     expert_hidden=16,
     lr=3e-3,

@@ -113,7 +113,7 @@ def _is_pickle(path):
 
 def _load_model(path):
     _check_file(path)
-    from .estimator import split_pipeline
+    from .preprocessing import split_pipeline
 
     if _is_pickle(path):
         import joblib
@@ -178,7 +178,8 @@ def _positive_float(text):
 # ---------------------------------------------------------------------------------- demo
 def _demo(args):
     from .estimator import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier
-    from .experiment import PAPER_TABLE, format_table, run_experiment
+    from .experiment import PAPER_TABLE, run_experiment
+    from .reporting import format_table
 
     _threads(args)
     trials = args.trials or (PAPER_TRIALS if args.paper else QUICK["trials"] if args.quick
@@ -308,27 +309,25 @@ def _demo_figures(args, result, X, y, groups):
 
 # ---------------------------------------------------------------------------------- train
 def _train(args):
-    from .channels import ANGLES, WRENCHES
-    from .experiment import EpochProgress, make_model
+    from .estimator import GMoERegressorClassifier
+    from .progress import EpochProgress
 
     _threads(args)
     _check_out(args.out)
     X, y, groups = _load_logs(args.logs, labels=True)
-    targets = [c for c in ANGLES + WRENCHES if c in X.columns]
     callbacks = None if args.quiet else [("progress", EpochProgress("training", leave=True))]
-    model = make_model("gmoe", mass=args.mass, window=args.window, horizon=args.horizon,
-                       targets=targets, gate_hidden=args.gate_hidden,
-                       expert_hidden=args.expert_hidden, max_epochs=args.max_epochs,
-                       random_state=args.seed, callbacks=callbacks)
+    model = estimator = GMoERegressorClassifier(
+        body_mass=args.mass, window=args.window, horizon=args.horizon,
+        gate_hidden=args.gate_hidden, expert_hidden=args.expert_hidden,
+        max_epochs=args.max_epochs, random_state=args.seed, callbacks=callbacks)
     start = time.perf_counter()
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Training interrupted")  # said below
-            model.fit(X, y, gmoeregressorclassifier__groups=groups)
+            model.fit(X, y, groups=groups)
     except ValueError as error:
         raise UsageError(str(error)) from None
     fit_time = time.perf_counter() - start
-    estimator = model[-1]
     history = estimator.history_
     if estimator.interrupted_:
         print(f"gmoe: interrupted after {len(history)} complete epoch(s): training did not finish, "
@@ -348,7 +347,8 @@ def _train(args):
     row = history[best]
     print(f"Trained GMoE on {len(X)} frames of {len(args.logs)} log(s), "
           f"{len(estimator.classes_)} actions ({', '.join(map(str, estimator.classes_))}), "
-          f"{len(targets)} forecast channels, window {args.window}, horizon {args.horizon}: "
+          f"{len(estimator.target_indices_)} forecast channels, window {args.window}, "
+          f"horizon {args.horizon}: "
           f"{estimator.n_parameters_:,} parameters, {len(history)} epochs in {fit_time:.0f} s.")
     if "valid_loss" in row:
         print(f"Best epoch {best + 1} on the validation part (last 20 % of the frames): total loss "
@@ -363,17 +363,20 @@ def _evaluate(args):
     import numpy as np
     import pandas as pd
 
-    from .experiment import _transform, action_codes, format_table, persistence_scores
-    from .metrics import evaluate
+    from .metrics import action_codes, evaluate
+    from .preprocessing import split_pipeline
+    from .references import persistence_scores
+    from .reporting import format_table
 
     model = _load_model(args.model)
     X, y, groups = _load_logs(args.logs, labels=True)
-    estimator = model[-1] if hasattr(model, "steps") else model
+    transformers, estimator = split_pipeline(model)
     try:
         metrics = evaluate(model, X, y, groups=groups)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    Z = estimator.scaler_.transform(np.asarray(_transform(model, X), dtype=np.float64))
+    Z, _ = estimator._inputs(np.asarray(X if transformers is None else transformers.transform(X),
+                                        dtype=np.float64))
     codes = action_codes(estimator.classes_, y)
     references = persistence_scores(Z, codes, groups, window=estimator.window,
                                     horizon=estimator.horizon,
@@ -403,7 +406,7 @@ The CSV has one row per frame and horizon step:
 
 
 def _predict(args):
-    from .experiment import forecast_table
+    from .reporting import forecast_table
 
     _check_out(args.out)
     model = _load_model(args.model)
@@ -427,7 +430,7 @@ def _predict(args):
 
 # ---------------------------------------------------------------------------------- replay
 def _replay(args):
-    from .online import replay
+    from .replay import replay
 
     model = _load_model(args.model)
     X, y, _ = _load_logs([args.log], labels=False)
@@ -483,16 +486,19 @@ def _parser():
 
     train = commands.add_parser(
         "train", parents=[common], help="train GMoE on labelled logs",
-        description="Train GMoE (the paper's network, forecasting the 66 joint angles and 12 "
-                    "shoe wrenches) on one or more labelled logs; several logs are several "
+        description="Train the default GMoE (forecasting the 66 joint angles and 12 shoe "
+                    "wrenches) on one or more labelled logs; several logs are several "
                     "recordings. The last 20 % of the frames stop training early. Saves "
-                    "Pipeline(BodyWeightNormalizer(mass), GMoERegressorClassifier) as a "
-                    "safetensors model file (no code runs on load); an --out ending in .joblib "
-                    "writes a pickle instead (load only pickles you trust).",
+                    "GMoERegressorClassifier(body_mass=MASS), which forecasts in the units of "
+                    "the logs (N, N m), as a safetensors model file (no code runs on load); an "
+                    "--out ending in .joblib writes a pickle instead (load only pickles you "
+                    "trust).",
     )
     train.add_argument("logs", nargs="+", metavar="LOG")
     train.add_argument("--mass", type=_positive_float, default=79.0,
-                       help="body mass of the subject, kg (default 79)")
+                       help="body mass of the subject, kg (default 79): the shoe wrenches are "
+                            "divided by the body weight inside the model, which forecasts them "
+                            "in N and N m all the same")
     train.add_argument("--window", type=_positive_int, default=5, help="past frames (default 5)")
     train.add_argument("--horizon", type=_positive_int, default=25,
                        help="future frames to forecast (default 25)")

@@ -16,16 +16,18 @@ import torch
 from skorch import NeuralNet
 from skorch.callbacks import EarlyStopping, LRScheduler, PassthroughScoring
 from sklearn.base import BaseEstimator
-from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.linear_model import RidgeCV
-from sklearn.utils._param_validation import Interval, StrOptions, validate_parameter_constraints
-from sklearn.utils.validation import check_array, check_is_fitted, check_random_state
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.metaestimators import available_if
+from sklearn.utils.validation import check_array, check_is_fitted, check_random_state, validate_data
 
 from .network import GMoENetwork, GuidedLoss, LSTMNetwork
-from .preprocessing import SlidingWindows, _resolve_channels
+from .metrics import action_codes, add_sums, step_sums, table_i
+from .preprocessing import (BodyWeightNormalizer, SlidingWindows, _resolve_channels,
+                            _resolve_targets, check_groups, check_labels, forecast_windows)
 
-__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "split_pipeline"]
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE"]
 
 # Frames per forward pass at prediction time: bounds memory on long recordings.
 _PREDICT_CHUNK = 2048
@@ -48,12 +50,6 @@ class _WindowDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, i):
         return self.windows[i], (self.actions[i], self.motion[i])
-
-
-def _action_codes(classes, labels):
-    """Index of each label in the sorted ``classes``, -1 for a label not in them."""
-    classes, labels = np.asarray(classes), np.asarray(labels)
-    return np.where(np.isin(labels, classes), np.searchsorted(classes, labels), -1)
 
 
 class _NoSingletonBatches(torch.utils.data.Sampler):
@@ -125,6 +121,7 @@ class _ForecastNet(NeuralNet):
         "horizon": [Interval(numbers.Integral, 1, None, closed="left")],
         "targets": [list, tuple, np.ndarray, pd.Index, None],
         "classes": ["array-like", None],
+        "body_mass": [Interval(numbers.Real, 0, None, closed="neither"), str, None],
         "b1": [Interval(numbers.Real, 0, None, closed="left")],
         "b2": [Interval(numbers.Real, 0, None, closed="left")],
         "l1": [Interval(numbers.Real, 0, None, closed="left")],
@@ -306,17 +303,24 @@ class _ForecastNet(NeuralNet):
         return BaseEstimator.get_metadata_routing(self)
 
     # ------------------------------------------------------------------ data checks
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        # fit needs y, the action label of each frame
+        tags.target_tags.required = True
+        tags.target_tags.one_d_labels = True
+        return tags
+
     def _check_params(self):
-        params = {name: getattr(self, name) for name in self._parameter_constraints}
-        validate_parameter_constraints(
-            self._parameter_constraints, params, caller_name=type(self).__name__
-        )
+        """scikit-learn's validation of the parameters (``_parameter_constraints``), plus the
+        checks that relate several parameters (in the subclasses)."""
+        BaseEstimator._validate_params(self)
 
     def _check_frames(self, X, reset):
         """Validate frames: numeric, finite, and the channels seen in fit (by name and number).
 
-        This is ``validate_data`` done by hand: sklearn's pandas path costs about 3 ms per call
-        on 144 columns, the whole budget of a prediction.
+        In :meth:`fit` (``reset``) this is scikit-learn's ``validate_data``. At prediction the
+        same checks run by hand: ``validate_data`` on a DataFrame of 144 channels costs about
+        3 ms per call (``benchmarks/bench_online.py``), the whole budget of a prediction.
         """
         names = None
         if isinstance(X, pd.DataFrame):
@@ -337,18 +341,15 @@ class _ForecastNet(NeuralNet):
                 duplicated = list(dict.fromkeys(X.columns[X.columns.duplicated()]))
                 raise ValueError(f"X has duplicate channel names {duplicated[:5]}: each channel "
                                  f"needs a name of its own.")
-            values = X.to_numpy(dtype=np.float64)
-        else:
-            values = check_array(X, dtype=np.float64, ensure_all_finite=False)
-        if values.ndim != 2 or values.shape[0] == 0:
-            raise ValueError(f"X must be 2-D with one row per frame; got shape {values.shape}.")
         if reset:
-            self.n_features_in_ = values.shape[1]
-            if names is not None:
-                self.feature_names_in_ = names
-            elif hasattr(self, "feature_names_in_"):
-                del self.feature_names_in_
+            values = validate_data(self, X, reset=True, dtype=np.float64, ensure_all_finite=False)
         else:
+            if names is not None:
+                values = X.to_numpy(dtype=np.float64)
+            else:
+                values = check_array(X, dtype=np.float64, ensure_all_finite=False)
+            if values.ndim != 2 or values.shape[0] == 0:
+                raise ValueError(f"X must be 2-D with one row per frame; got shape {values.shape}.")
             self._check_channels(names, values.shape[1])
         bad = ~np.isfinite(values)
         if bad.any():
@@ -356,9 +357,11 @@ class _ForecastNet(NeuralNet):
             fitted_names = getattr(self, "feature_names_in_", None)
             column = fitted_names[col] if fitted_names is not None else f"column {col}"
             label = f"row {row}" + (f" (index {X.index[row]!r})" if names is not None else "")
+            value = "NaN" if np.isnan(values[row, col]) else values[row, col]
             raise ValueError(
-                f"X contains {values[row, col]} in channel {column!r} at {label}; "
-                f"{int(bad.sum())} non-finite values in all. Interpolate or drop them first."
+                f"X contains {value} in channel {column!r} at {label}; "
+                f"{int(bad.sum())} non-finite values (NaN or infinity) in all. Interpolate or "
+                f"drop them first."
             )
         return values
 
@@ -387,29 +390,13 @@ class _ForecastNet(NeuralNet):
             )
         if n_channels != self.n_features_in_:
             raise ValueError(
-                f"X has {n_channels} channels, but {type(self).__name__} was fitted with "
-                f"{self.n_features_in_}."
+                f"X has {n_channels} features, but {type(self).__name__} is expecting "
+                f"{self.n_features_in_} features as input (the channels of fit)."
             )
-
-    def _check_labels(self, y, n_frames):
-        if y is None:
-            raise ValueError("y (the action label of each frame) is required.")
-        labels = np.asarray(y.to_numpy() if isinstance(y, pd.Series) else y)
-        if labels.ndim != 1:
-            raise ValueError(f"y must be 1-D, one action label per frame; got shape {labels.shape}.")
-        if len(labels) != n_frames:
-            raise ValueError(f"y has {len(labels)} labels but X has {n_frames} frames.")
-        missing = pd.isna(labels)
-        if missing.any():
-            raise ValueError(
-                f"y has a missing label at row {int(np.flatnonzero(missing)[0])}. The label "
-                f"'None' is a class; read files with pandas keep_default_na=False."
-            )
-        return labels
 
     def _codes(self, labels, warm=False):
         """Index of each label in ``classes_``; an error for a label not in them."""
-        codes = _action_codes(self.classes_, labels)
+        codes = action_codes(self.classes_, labels)
         unknown = codes < 0
         if unknown.any():
             new = list(dict.fromkeys(labels[unknown]))
@@ -423,33 +410,37 @@ class _ForecastNet(NeuralNet):
             )
         return codes
 
-    def _check_groups(self, groups, n_frames):
-        if groups is None:
-            return None
-        groups = np.asarray(groups)
-        if groups.shape != (n_frames,):
-            raise ValueError(
-                f"groups must give the recording of each frame: expected {n_frames} values, "
-                f"got shape {groups.shape}."
-            )
-        return groups
+    def _resolve_targets(self, names, n_channels):
+        mass = None if self.normalizer_ is None else self.normalizer_.mass_column_
+        targets = _resolve_targets(self.targets, names, n_channels, exclude=mass)
+        if mass is not None and mass in targets:
+            raise ValueError(f"targets include the body-mass channel {self.body_mass!r}: it is a "
+                             f"unit, not a signal to forecast.")
+        return targets
 
-    def _standardize(self, values):
-        """``scaler_.transform`` without its input validation (``_check_frames`` does it)."""
-        return ((values - self.scaler_.mean_) / self.scaler_.scale_).astype(np.float32)
+    def _normalize(self, values):
+        """Frames with the wrenches divided by the body weight, and each frame's body weight
+        (N), or ``(values, None)`` without ``body_mass``."""
+        if self.normalizer_ is None:
+            return values, None
+        weight = self.normalizer_._body_weight(values)
+        values = values.copy()
+        values[:, self.normalizer_.columns_] /= weight[:, None]
+        return values, weight
+
+    def _inputs(self, values):
+        """The network's inputs from checked frames: ``(standardized float32 frames, body
+        weight of each frame or None)``. Every path to the network goes through here."""
+        values, weight = self._normalize(values)
+        inputs = ((values - self.scaler_.mean_) / self.scaler_.scale_).astype(np.float32)
+        if weight is not None and self.normalizer_.mass_column_ is not None:
+            inputs[:, self.normalizer_.mass_column_] = 0.0  # a unit, not a signal
+        return inputs, weight
 
     # ------------------------------------------------------------------ windows
-    def _windows(self):
-        past = SlidingWindows(self.window)
-        future = SlidingWindows(self.horizon, direction="future")
-        return past, future
-
-    def _samples(self, n_frames, groups):
+    def _samples(self, n_frames, groups, what="X"):
         """Past and future rows of each frame, and which frames have both complete."""
-        past, future = self._windows()
-        past_rows, past_complete = past.window_indices(n_frames, groups)
-        future_rows, future_complete = future.window_indices(n_frames, groups)
-        return past_rows, future_rows, past_complete & future_complete
+        return forecast_windows(n_frames, groups, self.window, self.horizon, what)
 
     def _targets(self, Xs, codes, future_rows, samples):
         rows = future_rows[samples]
@@ -488,11 +479,15 @@ class _ForecastNet(NeuralNet):
         # warm_start continues the network it has: same channels, actions and standardization
         warm = self.warm_start and self.initialized_ and hasattr(self, "scaler_")
         values = self._check_frames(X, reset=not warm)
-        labels = self._check_labels(y, len(values))
-        groups = self._check_groups(groups, len(values))
+        labels = check_labels(y, len(values))
+        groups = check_groups(groups, len(values))
         if not warm:
             names = getattr(self, "feature_names_in_", None)
-            self.target_indices_ = _resolve_channels(self.targets, names, values.shape[1], "targets")
+            self.normalizer_ = None
+            if self.body_mass is not None:
+                self.normalizer_ = BodyWeightNormalizer(mass=self.body_mass).fit(
+                    X if names is not None else values)
+            self.target_indices_ = self._resolve_targets(names, values.shape[1])
             self.target_names_ = (
                 names[self.target_indices_]
                 if names is not None
@@ -505,25 +500,17 @@ class _ForecastNet(NeuralNet):
         validation = np.arange(n_frames) >= round(n_frames * (1 - self.validation_fraction))
         # The validation part is a recording of its own: no training window reaches into it.
         recording = pd.factorize(groups)[0] if groups is not None else np.zeros(n_frames, int)
-        past_rows, future_rows, samples = self._samples(n_frames, 2 * recording + validation)
+        past_rows, future_rows, samples = self._samples(n_frames, 2 * recording + validation, None)
         train, valid = samples & ~validation, samples & validation
-        if not train.any():
-            shortest = np.bincount(recording[~validation]).min()
-            raise ValueError(
-                f"No training window: each recording needs at least window + horizon = "
-                f"{self.window + self.horizon} frames in its training part, the shortest has "
-                f"{shortest} (of {n_frames} frames, validation_fraction={self.validation_fraction})."
-            )
-        if self.validation_fraction > 0 and not valid.any():
-            raise ValueError(
-                f"The validation part ({int(validation.sum())} frames, the last "
-                f"validation_fraction={self.validation_fraction} of X) is shorter than "
-                f"window + horizon = {self.window + self.horizon}: use more frames or a larger "
-                f"validation_fraction."
-            )
+        parts = [(~validation, "training")] + [(validation, "validation")] * (self.validation_fraction > 0)
+        for part, name in parts:
+            if not (samples & part).any():  # the error, for this part alone
+                self._samples(int(part.sum()), recording[part],
+                              f"The {name} part of X (validation_fraction="
+                              f"{self.validation_fraction}, {int(part.sum())} of {n_frames} frames)")
         if not warm:
-            self.scaler_ = StandardScaler().fit(values[~validation])
-        Xs = self._standardize(values)
+            self.scaler_ = StandardScaler().fit(self._normalize(values)[0][~validation])
+        Xs, _ = self._inputs(values)
 
         def dataset(mask):
             actions, motion = self._targets(Xs, codes, future_rows, mask)
@@ -560,17 +547,18 @@ class _ForecastNet(NeuralNet):
             self.interrupted_ = True
             raise
 
-    def partial_fit(self, X, y=None, classes=None, **fit_params):
-        """Not supported: windows, the scaler and the actions are set up by :meth:`fit`.
-
-        ``warm_start=True`` makes each :meth:`fit` continue training the network it has (same
-        actions, same standardization).
-        """
-        raise NotImplementedError(
+    def _no_partial_fit(self):
+        raise AttributeError(
             f"{type(self).__name__} does not support partial_fit: fit builds the windows, the "
             f"standardization and the actions from whole recordings. Use warm_start=True to "
             f"continue training with each fit."
         )
+
+    @available_if(_no_partial_fit)
+    def partial_fit(self, X, y=None, classes=None, **fit_params):
+        """Not supported (the estimators have no ``partial_fit``): windows, the scaler and the
+        actions are set up by :meth:`fit`. ``warm_start=True`` makes each :meth:`fit` continue
+        training the network it has (same actions, same standardization)."""
 
     def best_epoch(self):
         """The epoch (from 1) whose weights the network kept: the best on ``monitor``, or
@@ -585,12 +573,12 @@ class _ForecastNet(NeuralNet):
         datasets (``valid`` may be None) before training (nothing here)."""
 
     def _frames(self, X, groups=None):
-        """Standardized frames and the rows of each frame's window."""
+        """The network's inputs (:meth:`_inputs`) and the rows of each frame's window."""
         check_is_fitted(self)
-        Xs = self._standardize(self._check_frames(X, reset=False))
-        groups = self._check_groups(groups, len(Xs))
-        rows, _ = self._windows()[0].window_indices(len(Xs), groups)
-        return Xs, rows
+        Xs, weight = self._inputs(self._check_frames(X, reset=False))
+        groups = check_groups(groups, len(Xs))
+        rows, _ = SlidingWindows(self.window).window_indices(len(Xs), groups)
+        return Xs, weight, rows
 
     def _forward(self, Xs, rows, motion=True):
         """The network on the windows ``Xs[rows]``, chunk by chunk (memory bounded by a chunk
@@ -606,16 +594,19 @@ class _ForecastNet(NeuralNet):
             yield slice(start, start + len(batch)), out[0], (out[1] if motion else None)
 
     def _action_log_proba(self, X, groups=None):
-        Xs, rows = self._frames(X, groups)
+        Xs, _, rows = self._frames(X, groups)
         return np.concatenate([log_proba for _, log_proba, _ in self._forward(Xs, rows, motion=False)])
 
-    def _to_units(self, motion, out=None, targets=slice(None)):
-        """Standardized motion (of the ``targets`` positions among the forecast channels) back
-        to the units of X, into ``out`` if given."""
-        scale = self.scaler_.scale_[self.target_indices_[targets]]
-        mean = self.scaler_.mean_[self.target_indices_[targets]]
-        out = np.multiply(motion, scale, out=out, dtype=np.float64)
-        out += mean
+    def _to_units(self, motion, weight=None, out=None, targets=slice(None)):
+        """Standardized motion ``(n, steps, targets)`` (of the ``targets`` positions among the
+        forecast channels) back to the units of X, into ``out`` if given: the wrenches times
+        ``weight``, the body weight of the frame each forecast is made at."""
+        channels = self.target_indices_[targets]
+        out = np.multiply(motion, self.scaler_.scale_[channels], out=out, dtype=np.float64)
+        out += self.scaler_.mean_[channels]
+        if weight is not None:
+            wrenches = np.isin(channels, self.normalizer_.columns_)
+            out[..., wrenches] *= weight[:, None, None]
         return out
 
     def predict(self, X, groups=None, *, steps=None, targets=None):
@@ -643,13 +634,14 @@ class _ForecastNet(NeuralNet):
         motion : ndarray of shape (n_frames, n_steps, n_targets)
             ``motion[t, k]`` forecasts frame ``t + k + 1`` (``t + steps[k]``), in the units of X.
         """
-        Xs, rows = self._frames(X, groups)
+        Xs, weight, rows = self._frames(X, groups)
         step_index = self._horizon_steps(steps)
         target_index = _resolve_channels(targets, np.asarray(self.target_names_, dtype=object),
                                          len(self.target_indices_), "targets")
         out = np.empty((len(rows), len(step_index), len(target_index)))
         for part, _, motion in self._forward(Xs, rows):
-            self._to_units(motion[:, step_index][:, :, target_index], out=out[part],
+            self._to_units(motion[:, step_index][:, :, target_index],
+                           None if weight is None else weight[part], out=out[part],
                            targets=target_index)
         return out
 
@@ -741,10 +733,10 @@ class _ForecastNet(NeuralNet):
             horizon steps), the errors in standardized units.
         """
         check_is_fitted(self)
-        Xs = self._standardize(self._check_frames(X, reset=False))
-        labels = self._check_labels(y, len(Xs))
-        groups = self._check_groups(groups, len(Xs))
-        codes = _action_codes(self.classes_, labels)  # -1, which no prediction matches
+        Xs, _ = self._inputs(self._check_frames(X, reset=False))
+        labels = check_labels(y, len(Xs))
+        groups = check_groups(groups, len(Xs))
+        codes = action_codes(self.classes_, labels)  # -1, which no prediction matches
         if (codes < 0).any():
             warnings.warn(
                 f"y has actions not seen in fit: {sorted(set(labels[codes < 0].tolist()))[:5]} "
@@ -754,44 +746,16 @@ class _ForecastNet(NeuralNet):
                 stacklevel=2,
             )
         past_rows, future_rows, samples = self._samples(len(Xs), groups)
-        if not samples.any():
-            raise ValueError(
-                f"No frame has a full window of history and horizon of future: each recording "
-                f"needs at least window + horizon = {self.window + self.horizon} frames."
-            )
         # Sums per horizon step, chunk by chunk: memory bounded by a chunk, not the recording.
-        sums = dict.fromkeys(("log_loss", "seen", "correct", "squared", "absolute"), 0.0)
+        sums = None
         frames = np.flatnonzero(samples)
         for part, log_proba, predicted in self._forward(Xs, past_rows[frames]):
             actions, motion = self._targets(Xs, codes, future_rows, frames[part])
-            seen = actions >= 0
-            picked = np.take_along_axis(log_proba, np.maximum(actions, 0)[..., None], axis=-1)[..., 0]
-            error = predicted.astype(np.float64) - motion
-            sums["log_loss"] = sums["log_loss"] - (picked * seen).sum(axis=0, dtype=np.float64)
-            sums["seen"] = sums["seen"] + seen.sum(axis=0)
-            sums["correct"] = sums["correct"] + (log_proba.argmax(-1) == actions).sum(axis=0)
-            sums["squared"] = sums["squared"] + np.square(error).sum(axis=(0, 2))
-            sums["absolute"] = sums["absolute"] + np.abs(error).sum(axis=(0, 2))
-        if not per_step:  # over all steps at once
-            sums = {name: value.sum() for name, value in sums.items()}
-        forecasts = len(frames) * (1 if per_step else self.horizon)
-        action_loss = sums["log_loss"] / sums["seen"]
-        accuracy = sums["correct"] / forecasts
-        motion_loss, mae = (sums[name] / (forecasts * len(self.target_indices_))
-                            for name in ("squared", "absolute"))
+            sums = add_sums(sums, step_sums(actions, log_proba=log_proba, predicted=predicted,
+                                            motion=motion))
         with torch.no_grad():
             penalty = float(self._penalty())
-        metrics = {
-            "total_loss": self.b1 * action_loss + self.b2 * motion_loss + penalty,
-            "action_loss": action_loss,
-            "motion_loss": motion_loss,
-            "accuracy": accuracy,
-            "mae": mae,
-        }
-        return {
-            name: np.asarray(value, dtype=np.float64) if per_step else float(value)
-            for name, value in metrics.items()
-        }
+        return table_i(sums, b1=self.b1, b2=self.b2, penalty=penalty, per_step=per_step)
 
     def score(self, X, y, groups=None, sample_weight=None):
         """Accuracy of the next frame's action (the first horizon step of :meth:`evaluate`).
@@ -828,11 +792,21 @@ _COMMON_PARAMETERS = """
     horizon : int, default=25
         Future frames to forecast (``T = 25``: 1 s at 25 Hz).
     targets : list of str or int, or None, default=None
-        Channels to forecast, by name (X a DataFrame) or position; None forecasts every channel.
+        Channels to forecast, by name (X a DataFrame) or position. None: the paper's targets
+        (:data:`~sklearn_gmoe.channels.PAPER_TARGETS`, the joint angles and shoe wrenches) that
+        X has, by name, or by position for an array of the paper's 144 channels; every channel
+        when X has none of them.
     classes : array-like or None, default=None
         Every action, declared up front: ``classes_`` and the columns of the probabilities
         follow it even where ``fit`` sees only some of them (a cross-validation fold, a
         recording); a label of ``y`` not in it is an error. None: the actions ``fit`` sees.
+    body_mass : float, str or None, default=None
+        Body mass (kg) by which the shoe wrenches are divided (times g) before the network, as
+        the paper does (:class:`~sklearn_gmoe.preprocessing.BodyWeightNormalizer`); forecasts
+        come back in the units of X (N, N m) all the same. A name: the channel of X that holds
+        the body mass of each frame, for recordings of several subjects in one fit (it is not an
+        input of the network, nor a target). None: the wrenches as they are. With one subject
+        a number changes nothing (the network standardizes its inputs).
     b1 : float, default=1.0
         Gain of the action loss ``L1`` (cross-entropy) in ``L = b1 L1 + b2 L2``.
     b2 : float, default=0.2
@@ -888,6 +862,8 @@ _ATTRIBUTES = """
         Channel names, when X was a DataFrame with string column names.
     target_indices_ : ndarray of int
         Positions of the forecast channels.
+    normalizer_ : BodyWeightNormalizer or None
+        The body-weight normalization of the wrenches (``body_mass``), or None.
     target_names_ : ndarray of str
         Names of the forecast channels (``x<i>`` without column names).
     scaler_ : sklearn.preprocessing.StandardScaler
@@ -1024,6 +1000,7 @@ class GMoERegressorClassifier(_ForecastNet):
         horizon=25,
         targets=None,
         classes=None,
+        body_mass=None,
         b1=1.0,
         b2=0.2,
         experts_per_action=1,
@@ -1070,6 +1047,7 @@ class GMoERegressorClassifier(_ForecastNet):
         self.horizon = horizon
         self.targets = targets
         self.classes = classes
+        self.body_mass = body_mass
         self.b1 = b1
         self.b2 = b2
         self.experts_per_action = experts_per_action
@@ -1350,6 +1328,7 @@ class LSTMRegressorClassifier(_ForecastNet):
         horizon=25,
         targets=None,
         classes=None,
+        body_mass=None,
         b1=1.0,
         b2=0.2,
         action_hidden=(512, 256, 128, 16),
@@ -1386,6 +1365,7 @@ class LSTMRegressorClassifier(_ForecastNet):
         self.horizon = horizon
         self.targets = targets
         self.classes = classes
+        self.body_mass = body_mass
         self.b1 = b1
         self.b2 = b2
         self.action_hidden = action_hidden
@@ -1400,48 +1380,3 @@ class LSTMRegressorClassifier(_ForecastNet):
 
     def _network_params(self):
         return {"action_hidden": tuple(self.action_hidden), "motion_hidden": tuple(self.motion_hidden)}
-
-
-def split_pipeline(model, fitted=True):
-    """The frame transformers and the forecasting estimator of a model.
-
-    Parameters
-    ----------
-    model : estimator or Pipeline
-        A :class:`GMoERegressorClassifier`, an :class:`LSTMRegressorClassifier` or a Pipeline
-        ending in one.
-    fitted : bool, default=True
-        Check that the estimator and the transformers are fitted (NotFittedError otherwise).
-
-    Returns
-    -------
-    transformers : Pipeline or None
-        The steps before the estimator (None when there are none).
-    estimator : GMoERegressorClassifier or LSTMRegressorClassifier
-        The final step.
-
-    Examples
-    --------
-    >>> from sklearn.pipeline import make_pipeline
-    >>> from sklearn_gmoe.preprocessing import BodyWeightNormalizer
-    >>> pipe = make_pipeline(BodyWeightNormalizer(), GMoERegressorClassifier())
-    >>> transformers, estimator = split_pipeline(pipe, fitted=False)
-    >>> len(transformers), type(estimator).__name__
-    (1, 'GMoERegressorClassifier')
-    """
-    transformers, final = None, model
-    if isinstance(model, Pipeline):
-        final = model.steps[-1][1]
-        if len(model.steps) > 1:
-            transformers = model[:-1]
-    if not isinstance(final, _ForecastNet):
-        raise TypeError(
-            f"Expected a GMoERegressorClassifier or LSTMRegressorClassifier, or a Pipeline ending "
-            f"with one; got {type(final).__name__}."
-        )
-    if fitted:
-        check_is_fitted(final)
-        for _, step in transformers.steps if transformers is not None else ():
-            if step not in (None, "passthrough"):
-                check_is_fitted(step)
-    return transformers, final

@@ -142,14 +142,16 @@ def _encode_estimator(est, name, tensors, optimizer):
                          f"format; set_params(callbacks=None) first (they are for training).")
     for key, tensor in est.module_.state_dict().items():
         tensors[f"{name}/module/{key}"] = tensor.detach().cpu().contiguous()
-    scaler = est.scaler_
+    normalizer = getattr(est, "normalizer_", None)
     header = {
         "class": _class_name(type(est)),
         "params": _encode_items(((k, v) for k, v in params.items() if not k.startswith("_")),
                                 "parameter", name, tensors),  # without skorch's own
         "fitted": _encode_items(((k, v) for k, v in vars(est).items() if k in _FITTED),
                                 "attribute", name, tensors),
-        "scaler": _encode_transformer(scaler, f"{name}.scaler_", tensors),
+        "scaler": _encode_transformer(est.scaler_, f"{name}.scaler_", tensors),
+        "normalizer": (None if normalizer is None
+                       else _encode_transformer(normalizer, f"{name}.normalizer_", tensors)),
         "frozen": [k for k, p in est.module_.named_parameters() if not p.requires_grad],
         "history": json.loads(json.dumps(list(est.history_), default=_json_default)),
         "optimizer": None,
@@ -191,6 +193,8 @@ def _decode_estimator(header, name, tensors, path):
     if not _is_network_estimator(est):
         raise ValueError(f"{path}: {header['class']!r} is not an estimator of sklearn-gmoe")
     est.scaler_ = _decode_transformer(header["scaler"], tensors, path)
+    normalizer = header.get("normalizer")  # files written before body_mass have none
+    est.normalizer_ = None if normalizer is None else _decode_transformer(normalizer, tensors, path)
     est.initialize()
     prefix = f"{name}/module/"
     state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}

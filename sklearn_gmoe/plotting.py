@@ -113,7 +113,7 @@ def plot_history(history, *, title=None):
     >>> [ax.get_title() for ax in fig.axes][:2]
     ['total loss  b1 L1 + b2 L2', 'action loss L1 (cross-entropy)']
     """
-    from .experiment import history_frame
+    from .reporting import history_frame
 
     plt = _pyplot()
     from matplotlib.ticker import MaxNLocator
@@ -254,7 +254,7 @@ def plot_snapshot(model, X, y=None, *, groups=None, instants=None, n_instants=4,
     Parameters
     ----------
     model : fitted estimator or Pipeline
-        As :func:`~sklearn_gmoe.experiment.forecast` takes it.
+        As :func:`~sklearn_gmoe.reporting.forecast` takes it.
     X : DataFrame of shape (n_frames, n_channels)
         Frames in time order; its index is the time in seconds (as the loaders give), or the
         frame number otherwise (at 25 Hz).
@@ -282,18 +282,18 @@ def plot_snapshot(model, X, y=None, *, groups=None, instants=None, n_instants=4,
 
     Examples
     --------
+    >>> from sklearn_gmoe import GMoERegressorClassifier
     >>> from sklearn_gmoe.datasets import make_recording
-    >>> from sklearn_gmoe.experiment import make_model
     >>> from sklearn_gmoe.plotting import plot_snapshot
     >>> X, y = make_recording(duration=20.0, random_state=0)
-    >>> model = make_model("gmoe", horizon=5, targets=["jRightKnee_roty_val", "l_shoe_fz"],
-    ...                    gate_hidden=(8,), expert_hidden=4, max_epochs=1,
-    ...                    random_state=0).fit(X, y)
+    >>> model = GMoERegressorClassifier(horizon=5, targets=["jRightKnee_roty_val", "l_shoe_fz"],
+    ...                                 gate_hidden=(8,), expert_hidden=4, max_epochs=1,
+    ...                                 random_state=0).fit(X, y)
     >>> fig = plot_snapshot(model, X, y, n_instants=3)
     >>> len(fig.axes)
     9
     """
-    from .experiment import forecast
+    from .reporting import forecast
 
     plt = _pyplot()
     if not isinstance(X, pd.DataFrame):

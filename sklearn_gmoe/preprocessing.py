@@ -10,12 +10,137 @@ import numbers
 import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin
+from sklearn.pipeline import Pipeline
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from .channels import CHANNELS, WRENCHES
+from .channels import CHANNELS, PAPER_TARGETS, WRENCHES
 
-__all__ = ["SlidingWindows", "BodyWeightNormalizer", "segment_starts"]
+__all__ = ["SlidingWindows", "BodyWeightNormalizer", "forecast_windows", "segment_starts",
+           "split_pipeline"]
+
+
+def check_groups(groups, n_frames):
+    """``groups`` as an array of one recording per frame (None stays None), or a clear error."""
+    if groups is None:
+        return None
+    groups = np.asarray(groups)
+    if groups.shape != (n_frames,):
+        raise ValueError(
+            f"groups must give the recording of each frame: expected {n_frames} values, "
+            f"got shape {groups.shape}."
+        )
+    return groups
+
+
+def check_labels(y, n_frames):
+    """The action label of each frame as an array, or a clear error (missing, wrong length)."""
+    if y is None:
+        raise ValueError("This estimator requires y to be passed, but the target y is None: give "
+                         "the action label of each frame.")
+    labels = np.asarray(y.to_numpy() if isinstance(y, pd.Series) else y)
+    if labels.ndim != 1:
+        raise ValueError(f"y must be 1-D, one action label per frame; got shape {labels.shape}.")
+    if len(labels) != n_frames:
+        raise ValueError(f"y has {len(labels)} labels but X has {n_frames} frames.")
+    missing = pd.isna(labels)
+    if missing.any():
+        raise ValueError(
+            f"y has a missing label at row {int(np.flatnonzero(missing)[0])}. The label "
+            f"'None' is a class; read files with pandas keep_default_na=False."
+        )
+    return labels
+
+
+def forecast_windows(n_frames, groups, window, horizon, what="X"):
+    """The rows each forecast reads and is scored on: every frame's past window and horizon.
+
+    Parameters
+    ----------
+    n_frames : int
+        Number of frames.
+    groups : array-like of shape (n_frames,) or None
+        Recording of each frame: windows and horizons never cross from one into the next.
+    window, horizon : int
+        Past frames the model reads and future frames it forecasts.
+    what : str or None, default="X"
+        What the frames are, for the error when no frame has a full window and horizon
+        (None: no error).
+
+    Returns
+    -------
+    past : ndarray of shape (n_frames, window)
+        Rows of each frame's window (padded with the recording's first frame).
+    future : ndarray of shape (n_frames, horizon)
+        Rows of the frames it forecasts (padded with the recording's last frame).
+    complete : ndarray of bool, shape (n_frames,)
+        Frames with a full window of history and a full horizon of future in their recording.
+
+    Examples
+    --------
+    >>> past, future, complete = forecast_windows(5, None, window=2, horizon=2)
+    >>> past[1].tolist(), future[1].tolist(), complete.tolist()
+    ([0, 1], [2, 3], [False, True, True, False, False])
+    """
+    past, past_complete = SlidingWindows(window).window_indices(n_frames, groups)
+    future, future_complete = SlidingWindows(horizon, direction="future").window_indices(
+        n_frames, groups)
+    complete = past_complete & future_complete
+    if what is not None and not complete.any():
+        shortest = np.min(np.subtract(*segment_starts(n_frames, groups)[::-1])) if n_frames else 0
+        raise ValueError(
+            f"{what} has no frame with a full window of history and horizon of future: each "
+            f"recording needs at least window + horizon = {window + horizon} frames, the "
+            f"shortest has {shortest}."
+        )
+    return past, future, complete
+
+
+def split_pipeline(model, fitted=True):
+    """The frame transformers and the forecasting estimator of a model.
+
+    Parameters
+    ----------
+    model : estimator or Pipeline
+        A :class:`~sklearn_gmoe.GMoERegressorClassifier`, an
+        :class:`~sklearn_gmoe.LSTMRegressorClassifier` or a Pipeline ending in one.
+    fitted : bool, default=True
+        Check that the estimator and the transformers are fitted (NotFittedError otherwise).
+
+    Returns
+    -------
+    transformers : Pipeline or None
+        The steps before the estimator (None when there are none).
+    estimator : GMoERegressorClassifier or LSTMRegressorClassifier
+        The final step.
+
+    Examples
+    --------
+    >>> from sklearn.pipeline import make_pipeline
+    >>> from sklearn.preprocessing import FunctionTransformer
+    >>> from sklearn_gmoe import GMoERegressorClassifier
+    >>> pipe = make_pipeline(FunctionTransformer(), GMoERegressorClassifier())
+    >>> transformers, estimator = split_pipeline(pipe, fitted=False)
+    >>> len(transformers), type(estimator).__name__
+    (1, 'GMoERegressorClassifier')
+    """
+    transformers, final = None, model
+    if isinstance(model, Pipeline):
+        final = model.steps[-1][1]
+        if len(model.steps) > 1:
+            transformers = model[:-1]
+    # the forecasting estimators, known by what they do (this module does not import them)
+    if not (isinstance(final, BaseEstimator) and hasattr(final, "predict_action_proba")):
+        raise TypeError(
+            f"Expected a GMoERegressorClassifier or LSTMRegressorClassifier, or a Pipeline ending "
+            f"with one; got {type(final).__name__}."
+        )
+    if fitted:
+        check_is_fitted(final)
+        for _, step in transformers.steps if transformers is not None else ():
+            if step not in (None, "passthrough"):
+                check_is_fitted(step)
+    return transformers, final
 
 
 def segment_starts(n_frames, groups=None):
@@ -40,14 +165,9 @@ def segment_starts(n_frames, groups=None):
     >>> starts.tolist(), stops.tolist()
     ([0, 0, 2, 2, 2], [2, 2, 5, 5, 5])
     """
+    groups = check_groups(groups, n_frames)
     if groups is None:
         return np.zeros(n_frames, dtype=np.intp), np.full(n_frames, n_frames, dtype=np.intp)
-    groups = np.asarray(groups)
-    if groups.shape != (n_frames,):
-        raise ValueError(
-            f"groups must have one value per frame: expected shape ({n_frames},), "
-            f"got {groups.shape}."
-        )
     boundary = np.ones(n_frames, dtype=bool)
     boundary[1:] = groups[1:] != groups[:-1]
     first = np.flatnonzero(boundary)
@@ -174,12 +294,16 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
     """Divide the shoe force and torque channels by the body weight, as the paper does.
 
     Other channels pass through unchanged. A DataFrame comes back as a DataFrame with the same
-    columns and index.
+    columns and index. The estimators run this normalization inside when given ``body_mass``
+    and forecast in the units of the frames (N, N m); a BodyWeightNormalizer step *before* an
+    estimator in a Pipeline makes it see, and forecast, wrenches per body weight.
 
     Parameters
     ----------
-    mass : float, default=79.0
-        Body mass of the subject in kg.
+    mass : float or str, default=79.0
+        Body mass of the subject in kg, or the name of the channel that holds the body mass (kg)
+        of each frame: recordings of several subjects in one ``X``, each with its own. That
+        channel passes through unchanged.
     g : float, default=9.81
         Gravitational acceleration in m/s^2.
     columns : list of str or int, or None, default=None
@@ -191,6 +315,8 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
     ----------
     columns_ : ndarray of int
         Positions of the normalized channels.
+    mass_column_ : int or None
+        Position of the body-mass channel (``mass`` a name), else None.
     n_features_in_ : int
         Channels seen in :meth:`fit`.
     feature_names_in_ : ndarray of shape (`n_features_in_`,)
@@ -204,10 +330,21 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
        jRightKnee_roty_val  l_shoe_fz
     0                  0.1        1.0
     1                  0.2        0.0
+
+    Two subjects, each frame with its body mass:
+
+    >>> X = pd.DataFrame({"l_shoe_fz": [775.0, 589.0], "body_mass": [79.0, 60.0]})
+    >>> normalizer = BodyWeightNormalizer(mass="body_mass").fit(X)
+    >>> normalizer.body_weight(X).round(1)
+    array([775. , 588.6])
+    >>> normalizer.transform(X).round(3)
+       l_shoe_fz  body_mass
+    0      1.000       79.0
+    1      1.001       60.0
     """
 
     _parameter_constraints = {
-        "mass": [Interval(numbers.Real, 0, None, closed="neither")],
+        "mass": [Interval(numbers.Real, 0, None, closed="neither"), str],
         "g": [Interval(numbers.Real, 0, None, closed="neither")],
         "columns": [list, tuple, np.ndarray, None],
     }
@@ -224,7 +361,7 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         return tags
 
     def fit(self, X, y=None):
-        """Find the wrench channels.
+        """Find the wrench channels (and the body-mass channel).
 
         Parameters
         ----------
@@ -241,10 +378,47 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         X = validate_data(self, X, reset=True, ensure_all_finite="allow-nan")
         names = getattr(self, "feature_names_in_", None)
         self.columns_ = _resolve_channels(self.columns, names, X.shape[1], "columns", WRENCHES)
+        self.mass_column_ = None
+        if isinstance(self.mass, str):
+            if names is None:
+                raise ValueError(f"mass={self.mass!r} names a channel, but X has no channel "
+                                 f"names: pass X as a DataFrame.")
+            self.mass_column_ = int(_resolve_channels([self.mass], names, X.shape[1], "mass")[0])
+            if self.mass_column_ in self.columns_:
+                raise ValueError(f"The body-mass channel {self.mass!r} is among the channels to "
+                                 f"normalize.")
         return self
 
+    def body_weight(self, X):
+        """The body weight (N) of each frame, ``mass * g``: what :meth:`transform` divides by.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, n_channels)
+            Frames.
+
+        Returns
+        -------
+        weight : ndarray of shape (n_frames,)
+        """
+        check_is_fitted(self)
+        values = validate_data(self, X, reset=False, ensure_all_finite="allow-nan")
+        return self._body_weight(values)
+
+    def _body_weight(self, values):
+        """:meth:`body_weight` of checked values."""
+        if self.mass_column_ is None:
+            return np.full(len(values), self.mass * self.g)
+        mass = values[:, self.mass_column_]
+        bad = ~(mass > 0) | ~np.isfinite(mass)
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"The body-mass channel {self.mass!r} has {mass[row]} at row {row}: "
+                             f"a body mass is a positive number of kg.")
+        return mass * self.g
+
     def transform(self, X):
-        """Divide the wrench channels by ``mass * g``.
+        """Divide the wrench channels by the body weight (:meth:`body_weight`).
 
         Parameters
         ----------
@@ -256,10 +430,10 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         X_normalized : ndarray or DataFrame of shape (n_frames, n_channels)
             A DataFrame (same columns and index) when ``X`` is one.
         """
-        return self._scale(X, 1.0 / (self.mass * self.g))
+        return self._scale(X, divide=True)
 
     def inverse_transform(self, X):
-        """Multiply the wrench channels back by ``mass * g``.
+        """Multiply the wrench channels back by the body weight.
 
         Parameters
         ----------
@@ -270,15 +444,19 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         -------
         X_original : ndarray or DataFrame of shape (n_frames, n_channels)
         """
-        return self._scale(X, self.mass * self.g)
+        return self._scale(X, divide=False)
 
-    def _scale(self, X, factor):
+    def _scale(self, X, divide):
         check_is_fitted(self)
         frame = X if isinstance(X, pd.DataFrame) else None
         values = validate_data(
             self, X, reset=False, ensure_all_finite="allow-nan", dtype=(np.float64, np.float32), copy=True
         )
-        values[:, self.columns_] *= factor
+        weight = self._body_weight(values)[:, None]
+        if divide:
+            values[:, self.columns_] /= weight
+        else:
+            values[:, self.columns_] *= weight
         if frame is not None:
             return pd.DataFrame(values, columns=frame.columns, index=frame.index)
         return values
@@ -328,3 +506,20 @@ def _resolve_channels(selection, names, n_channels, what, default_names=None):
     if len(set(positions)) != len(positions):
         raise ValueError(f"{what} lists a channel twice.")
     return np.asarray(positions)
+
+
+def _resolve_targets(targets, names, n_channels, exclude=None):
+    """Positions of the forecast channels: ``targets`` (names or positions), or for None the
+    paper's targets that X has (by name, or by position among the paper's 144 channels), or
+    every channel (but ``exclude``) when it has none of them."""
+    if targets is not None:
+        return _resolve_channels(targets, names, n_channels, "targets")
+    if names is not None:
+        found = np.flatnonzero(np.isin(names, PAPER_TARGETS))
+    elif n_channels == len(CHANNELS):
+        found = np.flatnonzero(np.isin(CHANNELS, PAPER_TARGETS))
+    else:
+        found = np.arange(0)
+    if found.size:
+        return found
+    return np.delete(np.arange(n_channels), [] if exclude is None else [exclude])

@@ -11,11 +11,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sklearn_gmoe import load
+from sklearn_gmoe import GMoERegressorClassifier, load
 from sklearn_gmoe.cli import main
 from sklearn_gmoe.datasets import load_recording, make_recording
-from sklearn_gmoe.experiment import forecast
 from sklearn_gmoe.metrics import evaluate
+from sklearn_gmoe.online import OnlinePredictor
+from sklearn_gmoe.reporting import forecast
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 REAL_LOG = DATA / "lifting_2022_04_19_25hz.txt"
@@ -93,11 +94,11 @@ def test_demo_runs_on_the_users_logs_even_without_matplotlib(logs, tmp_path, cap
                                           "test": [1080, 1200]}
 
 
-def test_train_saves_a_pipeline_that_evaluate_scores(model_file, logs, capsys):
+def test_train_saves_an_estimator_that_evaluate_scores(model_file, logs, capsys):
     model = load(model_file)
-    assert [name for name, _ in model.steps] == ["bodyweightnormalizer", "gmoeregressorclassifier"]
-    assert model[0].mass == 70.0 and model[-1].horizon == 5
-    assert len(model[-1].target_names_) == 78
+    assert isinstance(model, GMoERegressorClassifier)
+    assert model.body_mass == 70.0 and model.normalizer_.mass == 70.0 and model.horizon == 5
+    assert len(model.target_names_) == 78
     assert main(["evaluate", str(model_file), str(logs[1])]) == 0
     printed = capsys.readouterr().out
     X, y = load_recording(logs[1])
@@ -122,6 +123,33 @@ def test_predict_writes_the_forecast_in_log_units(model_file, logs, tmp_path):
     assert at["l_shoe_fz"].mean() > 100  # newtons, not body weights
 
 
+def test_the_trained_model_forecasts_newtons_on_every_path(model_file, logs, tmp_path):
+    model = load(model_file)
+    X, _ = load_recording(logs[0])
+    k = list(model.target_names_).index("l_shoe_fz")
+    batch = model.predict(X)[..., k]  # (frames, horizon)
+    measured = np.median(X["l_shoe_fz"])
+    assert measured > 100 and abs(np.median(batch) - measured) < 0.5 * measured
+    out = tmp_path / "p.csv"
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--quiet"]) == 0
+    table = pd.read_csv(out)
+    np.testing.assert_allclose(table.loc[table["step"] == 1, "l_shoe_fz"], batch[:, 0], rtol=1e-5)
+    online = OnlinePredictor(model)
+    stepped = np.array([online.step(X.iloc[t]).motion[:, k] for t in range(30)])
+    np.testing.assert_allclose(stepped, batch[:30], rtol=1e-5, atol=1e-3)
+    pytest.importorskip("onnxruntime")
+    import onnxruntime as ort
+
+    from sklearn_gmoe.export import export_onnx
+
+    session = ort.InferenceSession(export_onnx(model, tmp_path / "m.onnx"),
+                                   providers=["CPUExecutionProvider"])
+    frames = X[list(model.feature_names_in_)].to_numpy(np.float32)
+    windows = np.stack([frames[t - model.window + 1 : t + 1] for t in range(10, 40)])
+    _, motion = session.run(None, {"frames": windows})
+    np.testing.assert_allclose(motion[..., k], batch[10:40], rtol=1e-4, atol=1e-2)
+
+
 @pytest.mark.skipif(not REAL_LOG.exists(), reason="the shared real logs are not here")
 def test_train_and_evaluate_on_a_real_log(tmp_path, capsys):
     path = tmp_path / "real.joblib"
@@ -131,9 +159,6 @@ def test_train_and_evaluate_on_a_real_log(tmp_path, capsys):
 
 
 def test_replay_streams_a_log(model_file, logs, capsys):
-    online = pytest.importorskip("sklearn_gmoe.online")
-    if not hasattr(online, "replay"):
-        pytest.skip("sklearn_gmoe.online.replay is not there yet")
     assert main(["replay", str(model_file), str(logs[0]), "--rate", "0", "--quiet"]) == 0
     assert capsys.readouterr().out.strip()
 

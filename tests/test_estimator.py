@@ -12,8 +12,10 @@ from sklearn.base import clone
 from sklearn.exceptions import NotFittedError
 from sklearn.model_selection import GridSearchCV, GroupKFold, TimeSeriesSplit, cross_validate
 from sklearn.pipeline import make_pipeline
+from sklearn.utils.estimator_checks import check_estimator
 
 from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
+from sklearn_gmoe.channels import PAPER_TARGETS, WRENCHES
 from sklearn_gmoe.datasets import make_recording
 from sklearn_gmoe.metrics import SCORERS, accuracy_scorer, neg_mae_scorer, neg_total_loss_scorer
 from sklearn_gmoe.preprocessing import BodyWeightNormalizer
@@ -71,8 +73,14 @@ def test_targets_by_index_and_all_channels(recording):
     X, y = recording
     by_index = small("gmoe", targets=[X.columns.get_loc(c) for c in TARGETS]).fit(X.to_numpy(), y)
     np.testing.assert_allclose(by_index.predict(X.to_numpy()), small("gmoe").fit(X, y).predict(X), rtol=1e-5)
-    everything = small("gmoe", targets=None).fit(X, y)
-    assert everything.predict(X.iloc[:10]).shape == (10, 5, 144)
+    paper = small("gmoe", targets=None).fit(X, y)  # None: the paper's targets, by name
+    assert list(paper.target_names_) == list(PAPER_TARGETS)
+    assert paper.predict(X.iloc[:10]).shape == (10, 5, 78)
+    unnamed = small("gmoe", targets=None).fit(X.to_numpy(), y)  # by position in the paper's order
+    np.testing.assert_array_equal(unnamed.target_indices_, paper.target_indices_)
+    # without any of the paper's channels: every channel
+    other = small("gmoe", targets=None).fit(X.iloc[:, :7].rename(columns=lambda c: f"c_{c}"), y)
+    assert other.predict(X.iloc[:10, :7].rename(columns=lambda c: f"c_{c}")).shape == (10, 5, 7)
 
 
 def test_forecast_is_in_the_units_of_x(recording):
@@ -87,6 +95,43 @@ def test_forecast_is_in_the_units_of_x(recording):
     np.testing.assert_allclose(scaled[..., j], 10 * base[..., j] + 3.0, rtol=1e-4, atol=1e-3)
     others = [i for i in range(len(TARGETS)) if i != j]
     np.testing.assert_allclose(scaled[..., others], base[..., others], rtol=1e-4, atol=1e-5)
+
+
+def test_body_mass_normalizes_inside_and_forecasts_in_newtons(recording):
+    X, y = recording
+    inside = small("gmoe", body_mass=70.0).fit(X, y)
+    weight = 70.0 * 9.81
+    normalized = BodyWeightNormalizer(mass=70.0).fit_transform(X)
+    outside = small("gmoe").fit(normalized, y)  # the same network, on wrenches per body weight
+    wrench = np.isin(TARGETS, WRENCHES)
+    forecast, per_weight = inside.predict(X), outside.predict(normalized)
+    np.testing.assert_allclose(forecast[..., wrench], per_weight[..., wrench] * weight, rtol=1e-12)
+    np.testing.assert_array_equal(forecast[..., ~wrench], per_weight[..., ~wrench])
+    assert inside.evaluate(X, y) == outside.evaluate(normalized, y)
+
+
+def test_a_body_mass_channel_serves_several_subjects(recording):
+    X, y = recording
+    # Subject B is subject A, 20 % heavier: the same motion, shoe wrenches 20 % larger.
+    a = X.assign(body_mass=70.0)
+    b = a.assign(body_mass=84.0)
+    b[list(WRENCHES)] *= 1.2
+    both = pd.concat([a, b], ignore_index=True)
+    labels = pd.concat([y, y], ignore_index=True)
+    est = small("gmoe", body_mass="body_mass").fit(both, labels, groups=np.repeat([0, 1], len(X)))
+    assert "body_mass" not in est.target_names_
+    wrench = np.isin(TARGETS, WRENCHES)
+    on_a, on_b = est.predict(a), est.predict(b)
+    np.testing.assert_allclose(on_b[..., wrench], 1.2 * on_a[..., wrench], rtol=1e-9)
+    np.testing.assert_allclose(on_b[..., ~wrench], on_a[..., ~wrench], rtol=1e-9)
+    # the mass is a unit, not an input: the network sees the same frames for A and B
+    np.testing.assert_allclose(est._inputs(b.to_numpy())[0], est._inputs(a.to_numpy())[0], atol=1e-6)
+    with pytest.raises(ValueError, match="body-mass channel 'body_mass' has 0.0 at row 3"):
+        est.predict(a.assign(body_mass=np.where(np.arange(len(a)) == 3, 0.0, 70.0)))
+    with pytest.raises(ValueError, match="targets include the body-mass channel"):
+        small("gmoe", body_mass="body_mass", targets=["l_shoe_fz", "body_mass"]).fit(a, y)
+    with pytest.raises(ValueError, match="no channel names"):
+        small("gmoe", body_mass="body_mass", targets=[0]).fit(a.to_numpy(), y)
 
 
 def test_same_seed_same_results_other_seed_other_results(recording):
@@ -358,7 +403,7 @@ def test_missing_or_reordered_channels_at_predict(recording, fitted):
         fitted.predict(X.drop(columns="l_shoe_fz"))
     with pytest.raises(ValueError, match="another order.*column 0 is 'r_shoe_tz'"):
         fitted.predict(X[X.columns[::-1]])
-    with pytest.raises(ValueError, match="X has 143 channels, but GMoERegressorClassifier was fitted with 144"):
+    with pytest.raises(ValueError, match="X has 143 features, but GMoERegressorClassifier is expecting 144 features"):
         fitted.predict(X.to_numpy()[:, :-1])
 
 
@@ -383,7 +428,7 @@ def test_the_linear_path_is_a_ridge_regression_of_the_change(recording):
     X, y = recording
     est = small("gmoe", window=3, max_epochs=1).fit(X, y)
     assert est.linear_alpha_ in est.alphas
-    Z = est._standardize(est._check_frames(X, reset=False)).astype(np.float64)
+    Z = est._inputs(est._check_frames(X, reset=False))[0].astype(np.float64)
     targets = est.target_indices_
     train_end = round(len(X) * 0.8)
     t = np.arange(2, train_end - 5)  # training frames with a full window and horizon
@@ -405,7 +450,7 @@ def test_the_linear_gate_is_a_logistic_regression_of_the_actions(recording):
     est = small("gmoe", window=2, horizon=1, Cs=(0.01,), max_epochs=1, validation_fraction=0.0,
                 experts_per_action=2).fit(X, y)
     np.testing.assert_array_equal(est.gate_C_, [0.01])
-    Z = est._standardize(est._check_frames(X, reset=False)).astype(np.float64)
+    Z = est._inputs(est._check_frames(X, reset=False))[0].astype(np.float64)
     t = np.arange(1, len(X) - 1)  # frames with a full window and horizon
     windows = Z[t[:, None] + np.arange(-1, 1)].reshape(len(t), -1)
     codes = np.searchsorted(est.classes_, np.asarray(y)[t + 1])
@@ -478,7 +523,7 @@ def test_experts_that_never_help_are_switched_off(recording):
     head = est.module_.expert_head
     assert torch.all(head.weight == 0) and torch.all(head.bias == 0)
     # The forecast is then the last frame plus the linear path, whatever the gate says.
-    Z = torch.as_tensor(est._standardize(est._check_frames(X, reset=False)))
+    Z = torch.as_tensor(est._inputs(est._check_frames(X, reset=False))[0])
     window = Z[100:103][None]
     with torch.no_grad():
         expected = est.module_._shared(window)[0].numpy()
@@ -551,8 +596,11 @@ def test_an_interrupted_fit_keeps_the_best_weights_and_warns(recording):
 @pytest.mark.parametrize("kind", ["gmoe", "lstm"])
 def test_partial_fit_says_to_use_warm_start(recording, kind):
     X, y = recording
-    with pytest.raises(NotImplementedError, match="warm_start=True"):
-        small(kind).partial_fit(X, y)
+    est = small(kind)
+    assert not hasattr(est, "partial_fit")  # so that scikit-learn never calls it
+    with pytest.raises(AttributeError, match="has no attribute 'partial_fit'") as error:
+        est.partial_fit(X, y)
+    assert "warm_start=True" in str(error.value.__cause__)
 
 
 @pytest.mark.parametrize("kind", ["gmoe", "lstm"])
@@ -629,3 +677,27 @@ def test_predict_returns_only_the_steps_and_targets_asked_for(recording, fitted)
         fitted.predict(X, steps=[0])
     with pytest.raises(ValueError, match="targets names channels that are not in"):
         fitted.predict(X, targets=["l_shoe_tz"])
+
+
+# The common checks fit on a few random rows: a window of one frame and a horizon of one, so
+# that the frames are enough (with larger windows the order and subset checks fail by design:
+# a forecast depends on the frames before it).
+SKORCH = "skorch's NeuralNet"
+EXPECTED_FAILED_CHECKS = {
+    "check_no_attributes_set_in_init": f"{SKORCH} sets history_, initialized_ and "
+                                       f"virtual_params_ in __init__",
+    "check_do_not_raise_errors_in_init_or_set_params": f"{SKORCH} builds its callbacks in "
+                                                       f"set_params, which fails on a non-list",
+    "check_set_params": f"{SKORCH} keeps its own state (_params_to_validate) among the "
+                        f"parameters",
+    "check_fit2d_1sample": "one frame holds no window and horizon: the error says so in those "
+                           "words, not in n_samples",
+}
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_sklearn_common_checks(kind):
+    tiny = dict(window=1, horizon=1, max_epochs=1, validation_fraction=0.0, random_state=0)
+    est = (GMoERegressorClassifier(gate_hidden=(4,), expert_hidden=2, **tiny) if kind == "gmoe"
+           else LSTMRegressorClassifier(action_hidden=(4,), motion_hidden=(4,), **tiny))
+    check_estimator(est, expected_failed_checks=EXPECTED_FAILED_CHECKS)

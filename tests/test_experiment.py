@@ -1,23 +1,17 @@
-"""The experiment: splits, trials, references on the same test frames, forecasts in units."""
+"""The experiment: splits, trials, references on the same test frames; its reports."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
-from sklearn_gmoe.channels import ANGLES, WRENCHES
+from sklearn_gmoe.channels import PAPER_TARGETS
 from sklearn_gmoe.datasets import make_recording
-from sklearn_gmoe.experiment import (
-    TARGETS,
-    action_codes,
-    forecast,
-    forecast_table,
-    format_table,
-    history_frame,
-    persistence_scores,
-    run_experiment,
-    split_in_time,
-)
+from sklearn_gmoe.experiment import run_experiment, split_in_time
+from sklearn_gmoe.metrics import action_codes
+from sklearn_gmoe.preprocessing import BodyWeightNormalizer
+from sklearn_gmoe.references import persistence_scores
+from sklearn_gmoe.reporting import forecast, forecast_table, format_table, history_frame
 
 WINDOW, HORIZON = 5, 5
 REFERENCES = ["ridge + logistic regression", "zero velocity", "current action continues",
@@ -67,7 +61,7 @@ def test_table_has_every_model_and_column(result):
     assert networks[["total_loss", "accuracy", "mae"]].notna().all().all()
     assert networks[["total_loss_std", "accuracy_std", "mae_std"]].notna().all().all()
     assert (networks["max_epochs"] == 2).all() and (networks["epochs"] <= 2).all()
-    assert networks.loc["GMoE", "parameters"] == result.models["GMoE"][-1].n_parameters_
+    assert networks.loc["GMoE", "parameters"] == result.models["GMoE"].n_parameters_
     # what a reference does not predict is missing, not zero
     assert np.isnan(table.loc["zero velocity", "accuracy"])
     assert np.isnan(table.loc["zero velocity", "total_loss"])
@@ -79,11 +73,12 @@ def test_table_has_every_model_and_column(result):
 def test_networks_fit_on_the_training_part_and_stop_on_the_validation_part(result, recording):
     X, _ = recording
     train, valid, _ = result.splits
-    pipeline = result.models["GMoE"]
-    normalized = pipeline[0].transform(X).to_numpy()
+    model = result.models["GMoE"]
+    assert model.body_mass == 79.0  # run_experiment's mass
+    normalized = BodyWeightNormalizer(mass=79.0).fit_transform(X).to_numpy()
     # the estimator standardizes with the statistics of exactly the training part
-    np.testing.assert_allclose(pipeline[-1].scaler_.mean_, normalized[train].mean(axis=0))
-    assert pipeline[-1].validation_fraction * valid.stop == pytest.approx(valid.stop - train.stop)
+    np.testing.assert_allclose(model.scaler_.mean_, normalized[train].mean(axis=0))
+    assert model.validation_fraction * valid.stop == pytest.approx(valid.stop - train.stop)
 
 
 def _by_hand(X, y, part, targets):
@@ -104,7 +99,7 @@ def _by_hand(X, y, part, targets):
 
 def test_references_are_scored_on_the_same_test_frames(result, recording):
     X, y = recording
-    mae, accuracy = _by_hand(X, y, result.splits[2], TARGETS)
+    mae, accuracy = _by_hand(X, y, result.splits[2], PAPER_TARGETS)
     # the references run in float32, as the networks
     assert result.table.loc["zero velocity", "mae"] == pytest.approx(mae, rel=1e-5)
     assert result.table.loc["current action continues", "accuracy"] == pytest.approx(accuracy)
@@ -139,18 +134,15 @@ def test_per_step_and_history_tables(result):
     assert history_frame(result.histories).equals(history)
 
 
-def test_forecast_is_in_the_units_of_the_recording(result, recording):
+def test_forecast_is_the_estimators_in_the_units_of_the_recording(result, recording):
     X, _ = recording
-    pipeline = result.models["GMoE"]
-    estimator = pipeline[-1]
-    normalized = estimator.predict(pipeline[0].transform(X))
-    out = forecast(pipeline, X)
-    names = list(out.targets)
-    wrench = [names.index(c) for c in WRENCHES]
-    angle = [names.index(c) for c in ANGLES]
-    np.testing.assert_allclose(out.motion[..., wrench], normalized[..., wrench] * 79.0 * 9.81)
-    np.testing.assert_allclose(out.motion[..., angle], normalized[..., angle])
-    np.testing.assert_allclose(out.proba.sum(-1), 1.0, rtol=1e-6)
+    model = result.models["GMoE"]
+    out = forecast(model, X, steps=[1, 4])
+    assert list(out.targets) == list(PAPER_TARGETS)
+    np.testing.assert_array_equal(out.motion, model.predict(X, steps=[1, 4]))
+    np.testing.assert_array_equal(out.proba, model.predict_action_proba(X)[:, [0, 3]])
+    fz = list(out.targets).index("l_shoe_fz")
+    assert np.median(out.motion[..., fz]) > 100  # newtons, not body weights
 
 
 def test_forecast_table_is_tidy(result, recording):

@@ -13,7 +13,9 @@ from sklearn.preprocessing import FunctionTransformer, StandardScaler
 
 from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
 from sklearn_gmoe.datasets import make_recording
-from sklearn_gmoe.online import Forecast, OnlinePredictor, export_onnx, replay
+from sklearn_gmoe.export import export_onnx
+from sklearn_gmoe.online import Forecast, OnlinePredictor
+from sklearn_gmoe.replay import replay
 from sklearn_gmoe.preprocessing import BodyWeightNormalizer, SlidingWindows
 
 TARGETS = ["jRightKnee_roty_val", "jLeftHip_roty_vel", "l_shoe_fz", "r_shoe_tx"]
@@ -33,14 +35,12 @@ def models(recording):
     """Small fitted models: the ways a model reaches the online predictor."""
     X, y = recording
     target_positions = [X.columns.get_loc(name) for name in TARGETS]
-    pipeline = make_pipeline(
-        BodyWeightNormalizer(mass=79.0),
-        GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, **TINY),
-    ).fit(X, y)
-    # The same model, its normalization hidden in a transformer the predictor knows nothing of.
-    generic = Pipeline(
-        [("normalize", FunctionTransformer(pipeline[0].transform).fit(X)), ("gmoe", pipeline[-1])]
-    )
+    normalizer = BodyWeightNormalizer(mass=79.0).fit(X)
+    # A normalization in a transformer the predictor knows nothing of.
+    generic = Pipeline([
+        ("normalize", FunctionTransformer(normalizer.transform).fit(X)),
+        ("gmoe", GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, **TINY)),
+    ]).fit(X, y)
     return {
         "gmoe": GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, **TINY).fit(X, y),
         # The paper's absolute experts, without the residual and the linear path.
@@ -55,12 +55,19 @@ def models(recording):
         "lstm-array": LSTMRegressorClassifier(
             action_hidden=(16, 8), motion_hidden=(16, 8), **{**TINY, "targets": target_positions}
         ).fit(X.to_numpy(), y.to_numpy()),
-        "pipeline": pipeline,
+        # The body-weight normalization inside: one mass, or a channel with each frame's.
+        "body-mass": GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, body_mass=79.0,
+                                             **TINY).fit(X, y),
+        "body-mass-channel": GMoERegressorClassifier(
+            gate_hidden=(32,), expert_hidden=8, body_mass="body_mass", **TINY
+        ).fit(_frames_for("body-mass-channel", X), y),
         "pipeline-generic": generic,
     }
 
 
 def _frames_for(model, X):
+    if model == "body-mass-channel":  # two subjects, one after the other
+        return X.assign(body_mass=np.where(np.arange(len(X)) < len(X) // 3, 79.0, 61.5))
     return X.to_numpy() if model == "lstm-array" else X
 
 
@@ -79,7 +86,8 @@ def _step_all(predictor, X):
 
 
 @pytest.mark.parametrize(
-    "model", ["gmoe", "gmoe-2x2", "gmoe-absolute", "lstm-array", "pipeline", "pipeline-generic"]
+    "model", ["gmoe", "gmoe-2x2", "gmoe-absolute", "lstm-array", "body-mass", "body-mass-channel",
+              "pipeline-generic"]
 )
 def test_online_equals_batch_on_every_frame(models, recording, model):
     """Frame by frame, including the padded first frames, equals the estimator on the recording."""
@@ -207,7 +215,8 @@ def _windows(X, window):
     return SlidingWindows(window).fit_transform(np.asarray(X, dtype=np.float64)).astype(np.float32)
 
 
-@pytest.mark.parametrize("model", ["gmoe-2x2", "gmoe-absolute", "lstm-array", "pipeline"])
+@pytest.mark.parametrize("model", ["gmoe-2x2", "gmoe-absolute", "lstm-array", "body-mass",
+                                   "body-mass-channel"])
 def test_onnx_round_trip_equals_estimator(models, recording, model, tmp_path):
     ort = pytest.importorskip("onnxruntime")
     estimator = models[model]

@@ -10,7 +10,8 @@ from matplotlib.collections import PolyCollection
 
 from sklearn_gmoe.channels import LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION
 from sklearn_gmoe.datasets import make_recording
-from sklearn_gmoe.experiment import forecast, make_model
+from sklearn_gmoe import GMoERegressorClassifier
+from sklearn_gmoe.reporting import forecast
 from sklearn_gmoe.plotting import action_colors, plot_history, plot_horizon, plot_snapshot
 
 CHANNELS = [RIGHT_KNEE_FLEXION, LEFT_SHOE_VERTICAL_FORCE]
@@ -25,8 +26,8 @@ def close_figures():
 @pytest.fixture(scope="module")
 def fitted():
     X, y = make_recording(duration=40.0, random_state=5)
-    model = make_model("gmoe", horizon=5, targets=CHANNELS, gate_hidden=(16,), expert_hidden=8,
-                       max_epochs=2, random_state=0)
+    model = GMoERegressorClassifier(horizon=5, targets=CHANNELS, body_mass=79.0, gate_hidden=(16,),
+                                    expert_hidden=8, max_epochs=2, random_state=0)
     return model.fit(X, y), X, y
 
 
@@ -46,9 +47,9 @@ def test_history_of_one_fit_draws_training_and_validation(fitted):
         assert [line.get_linestyle() for line in lines] == ["-", "--"]
         assert list(lines[0].get_xdata()) == [1, 2]
     np.testing.assert_allclose(panels[0].get_lines()[0].get_ydata(),
-                               model[-1].history_[:, "train_loss"])
+                               model.history_[:, "train_loss"])
     np.testing.assert_allclose(panels[4].get_lines()[1].get_ydata(),
-                               model[-1].history_[:, "valid_mae"])
+                               model.history_[:, "valid_mae"])
 
 
 def test_history_of_several_trials_is_mean_and_band():
@@ -95,7 +96,7 @@ def test_snapshot_draws_probabilities_and_channels_in_units(fitted):
     instants = [X.index[300], X.index[600]]
     fig = plot_snapshot(model, X, y, instants=instants, past=1.0)
     assert len(fig.axes) == 6  # 3 rows x 2 instants
-    classes = list(model[-1].classes_)
+    classes = list(model.classes_)
     colors = action_colors(classes)
     out = forecast(model, X)
     probabilities, knee, force = fig.axes[1], fig.axes[3], fig.axes[5]  # second instant

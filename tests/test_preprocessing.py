@@ -30,7 +30,7 @@ def test_segment_starts_follow_changes_of_group():
 
 
 def test_segment_starts_rejects_groups_of_another_length():
-    with pytest.raises(ValueError, match=r"expected shape \(4,\)"):
+    with pytest.raises(ValueError, match=r"expected 4 values, got shape \(3,\)"):
         segment_starts(4, groups=[0, 0, 1])
 
 

@@ -1,0 +1,181 @@
+"""Export of a fitted model to ONNX, for use outside Python (C++, C#, ... through onnxruntime):
+the network, its standardization and the conversion of the forecast to the units of the
+frames, in one file."""
+
+import json
+import warnings
+
+import numpy as np
+import torch
+from torch import nn
+
+from .preprocessing import split_pipeline
+
+__all__ = ["export_onnx"]
+
+
+class _DeployedNetwork(nn.Module):
+    """The fitted network from raw frames to outputs in the units of X, for export.
+
+    ``frames`` ``(batch, window, n_channels)`` in the units of X -> the estimator's inputs (its
+    ``_inputs``: wrenches divided by the body weight, standardization) -> network -> action
+    probabilities and the motion in the units of X (its ``_to_units``: the wrenches times the
+    body weight of the window's last frame).
+    """
+
+    def __init__(self, net):
+        super().__init__()
+        self.network = net.module_
+        scaler, targets, normalizer = net.scaler_, net.target_indices_, net.normalizer_
+
+        def buffer(values, dtype=np.float32):
+            return torch.as_tensor(np.asarray(values, dtype=dtype))
+
+        self.register_buffer("mean", buffer(scaler.mean_))
+        self.register_buffer("scale", buffer(scaler.scale_))
+        self.register_buffer("target_mean", buffer(scaler.mean_[targets]))
+        self.register_buffer("target_scale", buffer(scaler.scale_[targets]))
+        self.mass_column = None if normalizer is None else normalizer.mass_column_
+        if normalizer is not None:
+            wrench = np.isin(np.arange(net.n_features_in_), normalizer.columns_)
+            self.register_buffer("wrench", buffer(wrench, bool))
+            self.register_buffer("wrench_target", buffer(np.isin(targets, normalizer.columns_), bool))
+            self.g = float(normalizer.g)
+            if self.mass_column is None:
+                self.register_buffer("weight", buffer(normalizer.mass * normalizer.g).reshape(1, 1, 1))
+            else:
+                keep = np.ones(net.n_features_in_)
+                keep[self.mass_column] = 0.0  # a unit, not a signal
+                self.register_buffer("keep", buffer(keep))
+        self.normalized = normalizer is not None
+
+    def forward(self, frames):
+        if self.normalized:
+            weight = (self.weight if self.mass_column is None
+                      else frames[..., self.mass_column : self.mass_column + 1] * self.g)
+            frames = torch.where(self.wrench, frames / weight, frames)
+        inputs = (frames - self.mean) / self.scale
+        if self.normalized and self.mass_column is not None:
+            inputs = inputs * self.keep
+        log_proba, motion = self.network(inputs)
+        motion = motion * self.target_scale + self.target_mean
+        if self.normalized:
+            motion = torch.where(self.wrench_target, motion * weight[:, -1:], motion)
+        return log_proba.exp(), motion
+
+
+def export_onnx(estimator, path, *, opset=17):
+    """Write the fitted network to an ONNX file, from raw frames to outputs in the units of X.
+
+    The ONNX model takes the input windows as the sensors give them and includes the rest: the
+    estimator's body-weight normalization (``body_mass``) and standardization, the network (at
+    inference: batch norms with their running statistics, no dropout) and the conversion of the
+    motion back to the units of X.
+
+    - input ``frames``: float32 ``(batch, window, n_channels)``, the last ``window`` frames in
+      time order, channels in the order of the estimator's ``feature_names_in_``;
+    - output ``action_proba``: float32 ``(batch, horizon, n_classes)``;
+    - output ``motion``: float32 ``(batch, horizon, n_targets)``, in the units of X (N and N m
+      for the wrenches), as ``predict`` gives them.
+
+    The model's metadata (``metadata_props``) records ``classes``, ``target_names`` and
+    ``channels`` (JSON lists) and ``window`` and ``horizon``. Its outputs equal the estimator's
+    ``predict_action_proba`` and ``predict`` on the same windows (to float32 precision). Pad the
+    first windows of a recording with its first frame, as the estimator does.
+
+    The export uses the TorchScript-based exporter of ``torch.onnx`` (deprecated in favour of
+    the ``torch.export``-based one but, for these networks, exact and about 20 times faster).
+
+    Parameters
+    ----------
+    estimator : GMoERegressorClassifier, LSTMRegressorClassifier or Pipeline
+        Fitted; a Pipeline's steps before the estimator can only be ``"passthrough"``.
+    path : str or path-like
+        The ``.onnx`` file to write.
+    opset : int, default=17
+        ONNX operator set (17 runs on onnxruntime 1.13 and later).
+
+    Returns
+    -------
+    path : str
+        The file written.
+
+    Examples
+    --------
+    Export a fitted model:
+
+    >>> import os, tempfile
+    >>> import numpy as np
+    >>> from sklearn_gmoe import GMoERegressorClassifier
+    >>> from sklearn_gmoe.datasets import make_recording
+    >>> from sklearn_gmoe.export import export_onnx
+    >>> X, y = make_recording(duration=20.0, random_state=0)
+    >>> est = GMoERegressorClassifier(horizon=5, targets=["l_shoe_fz", "r_shoe_fz"],
+    ...                               gate_hidden=(32,), expert_hidden=8, max_epochs=1,
+    ...                               random_state=0).fit(X, y)
+    >>> path = export_onnx(est, os.path.join(tempfile.mkdtemp(), "gmoe.onnx"))
+
+    Load and run it with onnxruntime only (the same in C++ or C# through their onnxruntime
+    APIs), without this package or torch:
+
+    >>> import json
+    >>> import onnxruntime as ort
+    >>> session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+    >>> meta = session.get_modelmeta().custom_metadata_map
+    >>> window, classes = int(meta["window"]), json.loads(meta["classes"])
+    >>> frames = X[json.loads(meta["channels"])].to_numpy(np.float32)
+    >>> proba, motion = session.run(None, {"frames": frames[None, 100 - window : 100]})
+    >>> proba.shape == (1, 5, len(classes)), motion.shape
+    (True, (1, 5, 2))
+    >>> next_action = classes[proba[0, 0].argmax()]
+    >>> bool(np.allclose(motion[0], est.predict(X)[99], rtol=1e-4, atol=1e-4))
+    True
+    """
+    import onnx  # the ``export`` extra
+
+    transformers, net = split_pipeline(estimator)
+    if transformers is not None and any(step not in (None, "passthrough") for _, step in transformers.steps):
+        name = next(n for n, step in transformers.steps if step not in (None, "passthrough"))
+        raise ValueError(
+            f"Cannot export the Pipeline step {name!r} ({type(transformers.named_steps[name]).__name__}): "
+            f"the ONNX model holds the estimator only. Export the final estimator and apply the "
+            f"other steps to the frames first (the body-weight normalization goes inside the "
+            f"estimator: body_mass=)."
+        )
+    model = _DeployedNetwork(net)
+    model = model.to("cpu").eval()
+    example = torch.as_tensor(
+        np.broadcast_to(net.scaler_.mean_, (1, net.window, net.n_features_in_)).copy(),
+        dtype=torch.float32,
+    )
+    path = str(path)
+    names = getattr(estimator, "feature_names_in_", None)
+    if names is None:
+        names = [f"x{i}" for i in range(estimator.n_features_in_)]
+    metadata = {
+        "classes": json.dumps(np.asarray(net.classes_).tolist()),
+        "target_names": json.dumps(np.asarray(net.target_names_).tolist()),
+        "channels": json.dumps(np.asarray(names).tolist()),
+        "window": str(net.window),
+        "horizon": str(net.horizon),
+        "producer": f"sklearn-gmoe {type(net).__name__}",
+    }
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(
+            model,
+            (example,),
+            path,
+            input_names=["frames"],
+            output_names=["action_proba", "motion"],
+            dynamic_axes={"frames": {0: "batch"}, "action_proba": {0: "batch"},
+                          "motion": {0: "batch"}},
+            opset_version=opset,
+            dynamo=False,
+        )
+    proto = onnx.load(path)
+    for key, value in metadata.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.save(proto, path)
+    return path
