@@ -34,7 +34,7 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier
-from sklearn_gmoe.channels import ANGLES, WRENCHES
+from sklearn_gmoe.channels import PAPER_TARGETS
 from sklearn_gmoe.datasets import make_recording
 from sklearn_gmoe.export import export_onnx
 from sklearn_gmoe.online import OnlinePredictor
@@ -82,7 +82,7 @@ def main():
     threadpool_limits(1)
 
     X, y = make_recording(duration=40.0, random_state=1)
-    targets = list(ANGLES + WRENCHES)
+    targets = list(PAPER_TARGETS)
     print(
         f"torch {torch.__version__}, {torch.get_num_threads()} thread; "
         f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"

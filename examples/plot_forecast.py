@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from sklearn_gmoe import GMoERegressorClassifier
-from sklearn_gmoe.channels import ANGLES, LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION, WRENCHES
+from sklearn_gmoe.channels import LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION
 from sklearn_gmoe.datasets import make_recording
 
 X, y = make_recording(duration=160.0, random_state=0)
@@ -41,7 +41,6 @@ print(X_train.shape, y_train.value_counts().to_dict())
 # The motion targets are the paper's 78 channels: joint angles and shoe wrenches. The last 20 %
 # of the training frames are held out for early stopping.
 est = GMoERegressorClassifier(
-    targets=ANGLES + WRENCHES,
     gate_hidden=(128, 64),
     expert_hidden=32,
     lr=3e-3,

@@ -26,7 +26,6 @@ import pandas as pd
 from sklearn.model_selection import GridSearchCV, TimeSeriesSplit
 
 from sklearn_gmoe import GMoERegressorClassifier
-from sklearn_gmoe.channels import ANGLES, WRENCHES
 from sklearn_gmoe.datasets import make_recording
 from sklearn_gmoe.metrics import SCORERS
 
@@ -34,7 +33,6 @@ mass = 79.0
 X, y = make_recording(duration=100.0, mass=mass, random_state=5)
 
 est = GMoERegressorClassifier(
-    targets=ANGLES + WRENCHES,
     body_mass=mass,  # the shoe wrenches per body weight inside; forecasts in N and N m
     gate_hidden=(64, 32),
     expert_hidden=16,

@@ -28,7 +28,6 @@ import sklearn
 from sklearn.model_selection import GroupKFold, cross_validate
 
 from sklearn_gmoe import GMoERegressorClassifier
-from sklearn_gmoe.channels import ANGLES, WRENCHES
 from sklearn_gmoe.datasets import make_recording
 
 masses = [62.0, 71.0, 79.0, 93.0]
@@ -54,7 +53,6 @@ pd.crosstab(groups, y).rename_axis(index="recording", columns="action")
 sklearn.set_config(enable_metadata_routing=True)
 
 est = GMoERegressorClassifier(
-    targets=ANGLES + WRENCHES,
     body_mass="body_mass",
     gate_hidden=(64, 32),
     expert_hidden=16,

@@ -34,7 +34,6 @@ from sklearn_gmoe.channels import (
     LEFT_SHOE_VERTICAL_FORCE,
     RIGHT_KNEE_FLEXION,
     RIGHT_SHOE_VERTICAL_FORCE,
-    WRENCHES,
 )
 from sklearn_gmoe.datasets import load_recording, make_recording
 
@@ -147,7 +146,6 @@ others = [key for key in recordings if key != name]
 X_other, y_other = recordings[others[0]]
 
 est = GMoERegressorClassifier(
-    targets=ANGLES + WRENCHES,
     gate_hidden=(64, 32),
     expert_hidden=16,
     lr=3e-3,

@@ -897,8 +897,8 @@ class GMoERegressorClassifier(_ForecastNet):
     window of 3 frames, the absolute error as motion loss, a learning rate of 1e-4 for the
     experts (1e-3 for the gate) and early stopping on the validation MAE.
     :data:`PAPER_GMOE` holds the paper's network and training exactly:
-    ``GMoERegressorClassifier(**PAPER_GMOE, targets=PAPER_TARGETS)`` has 2.21 M trainable
-    parameters with 144 channels and 4 actions.
+    ``GMoERegressorClassifier(**PAPER_GMOE)`` has 2.21 M trainable parameters with the paper's
+    144 channels, 4 actions and 78 targets (the default ``targets=None``).
 
     Parameters
     ----------{_COMMON_PARAMETERS.format(window=3)}    experts_per_action : int, default=1
@@ -1254,8 +1254,8 @@ def _fit_logistic(train, valid, n_classes, Cs, max_iter=40):
 
 
 #: The paper's GMoE network and training, as keyword arguments of
-#: :class:`GMoERegressorClassifier`: ``GMoERegressorClassifier(**PAPER_GMOE, targets=PAPER_TARGETS)``
-#: is the network of the paper's Table I (2,212,604 trainable parameters with 144 channels and
+#: :class:`GMoERegressorClassifier`: ``GMoERegressorClassifier(**PAPER_GMOE)`` (with the default
+#: ``targets=None``, the paper's 78) is the network of the paper's Table I (2,212,604 trainable parameters with 144 channels and
 #: 4 actions): window 5, absolute forecasts by the experts, no linear path, the cooperative MSE
 #: loss, Adam at 1e-3 decayed by 0.9 every 5 epochs, batch 32, early stopping on the validation
 #: total loss (patience 5, improvements of 0.01). The paper's l1/l2 penalties of 1e-2 are left

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from .online import OnlinePredictor
+from .preprocessing import check_labels
 
 __all__ = ["replay"]
 
@@ -75,12 +76,7 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
     n_frames = len(frames)
     labels = None
     if y is not None:
-        labels = np.asarray(y.to_numpy() if isinstance(y, pd.Series) else y)
-        if labels.shape != (n_frames,):
-            raise ValueError(
-                f"y must give the measured label of each frame: {n_frames} values, got shape "
-                f"{labels.shape}."
-            )
+        labels = check_labels(y, n_frames)
     fs = rate if rate else 25.0
     if times is None:
         times = np.arange(n_frames) / fs

@@ -291,5 +291,5 @@ def test_replay_errors_name_the_frame(models, recording):
         replay(models["gmoe"], X, rate=None, file=None)
     with pytest.raises(ValueError, match=r"lacks 1 of the model's channels: \['r_shoe_tz'\]"):
         replay(models["gmoe"], X.drop(columns="r_shoe_tz"), rate=None, file=None)
-    with pytest.raises(ValueError, match="measured label of each frame: 6 values"):
+    with pytest.raises(ValueError, match="y has 3 labels but X has 6 frames"):
         replay(models["gmoe"], X.iloc[:6], y=["walking"] * 3, rate=None, file=None)
