@@ -32,6 +32,9 @@ __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE"]
 # Frames per forward pass at prediction time: bounds memory on long recordings.
 _PREDICT_CHUNK = 2048
 
+# Levels of the quantiles kept for prediction intervals (``interval_quantiles_``).
+_LEVELS = np.linspace(0.0, 1.0, 101)
+
 # The per-epoch metrics recorded in ``history_`` besides skorch's train_loss and valid_loss,
 # with whether lower is better.
 _EPOCH_METRICS = {"action_loss": True, "motion_loss": True, "accuracy": False, "mae": True}
@@ -78,7 +81,23 @@ class _NoSingletonBatches(torch.utils.data.Sampler):
         return -(-len(self.sampler) // self.batch_size)
 
 
-class _EarlyStoppingFromStart(EarlyStopping):
+class _EarlyStopping(EarlyStopping):
+    """skorch's early stopping, which stops by raising KeyboardInterrupt, noting that it did
+    (``stopped_``), so that a stop is not taken for the user's Ctrl-C."""
+
+    def on_train_begin(self, net, **kwargs):
+        super().on_train_begin(net, **kwargs)
+        self.stopped_ = False
+
+    def on_epoch_end(self, net, **kwargs):
+        try:
+            super().on_epoch_end(net, **kwargs)
+        except KeyboardInterrupt:
+            self.stopped_ = True
+            raise
+
+
+class _EarlyStoppingFromStart(_EarlyStopping):
     """Early stopping on a motion score, with the experts switched off as a candidate too.
 
     A residual network whose experts' output layers are zero forecasts its shared part (zero
@@ -165,6 +184,10 @@ class _ForecastNet(NeuralNet):
         """Whether the network, its experts switched off, is a forecast worth keeping."""
         return False
 
+    def _epoch_metrics(self):
+        """The metrics recorded per epoch besides the loss, with whether lower is better."""
+        return _EPOCH_METRICS
+
     def _validation_scores(self, dataset):
         """The motion scores of the network as it is: ``valid_motion_loss``, ``valid_mae`` and
         ``mae_per_step`` (horizon,)."""
@@ -225,7 +248,7 @@ class _ForecastNet(NeuralNet):
     def get_default_callbacks(self):
         """skorch's defaults, the paper's per-epoch metrics, learning-rate decay, early stopping."""
         callbacks = list(super().get_default_callbacks())
-        for name, lower_is_better in _EPOCH_METRICS.items():
+        for name, lower_is_better in self._epoch_metrics().items():
             for prefix in ("train", "valid"):
                 callbacks.append(
                     (
@@ -242,7 +265,7 @@ class _ForecastNet(NeuralNet):
         )
         if self.validation_fraction > 0:
             from_start = self._starts_from_forecast() and self.monitor != "valid_loss"
-            stopping = _EarlyStoppingFromStart if from_start else EarlyStopping
+            stopping = _EarlyStoppingFromStart if from_start else _EarlyStopping
             callbacks.append(
                 (
                     "early_stopping",
@@ -528,6 +551,7 @@ class _ForecastNet(NeuralNet):
                 self._initialize_from_data(*datasets)
             self.interrupted_ = False
             super().partial_fit(datasets, None)  # skorch's loop; it catches a KeyboardInterrupt
+        self._calibrate(datasets[1])
         if self.interrupted_:
             # early stopping has restored the best weights; the unfinished epoch leaves no row
             if len(self.history_) and "train_loss" not in self.history_[-1]:
@@ -540,11 +564,12 @@ class _ForecastNet(NeuralNet):
         return self
 
     def fit_loop(self, X, y=None, epochs=None, **fit_params):
-        """skorch's training loop, noting an interruption."""
+        """skorch's training loop, noting an interruption (Ctrl-C, not early stopping)."""
         try:
             return super().fit_loop(X, y, epochs=epochs, **fit_params)
         except KeyboardInterrupt:
-            self.interrupted_ = True
+            self.interrupted_ = not any(getattr(callback, "stopped_", False)
+                                        for _, callback in self.callbacks_)
             raise
 
     def _no_partial_fit(self):
@@ -572,6 +597,10 @@ class _ForecastNet(NeuralNet):
         """Set what the network computes in closed form from the training and validation
         datasets (``valid`` may be None) before training (nothing here)."""
 
+    def _calibrate(self, valid):
+        """Fit what follows training on the validation dataset (None without one): nothing
+        here."""
+
     def _frames(self, X, groups=None):
         """The network's inputs (:meth:`_inputs`) and the rows of each frame's window."""
         check_is_fitted(self)
@@ -583,33 +612,36 @@ class _ForecastNet(NeuralNet):
     def _forward(self, Xs, rows, motion=True):
         """The network on the windows ``Xs[rows]``, chunk by chunk (memory bounded by a chunk
         besides what the caller keeps): yields ``(rows slice, action log-probabilities,
-        standardized motion or None)``. Without motion only the action part runs (the gate)."""
+        standardized motion or None, its variance or None)``. Without motion only the action
+        part runs (the gate); the variance comes from a network with a spread."""
         module = self.module_
         module.eval()
         for start in range(0, len(rows), _PREDICT_CHUNK):
             with torch.inference_mode():
                 batch = torch.from_numpy(Xs[rows[start : start + _PREDICT_CHUNK]]).to(self.device)
                 out = module(batch) if motion else (module.action_log_proba(batch),)
-                out = [part.cpu().numpy() for part in out]
-            yield slice(start, start + len(batch)), out[0], (out[1] if motion else None)
+                out = [part.cpu().numpy() for part in out] + [None, None]
+            yield slice(start, start + len(batch)), out[0], out[1], out[2]
 
     def _action_log_proba(self, X, groups=None):
         Xs, _, rows = self._frames(X, groups)
-        return np.concatenate([log_proba for _, log_proba, _ in self._forward(Xs, rows, motion=False)])
+        return np.concatenate([log_proba for _, log_proba, *_ in self._forward(Xs, rows, motion=False)])
 
-    def _to_units(self, motion, weight=None, out=None, targets=slice(None)):
+    def _to_units(self, motion, weight=None, out=None, targets=slice(None), shift=True):
         """Standardized motion ``(n, steps, targets)`` (of the ``targets`` positions among the
         forecast channels) back to the units of X, into ``out`` if given: the wrenches times
-        ``weight``, the body weight of the frame each forecast is made at."""
+        ``weight``, the body weight of the frame each forecast is made at. Without ``shift``
+        (a spread, not a value) the standardization's mean is not added."""
         channels = self.target_indices_[targets]
         out = np.multiply(motion, self.scaler_.scale_[channels], out=out, dtype=np.float64)
-        out += self.scaler_.mean_[channels]
+        if shift:
+            out += self.scaler_.mean_[channels]
         if weight is not None:
             wrenches = np.isin(channels, self.normalizer_.columns_)
             out[..., wrenches] *= weight[:, None, None]
         return out
 
-    def predict(self, X, groups=None, *, steps=None, targets=None):
+    def predict(self, X, groups=None, *, steps=None, targets=None, return_std=False):
         """Forecast the target channels of the next ``horizon`` frames after each frame.
 
         Row ``t`` is predicted from frames ``t - window + 1 ... t``; frames without a full
@@ -628,22 +660,77 @@ class _ForecastNet(NeuralNet):
         targets : sequence of str or int, or None, default=None
             Only these forecast channels (names of ``target_names_`` or positions among them),
             in this order; None: all.
+        return_std : bool, default=False
+            Also return the standard deviation of each forecast: that of the mixture of the
+            experts' distributions, calibrated on the validation part (``std_scale_``). Needs
+            ``uncertainty=True``.
 
         Returns
         -------
         motion : ndarray of shape (n_frames, n_steps, n_targets)
             ``motion[t, k]`` forecasts frame ``t + k + 1`` (``t + steps[k]``), in the units of X.
+        std : ndarray of shape (n_frames, n_steps, n_targets)
+            Only with ``return_std``: the standard deviation of each forecast, in the units of X.
         """
+        return self._predict(X, groups, steps, targets, spread=return_std)
+
+    def predict_interval(self, X, groups=None, *, coverage=0.9, steps=None, targets=None):
+        """Prediction intervals of the forecast: where each future value lies with probability
+        ``coverage``.
+
+        The interval is ``motion -+ q * std`` (:meth:`predict` with ``return_std``), ``q`` the
+        ``coverage`` quantile of the absolute errors on the validation part in units of ``std``
+        at that horizon step (``interval_quantiles_``): on data like the validation part, the
+        share of true values inside is ``coverage`` (``benchmarks/uncertainty.py``).
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order, with the channels seen in :meth:`fit`.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+        coverage : float, default=0.9
+            Probability of the interval, in (0, 1).
+        steps, targets : sequence or None, default=None
+            As in :meth:`predict`.
+
+        Returns
+        -------
+        lower, upper : ndarray of shape (n_frames, n_steps, n_targets)
+            The interval's bounds, in the units of X.
+        """
+        if not (isinstance(coverage, numbers.Real) and 0 < coverage < 1):
+            raise ValueError(f"coverage must be a probability in (0, 1), got {coverage!r}.")
+        motion, std = self._predict(X, groups, steps, targets, spread=True)
+        step_index = self._horizon_steps(steps)
+        half = np.array([np.interp(coverage, _LEVELS, self.interval_quantiles_[:, k])
+                         for k in step_index])[None, :, None] * std
+        return motion - half, motion + half
+
+    def _predict(self, X, groups, steps, targets, spread):
+        """``predict``: the motion, and with ``spread`` its standard deviation, in units."""
+        check_is_fitted(self)
+        if spread and getattr(self, "std_scale_", None) is None:
+            raise ValueError(
+                f"This {type(self).__name__} forecasts no spread: fit a GMoERegressorClassifier "
+                f"with uncertainty=True (the default) for return_std and predict_interval."
+            )
         Xs, weight, rows = self._frames(X, groups)
         step_index = self._horizon_steps(steps)
         target_index = _resolve_channels(targets, np.asarray(self.target_names_, dtype=object),
                                          len(self.target_indices_), "targets")
         out = np.empty((len(rows), len(step_index), len(target_index)))
-        for part, _, motion in self._forward(Xs, rows):
-            self._to_units(motion[:, step_index][:, :, target_index],
-                           None if weight is None else weight[part], out=out[part],
+        std = np.empty_like(out) if spread else None
+        for part, _, motion, variance in self._forward(Xs, rows):
+            chunk_weight = None if weight is None else weight[part]
+            self._to_units(motion[:, step_index][:, :, target_index], chunk_weight, out=out[part],
                            targets=target_index)
-        return out
+            if spread:
+                scaled = np.sqrt(variance[:, step_index][:, :, target_index], dtype=np.float64)
+                scaled *= self.std_scale_[step_index][None, :, None]
+                self._to_units(scaled, chunk_weight, out=std[part], targets=target_index,
+                               shift=False)
+        return (out, std) if spread else out
 
     def _horizon_steps(self, steps):
         """0-based positions of the 1-based horizon ``steps`` (all when None)."""
@@ -749,7 +836,7 @@ class _ForecastNet(NeuralNet):
         # Sums per horizon step, chunk by chunk: memory bounded by a chunk, not the recording.
         sums = None
         frames = np.flatnonzero(samples)
-        for part, log_proba, predicted in self._forward(Xs, past_rows[frames]):
+        for part, log_proba, predicted, _ in self._forward(Xs, past_rows[frames]):
             actions, motion = self._targets(Xs, codes, future_rows, frames[part])
             sums = add_sums(sums, step_sums(actions, log_proba=log_proba, predicted=predicted,
                                             motion=motion))
@@ -944,13 +1031,29 @@ class GMoERegressorClassifier(_ForecastNet):
     gate_lr : float or None, default=1e-3
         Initial learning rate of the gate; the experts learn at ``lr``. The gate classifies
         from scratch and needs the larger steps; the experts only correct the linear path. None:
-        ``lr`` for all.{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
+        ``lr`` for all.
+    uncertainty : bool, default=True
+        The experts also forecast the spread of their forecast (a Laplace scale with
+        ``motion_loss="l1"``, a Gaussian one otherwise: the distributions whose likelihood the
+        motion loss maximizes), trained on the likelihood of the mixture with the forecast held
+        fixed, so that the forecast is that of ``uncertainty=False``. ``predict(X,
+        return_std=True)`` and :meth:`predict_interval` give the mixture's spread, calibrated
+        on the validation part (user guide, "Forecast uncertainty"). False: the paper's network.{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
     gate_C_ : ndarray of shape (horizon,) or None
         Inverse penalty chosen for the gate's linear path at each horizon step (None without
         one).
+    std_scale_ : ndarray of shape (horizon,) or None
+        With ``uncertainty``: the factor of the mixture's standard deviation at each horizon
+        step that makes it the root mean square of the standardized errors on the validation
+        part (1 without one); None without ``uncertainty``.
+    interval_quantiles_ : ndarray of shape (101, horizon) or None
+        With ``uncertainty``: quantiles (at levels 0, 0.01, ... 1) of the absolute errors on the
+        validation part in units of the calibrated standard deviation, from which
+        :meth:`predict_interval` takes its half-widths (a normal distribution's without a
+        validation part); None without ``uncertainty``.
 
     See Also
     --------
@@ -992,6 +1095,7 @@ class GMoERegressorClassifier(_ForecastNet):
         "mixture": [StrOptions({"cooperative", "competitive"})],
         "motion_loss": [StrOptions({"mse", "l1", "huber"})],
         "gate_lr": [Interval(numbers.Real, 0, None, closed="neither"), None],
+        "uncertainty": ["boolean"],
     }
 
     def __init__(
@@ -1015,6 +1119,7 @@ class GMoERegressorClassifier(_ForecastNet):
         mixture="cooperative",
         motion_loss="l1",
         gate_lr=1e-3,
+        uncertainty=True,
         l1=0.0,
         l2=0.0,
         validation_fraction=0.2,
@@ -1062,6 +1167,7 @@ class GMoERegressorClassifier(_ForecastNet):
         self.mixture = mixture
         self.motion_loss = motion_loss
         self.gate_lr = gate_lr
+        self.uncertainty = uncertainty
         self.l1 = l1
         self.l2 = l2
         self.validation_fraction = validation_fraction
@@ -1078,8 +1184,15 @@ class GMoERegressorClassifier(_ForecastNet):
                 f"needs residual=True."
             )
 
+    def _spread(self):
+        """The distribution of the experts' forecasts: the one the motion loss fits, or None."""
+        if not self.uncertainty:
+            return None
+        return "laplace" if self.motion_loss == "l1" else "gaussian"
+
     def _network_params(self):
         return {
+            "spread": self._spread(),
             "gate_hidden": tuple(self.gate_hidden),
             "expert_hidden": self.expert_hidden,
             "experts_per_action": self.experts_per_action,
@@ -1113,15 +1226,32 @@ class GMoERegressorClassifier(_ForecastNet):
                 groups.append({**group, "params": mine, "lr": self.gate_lr})
         return (groups,), kwargs
 
+    def _epoch_metrics(self):
+        return {**_EPOCH_METRICS, "spread_nll": True} if self.uncertainty else _EPOCH_METRICS
+
     def infer(self, x, **fit_params):
-        """The network's output; with the competitive loss, the experts' forecasts as well."""
-        if self.mixture == "competitive":
+        """The network's output; with the competitive loss or ``uncertainty``, the experts'
+        forecasts as well."""
+        if self.mixture == "competitive" or self.uncertainty:
             fit_params = {**fit_params, "return_experts": True}
         return super().infer(x, **fit_params)
 
+    def get_loss(self, y_pred, y_true, X=None, training=False):
+        """The paper's total loss; with ``uncertainty``, its gradient also trains the spreads
+        on their likelihood (:meth:`~sklearn_gmoe.network.GuidedLoss.spread_nll`), while its
+        value stays the paper's total (the likelihood is recorded as ``train_spread_nll``)."""
+        total = super().get_loss(y_pred, y_true, X=X, training=training)
+        if not self.uncertainty:
+            return total
+        log_weights, experts, _, log_scales = y_pred[2:6]
+        nll = self.criterion_.spread_nll(log_weights, experts, log_scales,
+                                         y_true[1].to(self.device), self._spread())
+        self.history.record_batch(f"{'train' if training else 'valid'}_spread_nll", nll.item())
+        return total + (nll - nll.detach())  # the value of total, the gradient of both
+
     def _initialize_from_data(self, train, valid):
         """Fit the linear paths of the experts (a ridge regression of the change, in closed
-        form) and of the gate (a logistic regression of the actions)."""
+        form) and of the gate (a logistic regression of the actions), and start the spreads."""
         self.linear_alpha_ = self.gate_C_ = None
         if self.linear_gate is not None:
             coef, intercept, self.gate_C_ = _fit_logistic(
@@ -1133,20 +1263,66 @@ class GMoERegressorClassifier(_ForecastNet):
             self._freeze(self.module_.linear_gate,
                          coef.reshape(shape).expand(-1, -1, self.experts_per_action, -1).flatten(0, 2),
                          intercept.reshape(shape[:-1]).expand(-1, -1, self.experts_per_action).flatten())
-        if self.linear_path is None:
+        if self.linear_path is not None:
+            targets = self.target_indices_
+
+            def samples(dataset):  # the windows and future motion the network trains on
+                windows = dataset.windows.numpy().astype(np.float64)
+                change = dataset.motion.numpy() - windows[:, -1:, targets]
+                return _ridge_features(windows, targets), change.reshape(len(windows), -1)
+
+            coef, intercept, self.linear_alpha_ = _fit_ridge(
+                *samples(train), None if valid is None else samples(valid), self.alphas
+            )
+            weight = _fold_ridge_features(coef, self.window, self.n_features_in_, targets)
+            self._freeze(self.module_.linear, torch.as_tensor(weight), torch.as_tensor(intercept))
+        self._initialize_spread(train)
+
+    def _initialize_spread(self, train):
+        """Start each expert's spread at the maximum-likelihood scale of the errors of the
+        network's shared forecast on the training windows, per horizon step and channel (the
+        forecast of an untrained residual network)."""
+        module = self.module_
+        if module.expert_spread is None:
             return
-        targets = self.target_indices_
+        windows = train.windows.numpy().astype(np.float64)
+        shape = (len(windows), self.horizon, len(self.target_indices_))
+        forecast = np.zeros(shape)
+        if module.residual:
+            forecast += windows[:, -1:, self.target_indices_]
+        if module.linear is not None:
+            weight, bias = (p.detach().cpu().numpy().astype(np.float64) for p in module.linear.parameters())
+            forecast += (windows.reshape(len(windows), -1) @ weight.T + bias).reshape(shape)
+        error = train.motion.numpy() - forecast
+        scale = (np.abs(error).mean(axis=0) if self._spread() == "laplace"
+                 else np.sqrt(np.square(error).mean(axis=0)))
+        with torch.no_grad():
+            module.expert_spread.bias.copy_(torch.as_tensor(np.log(np.maximum(scale, 1e-3))).reshape(1, -1))
 
-        def samples(dataset):  # the windows and future motion the network trains on
-            windows = dataset.windows.numpy().astype(np.float64)
-            change = dataset.motion.numpy() - windows[:, -1:, targets]
-            return _ridge_features(windows, targets), change.reshape(len(windows), -1)
+    def _calibrate(self, valid):
+        """The standard deviation's scale and the intervals' quantiles at each horizon step,
+        from the standardized errors of the validation windows (a normal distribution's
+        without them)."""
+        self.std_scale_ = self.interval_quantiles_ = None
+        if not self.uncertainty:
+            return
+        if valid is None or len(valid) == 0:
+            from scipy.stats import norm
 
-        coef, intercept, self.linear_alpha_ = _fit_ridge(
-            *samples(train), None if valid is None else samples(valid), self.alphas
-        )
-        weight = _fold_ridge_features(coef, self.window, self.n_features_in_, targets)
-        self._freeze(self.module_.linear, torch.as_tensor(weight), torch.as_tensor(intercept))
+            self.std_scale_ = np.ones(self.horizon)
+            quantiles = norm.ppf(0.5 + 0.5 * np.minimum(_LEVELS, 1 - 1e-6))
+            self.interval_quantiles_ = np.repeat(quantiles[:, None], self.horizon, axis=1)
+            return
+        windows = valid.windows.numpy()
+        rows = np.arange(len(windows))[:, None] * self.window + np.arange(self.window)
+        errors = []
+        for part, _, motion, variance in self._forward(windows.reshape(-1, windows.shape[-1]), rows):
+            errors.append((valid.motion.numpy()[part] - motion) / np.sqrt(variance))
+        errors = np.concatenate(errors).astype(np.float64)  # (windows, horizon, targets)
+        self.std_scale_ = np.sqrt(np.square(errors).mean(axis=(0, 2)))
+        scaled = np.abs(errors) / self.std_scale_[None, :, None]
+        self.interval_quantiles_ = np.quantile(
+            scaled.transpose(1, 0, 2).reshape(self.horizon, -1), _LEVELS, axis=1)
 
     @staticmethod
     def _freeze(layer, weight, bias):
@@ -1275,6 +1451,7 @@ PAPER_GMOE = {
     "mixture": "cooperative",
     "motion_loss": "mse",
     "gate_lr": None,
+    "uncertainty": False,
     "validation_fraction": 0.2,
     "patience": 5,
     "monitor": "valid_loss",

@@ -1,6 +1,7 @@
 """The estimators' contract: shapes, units, groups, determinism, sklearn integration, errors."""
 
 import pickle
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -591,6 +592,16 @@ def test_an_interrupted_fit_keeps_the_best_weights_and_warns(recording):
     # the three updates of epoch 2 are undone: the network is that of one epoch
     np.testing.assert_array_equal(est.predict(X), one_epoch.predict(X))
     assert not one_epoch.interrupted_
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_early_stopping_is_no_interruption(recording, kind):
+    # skorch's early stopping ends training by raising KeyboardInterrupt, as Ctrl-C does
+    X, y = recording
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "Training interrupted" warning
+        est = small(kind, max_epochs=30, patience=1, tol=10.0).fit(X, y)
+    assert len(est.history_) == 2 and not est.interrupted_  # stopped by the patience of 1
 
 
 @pytest.mark.parametrize("kind", ["gmoe", "lstm"])
