@@ -35,6 +35,9 @@ class _DeployedNetwork(nn.Module):
         self.register_buffer("scale", buffer(scaler.scale_))
         self.register_buffer("target_mean", buffer(scaler.mean_[targets]))
         self.register_buffer("target_scale", buffer(scaler.scale_[targets]))
+        self.spread = getattr(net.module_, "spread", None) is not None
+        if self.spread:  # the calibrated standard deviation, per horizon step
+            self.register_buffer("std_scale", buffer(net.std_scale_)[:, None])
         self.mass_column = None if normalizer is None else normalizer.mass_column_
         if normalizer is not None:
             wrench = np.isin(np.arange(net.n_features_in_), normalizer.columns_)
@@ -57,11 +60,16 @@ class _DeployedNetwork(nn.Module):
         inputs = (frames - self.mean) / self.scale
         if self.normalized and self.mass_column is not None:
             inputs = inputs * self.keep
-        log_proba, motion = self.network(inputs)
+        log_proba, motion, *variance = self.network(inputs)
         motion = motion * self.target_scale + self.target_mean
         if self.normalized:
             motion = torch.where(self.wrench_target, motion * weight[:, -1:], motion)
-        return log_proba.exp(), motion
+        if not self.spread:
+            return log_proba.exp(), motion
+        std = variance[0].sqrt() * self.std_scale * self.target_scale
+        if self.normalized:
+            std = torch.where(self.wrench_target, std * weight[:, -1:], std)
+        return log_proba.exp(), motion, std
 
 
 def export_onnx(estimator, path, *, opset=17):
@@ -76,7 +84,9 @@ def export_onnx(estimator, path, *, opset=17):
       time order, channels in the order of the estimator's ``feature_names_in_``;
     - output ``action_proba``: float32 ``(batch, horizon, n_classes)``;
     - output ``motion``: float32 ``(batch, horizon, n_targets)``, in the units of X (N and N m
-      for the wrenches), as ``predict`` gives them.
+      for the wrenches), as ``predict`` gives them;
+    - output ``std`` (a GMoE with ``uncertainty``): float32 ``(batch, horizon, n_targets)``, the
+      standard deviation of ``motion``, as ``predict(X, return_std=True)`` gives it.
 
     The model's metadata (``metadata_props``) records ``classes``, ``target_names`` and
     ``channels`` (JSON lists) and ``window`` and ``horizon``. Its outputs equal the estimator's
@@ -124,7 +134,7 @@ def export_onnx(estimator, path, *, opset=17):
     >>> meta = session.get_modelmeta().custom_metadata_map
     >>> window, classes = int(meta["window"]), json.loads(meta["classes"])
     >>> frames = X[json.loads(meta["channels"])].to_numpy(np.float32)
-    >>> proba, motion = session.run(None, {"frames": frames[None, 100 - window : 100]})
+    >>> proba, motion, std = session.run(None, {"frames": frames[None, 100 - window : 100]})
     >>> proba.shape == (1, 5, len(classes)), motion.shape
     (True, (1, 5, 2))
     >>> next_action = classes[proba[0, 0].argmax()]
@@ -160,6 +170,7 @@ def export_onnx(estimator, path, *, opset=17):
         "horizon": str(net.horizon),
         "producer": f"sklearn-gmoe {type(net).__name__}",
     }
+    outputs = ["action_proba", "motion"] + ["std"] * model.spread
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore", DeprecationWarning)
         torch.onnx.export(
@@ -167,9 +178,8 @@ def export_onnx(estimator, path, *, opset=17):
             (example,),
             path,
             input_names=["frames"],
-            output_names=["action_proba", "motion"],
-            dynamic_axes={"frames": {0: "batch"}, "action_proba": {0: "batch"},
-                          "motion": {0: "batch"}},
+            output_names=outputs,
+            dynamic_axes={name: {0: "batch"} for name in ["frames", *outputs]},
             opset_version=opset,
             dynamo=False,
         )

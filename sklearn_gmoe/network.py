@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["GMoENetwork", "LSTMNetwork", "GuidedLoss"]
+__all__ = ["GMoENetwork", "LSTMNetwork", "GuidedLoss", "mixture_moments", "spread_variance"]
 
 
 class _LSTM(nn.Module):
@@ -91,12 +91,13 @@ class _ExpertBatchNorm(nn.Module):
 class _ExpertLinear(nn.Module):
     """``n_experts`` dense layers applied to ``(experts, batch, in)`` in one batched product."""
 
-    def __init__(self, n_experts, in_features, out_features):
+    def __init__(self, n_experts, in_features, out_features, zero=False):
         super().__init__()
-        self.weight = nn.Parameter(torch.empty(n_experts, in_features, out_features))
+        self.weight = nn.Parameter(torch.zeros(n_experts, in_features, out_features))
         self.bias = nn.Parameter(torch.zeros(n_experts, out_features))
-        limit = math.sqrt(6.0 / (in_features + out_features))
-        nn.init.uniform_(self.weight, -limit, limit)
+        if not zero:  # Glorot-uniform (zero: no draw from the random generator)
+            limit = math.sqrt(6.0 / (in_features + out_features))
+            nn.init.uniform_(self.weight, -limit, limit)
 
     def forward(self, x):
         return torch.baddbmm(self.bias[:, None, :], x, self.weight)
@@ -130,6 +131,12 @@ class GMoENetwork(nn.Module):
     regression before training) plus the dense layers' output, whose last layer starts at zero,
     so that an untrained gate is that logistic regression.
 
+    With ``spread``, each expert also forecasts the spread of its forecast, a log-scale per
+    horizon step and channel (``"laplace"``: ``b_i``, variance ``2 b_i^2``; ``"gaussian"``:
+    ``sigma_i``), from its LSTM state with the gradient stopped: the spread learns from the
+    forecast's errors and never changes the forecast. The network then also returns the
+    variance of the mixture (:func:`mixture_moments`).
+
     Parameters
     ----------
     n_channels : int
@@ -158,6 +165,8 @@ class GMoENetwork(nn.Module):
         Add the shared linear path (see above), initialized at zero.
     linear_gate : bool, default=False
         Add the gate's linear path (see above), initialized at zero.
+    spread : {"laplace", "gaussian"} or None, default=None
+        The distribution of each expert's forecast (see above); None: no spread (the paper).
     """
 
     def __init__(
@@ -175,8 +184,11 @@ class GMoENetwork(nn.Module):
         residual=False,
         linear=False,
         linear_gate=False,
+        spread=None,
     ):
         super().__init__()
+        if spread not in (None, "laplace", "gaussian"):
+            raise ValueError(f"spread must be 'laplace', 'gaussian' or None, got {spread!r}")
         self.n_classes = n_classes
         self.n_targets = n_targets
         self.horizon = horizon
@@ -212,6 +224,11 @@ class GMoENetwork(nn.Module):
             self.linear = nn.Linear(window * n_channels, horizon * n_targets)
             nn.init.zeros_(self.linear.weight)
             nn.init.zeros_(self.linear.bias)
+        # Drawing nothing at random, so that training draws what it would without it.
+        self.spread = spread
+        self.expert_spread = None
+        if spread is not None:  # log-scales; the estimator sets the bias from the data
+            self.expert_spread = _ExpertLinear(n_experts, expert_hidden, horizon * n_targets, zero=True)
 
     def switch_off_experts(self, steps=None):
         """Set the experts' outputs at the horizon ``steps`` (all when None) to zero: a residual
@@ -253,22 +270,60 @@ class GMoENetwork(nn.Module):
         return shared
 
     def forward(self, x, return_experts=False):
-        """Action log-probabilities and the mixture's forecast.
-
-        With ``return_experts``, also the log-weights of the experts ``(batch, horizon,
-        experts)`` and each expert's forecast ``(experts, batch, horizon, targets)``.
-        """
+        """``(action log-probabilities, forecast)``, then with ``return_experts`` the experts'
+        log-weights ``(batch, horizon, experts)`` and forecasts ``(experts, batch, horizon,
+        targets)``, then with ``spread`` the mixture's variance ``(batch, horizon, targets)``
+        (and with ``return_experts`` the experts' log-scales, shaped as their forecasts)."""
         log_weights = self._gate_log_weights(x)
-        last_state = self.expert_lstm(x)[:, :, -1]  # (experts, batch, hidden)
-        experts = self.expert_head(self.expert_norm(last_state))
-        experts = experts.reshape(self.n_experts, x.shape[0], self.horizon, self.n_targets)
+        last_state = self.expert_norm(self.expert_lstm(x)[:, :, -1])  # (experts, batch, hidden)
+        shape = (self.n_experts, x.shape[0], self.horizon, self.n_targets)
+        experts = self.expert_head(last_state).reshape(shape)
         shared = self._shared(x)
         weights = log_weights.exp().permute(2, 0, 1).unsqueeze(-1)  # (experts, batch, horizon, 1)
-        motion = (weights * experts).sum(dim=0) + shared  # the weights sum to 1
+        change = (weights * experts).sum(dim=0)
+        motion = change + shared  # the weights sum to 1
         log_proba = self._action_log_proba(log_weights)
+        out = (log_proba, motion)
         if return_experts:
-            return log_proba, motion, log_weights, experts + shared
-        return log_proba, motion
+            out = (*out, log_weights, experts + shared)
+        if self.spread is not None:
+            log_scales = self.expert_spread(last_state.detach()).reshape(shape)
+            variance = mixture_moments(weights, experts, spread_variance(log_scales, self.spread),
+                                       mean=change)[1]
+            out = (*out, variance, log_scales) if return_experts else (*out, variance)
+        return out
+
+
+def spread_variance(log_scales, spread):
+    """The variance of a forecast of log-scale ``s``: ``2 exp(2 s)`` (Laplace, scale ``b =
+    exp(s)``) or ``exp(2 s)`` (Gaussian, ``sigma = exp(s)``)."""
+    variance = torch.exp(2.0 * log_scales)
+    return 2.0 * variance if spread == "laplace" else variance
+
+
+def mixture_moments(weights, means, variances, mean=None):
+    """Mean and variance of a mixture, per horizon step and channel.
+
+    ``mean = sum_i p_i mu_i`` and ``variance = sum_i p_i (sigma_i^2 + mu_i^2) - mean^2``,
+    computed as ``sum_i p_i (sigma_i^2 + (mu_i - mean)^2)`` (the same, never negative).
+
+    Parameters
+    ----------
+    weights : Tensor of shape (experts, batch, horizon, 1)
+        The mixture weights ``p_i`` (summing to 1 over the experts).
+    means, variances : Tensor of shape (experts, batch, horizon, targets)
+        Each expert's ``mu_i`` and ``sigma_i^2``.
+    mean : Tensor of shape (batch, horizon, targets), default=None
+        ``sum_i p_i mu_i`` when the caller has it.
+
+    Returns
+    -------
+    mean, variance : Tensor of shape (batch, horizon, targets)
+    """
+    if mean is None:
+        mean = (weights * means).sum(dim=0)
+    variance = (weights * (variances + (means - mean).square())).sum(dim=0)
+    return mean, variance
 
 
 class LSTMNetwork(nn.Module):
@@ -412,6 +467,24 @@ class GuidedLoss(nn.Module):
             raise ValueError(f"mixture must be 'cooperative' or 'competitive', got {self.mixture!r}")
         return self.b1 * action_loss + self.b2 * motion_loss, action_loss, motion_loss
 
+    @staticmethod
+    def spread_nll(log_weights, experts, log_scales, motion_true, spread):
+        """Negative log-likelihood of the true motion under the mixture of the experts'
+        distributions, ``-log sum_i p_i f_i(y)`` per horizon step and channel, averaged.
+
+        ``f_i`` is the Laplace (``spread="laplace"``, the likelihood whose maximum is the least
+        absolute error) or Gaussian (least squares) density of mean ``experts[i]`` and log-scale
+        ``log_scales[i]``. The weights and the means enter with their gradients stopped: this
+        loss trains the spreads only, and leaves the forecast as the motion loss makes it.
+        """
+        log_weights = log_weights.detach().permute(2, 0, 1).unsqueeze(-1)  # (experts, b, h, 1)
+        error = (motion_true - experts.detach()) * torch.exp(-log_scales)
+        if spread == "laplace":  # f = exp(-|y - mu| / b) / (2 b)
+            log_density = -error.abs() - log_scales - math.log(2.0)
+        else:  # f = exp(-(y - mu)^2 / (2 s^2)) / (s sqrt(2 pi))
+            log_density = -0.5 * error.square() - log_scales - 0.5 * math.log(2.0 * math.pi)
+        return -torch.logsumexp(log_weights + log_density, dim=0).mean()
+
 
 # ---------------------------------------------------------------------------------------------
 # Incremental evaluation, one new frame at a time (the online predictor's)
@@ -439,10 +512,11 @@ class _WindowStepper:
         self.position = -1
 
     def push(self, x):
-        """Add a standardized frame ``x`` (n_channels,); return ``(proba, motion)`` of its window.
+        """Add a standardized frame ``x`` (n_channels,); return ``(proba, motion, variance)``
+        of its window.
 
         ``proba`` is ``(horizon, n_classes)``, ``motion`` ``(horizon, n_targets)`` standardized,
-        both float32 arrays. The first frame after :meth:`reset` fills the whole window, as the
+        ``variance`` its variance (None without a spread), float32 arrays. The first frame after :meth:`reset` fills the whole window, as the
         estimators pad a recording's first windows with its earliest frame.
         """
         fill = self.position < 0
@@ -461,8 +535,9 @@ class _WindowStepper:
     def _forward(self, start):
         self.module.eval()
         window = self.frames[None, start : start + self.window].to(self.device)
-        log_proba, motion = self.module(window)
-        return log_proba[0].exp().cpu().numpy(), motion[0].cpu().numpy()
+        log_proba, motion, *variance = self.module(window)
+        variance = variance[0][0].cpu().numpy() if variance else None
+        return log_proba[0].exp().cpu().numpy(), motion[0].cpu().numpy(), variance
 
 
 class _GMoEStepper(_WindowStepper):
@@ -519,6 +594,13 @@ class _GMoEStepper(_WindowStepper):
             self.head_weight = (scale.reshape(experts, hidden, 1) * weight).contiguous()
             self.head_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
             self.head_bias += module.expert_head.bias.detach().cpu()[:, None]
+            self.spread = module.spread
+            if module.spread is not None:  # the same folding for the spread head
+                weight = module.expert_spread.weight.detach().cpu()
+                self.spread_weight = (scale.reshape(experts, hidden, 1) * weight).contiguous()
+                self.spread_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
+                self.spread_bias += module.expert_spread.bias.detach().cpu()[:, None]
+                self.log_scales = torch.empty(experts, 1, weight.shape[-1])
         self.targets = module.target_indices.cpu().numpy() if module.residual else None
         self.linear, self.linear_gate = (
             None if layer is None
@@ -583,6 +665,14 @@ class _GMoEStepper(_WindowStepper):
             np.multiply(o, np.tanh(c, out=h), out=h)
         torch.baddbmm(self.head_bias, self.state, self.head_weight, out=self.experts)
         experts = self.experts.numpy().reshape(self.n_experts, self.horizon, -1)
+        variance = None
+        if self.spread is not None:  # the mixture's variance, before experts is weighted
+            torch.baddbmm(self.spread_bias, self.state, self.spread_weight, out=self.log_scales)
+            variances = spread_variance(self.log_scales, self.spread).numpy().reshape(experts.shape)
+            _, variance = mixture_moments(*(torch.from_numpy(a) for a in
+                                            (weights.T[:, None, :, None], experts[:, None],
+                                             variances[:, None])))
+            variance = variance[0].numpy()
         experts *= weights.T[:, :, None]
         motion = experts.sum(0)
         if self.linear is not None:
@@ -590,7 +680,7 @@ class _GMoEStepper(_WindowStepper):
             motion += self.shared.numpy().reshape(self.horizon, -1)
         if self.targets is not None:
             motion += self._frames[start + self.window - 1, self.targets]
-        return proba, motion
+        return proba, motion, variance
 
 
 def _batch_norm_affine(norm):

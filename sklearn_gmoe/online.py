@@ -40,6 +40,9 @@ class Forecast(NamedTuple):
         The forecast channels, the estimator's ``target_names_``.
     next_action : object
         The most likely action of the next frame, ``classes[action_proba[0].argmax()]``.
+    std : ndarray of shape (horizon, n_targets) or None
+        The standard deviation of ``motion``, as ``predict(X, return_std=True)`` gives it (None
+        for a model without uncertainty).
     """
 
     action_proba: np.ndarray
@@ -47,6 +50,7 @@ class Forecast(NamedTuple):
     classes: np.ndarray
     target_names: np.ndarray
     next_action: object
+    std: np.ndarray = None
 
 
 class OnlinePredictor:
@@ -175,7 +179,7 @@ class OnlinePredictor:
             values = self._transform(values)
         inputs, weight = self._net._inputs(values[None])
         with torch.inference_mode():
-            proba, motion = self._stepper.push(inputs[0])
+            proba, motion, variance = self._stepper.push(inputs[0])
         self.n_frames += 1
         proba = proba.astype(np.float64)
         return Forecast(
@@ -184,6 +188,9 @@ class OnlinePredictor:
             classes=self.classes,
             target_names=self.target_names,
             next_action=self.classes[proba[0].argmax()],
+            std=None if variance is None else self._net._to_units(
+                np.sqrt(variance, dtype=np.float64)[None] * self._net.std_scale_[:, None], weight,
+                shift=False)[0],
         )
 
     # ------------------------------------------------------------------ frame checks
