@@ -155,7 +155,7 @@ def main():
         "onnxruntime, one window (1 thread)",
         *timed(lambda w: session.run(None, {"frames": w[None]}), raw, 2000),
     )
-    proba, motion = session.run(None, {"frames": raw})
+    proba, motion, *_ = session.run(None, {"frames": raw})
     frames = X.iloc[:1000]
     print(
         f"ONNX export {seconds:.1f} s, {size:.1f} MiB; largest difference to the estimator: "

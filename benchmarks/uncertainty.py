@@ -22,6 +22,7 @@ Prints, beside the targets of the issue:
 Run: ``python benchmarks/uncertainty.py`` (about 10 minutes on 2 cores).
 """
 
+import argparse
 import os
 import time
 
@@ -40,14 +41,15 @@ COVERAGES = (0.5, 0.9)
 TARGET = {0.5: "40-60 %", 0.9: "85-95 %"}
 
 
-def recordings():
+def recordings(synthetic=True):
     for name in LOGS:
         path = os.path.join(DATA, name)
         if os.path.exists(path):
             yield name[8:18], load_recording(path)
         else:
             print(f"{name}: not in {DATA}, skipped")
-    yield "synthetic", make_recording(duration=480.0, random_state=0)
+    if synthetic:
+        yield "synthetic", make_recording(duration=480.0, random_state=0)
 
 
 def truth(est, X):
@@ -66,11 +68,12 @@ def scores(est, X):
         scale = scale * np.where(np.isin(est.target_indices_, est.normalizer_.columns_),
                                  est.normalizer_.mass * est.normalizer_.g, 1.0)
     error = np.abs(actual - mean)
-    out = {"mae": float((error / scale).mean())}
+    out = {"mae": float((error / scale).mean()), "n": len(frames), "targets": error.shape[2]}
     for coverage in COVERAGES:
         lower, upper = est.predict_interval(X, coverage=coverage)
         inside = (actual >= lower[frames]) & (actual <= upper[frames])
         out[coverage] = inside.mean(axis=(0, 2))
+        out[f"inside {coverage}"] = inside.sum(axis=(0, 2))
         # uncalibrated: the network's own spread, a normal quantile
         raw = std / est.std_scale_[None, :, None] * norm.ppf(0.5 + coverage / 2)
         out[f"raw {coverage}"] = (error <= raw).mean(axis=(0, 2))
@@ -81,10 +84,17 @@ def scores(est, X):
             top, bottom = error[std[:, k, c] >= high, k, c], error[std[:, k, c] <= low, k, c]
             ratios[k, c] = top.mean() / max(bottom.mean(), 1e-12)
     out["ratio per step and channel"] = ratios
-    pooled_std, pooled_error = (std / scale).ravel(), (error / scale).ravel()
-    low, high = np.quantile(pooled_std, [0.1, 0.9])
-    out["ratio pooled"] = pooled_error[pooled_std >= high].mean() / pooled_error[pooled_std <= low].mean()
+    out["ratio per step"] = np.array([_ratio(std[:, k] / scale, error[:, k] / scale)
+                                      for k in range(std.shape[1])])
+    out["ratio pooled"] = _ratio(std / scale, error / scale)
     return out
+
+
+def _ratio(std, error):
+    """Mean error where ``std`` is in its top decile over that in its bottom decile."""
+    std, error = std.ravel(), error.ravel()
+    low, high = np.quantile(std, [0.1, 0.9])
+    return error[std >= high].mean() / error[std <= low].mean()
 
 
 def report(name, out):
@@ -96,17 +106,23 @@ def report(name, out):
             label = "calibrated" if not kind else "uncalibrated"
             print(f"    {coverage:.0%} interval, {label:12s} coverage at steps 1/5/10/25: {steps} | "
                   f"horizon {values.mean():.3f}   [target {TARGET[coverage]}]")
-    ratios = np.median(out["ratio per step and channel"], axis=1)
-    print(f"    error ratio top/bottom std decile, per step and channel (median over channels) at "
-          f"steps 1/5/10/25: {' '.join(f'{ratios[k - 1]:.2f}' for k in STEPS)} | smallest step "
-          f"{ratios.min():.2f}; pooled {out['ratio pooled']:.2f}   [target >= 1.5]")
+    print(f"    mean |error| where the std is in its top decile / bottom decile   [target >= 1.5]:"
+          f" all forecasts {out['ratio pooled']:.2f} (standardized units)")
+    for label, ratios in (("within each step, channels pooled", out["ratio per step"]),
+                          ("within each step and channel (median over channels)",
+                           np.median(out["ratio per step and channel"], axis=1))):
+        print(f"      {label}: steps 1/5/10/25 {' '.join(f'{ratios[k - 1]:.2f}' for k in STEPS)}, "
+              f"smallest {ratios.min():.2f}")
 
 
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--real-only", action="store_true", help="skip the synthetic recording")
+    args = parser.parse_args()
     torch.manual_seed(0)
-    fitted = {}
+    fitted, test_scores = {}, {}
     print("Within each recording: train 70 %, stop early and calibrate on 20 %, test on 10 %")
-    for name, (X, y) in recordings():
+    for name, (X, y) in recordings(synthetic=not args.real_only):
         train, valid, test = split_in_time(len(X))
         tic = time.perf_counter()
         est = GMoERegressorClassifier(validation_fraction=(valid.stop - train.stop) / valid.stop,
@@ -116,7 +132,8 @@ def main():
               f"{est.std_scale_[-1]:.2f}")
         # the test windows read the validation frames before the test part, as the networks' do
         start = test.start - est.window + 1
-        report("test part", scores(est, X.iloc[start:]))
+        test_scores[name] = scores(est, X.iloc[start:])
+        report("test part", test_scores[name])
         fitted[name] = (est, X)
         if name == LOGS[0][8:18]:
             plain = GMoERegressorClassifier(
@@ -125,6 +142,15 @@ def main():
             same = np.array_equal(plain.predict(X.iloc[start:]), est.predict(X.iloc[start:]))
             print(f"  predict with uncertainty=False: identical forecasts: {same}")
     real = [name for name in fitted if name != "synthetic"]
+    if len(real) == 2:
+        tests = [test_scores[name] for name in real]
+        n = sum(t["n"] for t in tests)
+        print(f"Both real logs' test parts together ({n} forecasts per step):")
+        for coverage in COVERAGES:
+            inside = sum(t[f"inside {coverage}"] for t in tests) / (n * tests[0]["targets"])
+            print(f"    {coverage:.0%} interval coverage at steps 1/5/10/25: "
+                  f"{' '.join(f'{inside[k - 1]:.3f}' for k in STEPS)} | horizon {inside.mean():.3f}"
+                  f"   [target {TARGET[coverage]}]")
     if len(real) == 2:
         print("Across logs: fitted on one log, scored on every frame of the other")
         for source, target in (real, real[::-1]):

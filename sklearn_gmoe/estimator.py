@@ -551,7 +551,7 @@ class _ForecastNet(NeuralNet):
                 self._initialize_from_data(*datasets)
             self.interrupted_ = False
             super().partial_fit(datasets, None)  # skorch's loop; it catches a KeyboardInterrupt
-        self._calibrate(datasets[1])
+            self._after_training(*datasets)
         if self.interrupted_:
             # early stopping has restored the best weights; the unfinished epoch leaves no row
             if len(self.history_) and "train_loss" not in self.history_[-1]:
@@ -597,9 +597,9 @@ class _ForecastNet(NeuralNet):
         """Set what the network computes in closed form from the training and validation
         datasets (``valid`` may be None) before training (nothing here)."""
 
-    def _calibrate(self, valid):
-        """Fit what follows training on the validation dataset (None without one): nothing
-        here."""
+    def _after_training(self, train, valid):
+        """Fit what follows training, on the training and validation datasets (``valid`` may
+        be None): nothing here."""
 
     def _frames(self, X, groups=None):
         """The network's inputs (:meth:`_inputs`) and the rows of each frame's window."""
@@ -699,13 +699,18 @@ class _ForecastNet(NeuralNet):
         lower, upper : ndarray of shape (n_frames, n_steps, n_targets)
             The interval's bounds, in the units of X.
         """
+        motion, std = self._predict(X, groups, steps, targets, spread=True)
+        half = self._half_width(std, coverage, steps)
+        return motion - half, motion + half
+
+    def _half_width(self, std, coverage, steps=None):
+        """Half-widths of the ``coverage`` intervals of forecasts of standard deviation ``std``
+        ``(n, steps, targets)`` at the horizon ``steps``."""
         if not (isinstance(coverage, numbers.Real) and 0 < coverage < 1):
             raise ValueError(f"coverage must be a probability in (0, 1), got {coverage!r}.")
-        motion, std = self._predict(X, groups, steps, targets, spread=True)
-        step_index = self._horizon_steps(steps)
-        half = np.array([np.interp(coverage, _LEVELS, self.interval_quantiles_[:, k])
-                         for k in step_index])[None, :, None] * std
-        return motion - half, motion + half
+        quantiles = [np.interp(coverage, _LEVELS, self.interval_quantiles_[:, k])
+                     for k in self._horizon_steps(steps)]
+        return np.asarray(quantiles)[None, :, None] * std
 
     def _predict(self, X, groups, steps, targets, spread):
         """``predict``: the motion, and with ``spread`` its standard deviation, in units."""
@@ -1035,10 +1040,12 @@ class GMoERegressorClassifier(_ForecastNet):
     uncertainty : bool, default=True
         The experts also forecast the spread of their forecast (a Laplace scale with
         ``motion_loss="l1"``, a Gaussian one otherwise: the distributions whose likelihood the
-        motion loss maximizes), trained on the likelihood of the mixture with the forecast held
-        fixed, so that the forecast is that of ``uncertainty=False``. ``predict(X,
-        return_std=True)`` and :meth:`predict_interval` give the mixture's spread, calibrated
-        on the validation part (user guide, "Forecast uncertainty"). False: the paper's network.{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
+        motion loss maximizes). After training, the spreads are trained on the likelihood of
+        the mixture, the forecast and the gate fixed (so that the forecast is that of
+        ``uncertainty=False``), with early stopping on the validation likelihood, then
+        calibrated on the validation part. ``predict(X, return_std=True)`` and
+        :meth:`predict_interval` give them (user guide, "Forecast uncertainty"). False: the
+        paper's network.{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
@@ -1049,6 +1056,9 @@ class GMoERegressorClassifier(_ForecastNet):
         With ``uncertainty``: the factor of the mixture's standard deviation at each horizon
         step that makes it the root mean square of the standardized errors on the validation
         part (1 without one); None without ``uncertainty``.
+    spread_history_ : ndarray or None
+        With ``uncertainty``: the mean negative log-likelihood of the mixture on the validation
+        windows (the training windows without them) after each epoch of the spreads' training.
     interval_quantiles_ : ndarray of shape (101, horizon) or None
         With ``uncertainty``: quantiles (at levels 0, 0.01, ... 1) of the absolute errors on the
         validation part in units of the calibrated standard deviation, from which
@@ -1226,28 +1236,11 @@ class GMoERegressorClassifier(_ForecastNet):
                 groups.append({**group, "params": mine, "lr": self.gate_lr})
         return (groups,), kwargs
 
-    def _epoch_metrics(self):
-        return {**_EPOCH_METRICS, "spread_nll": True} if self.uncertainty else _EPOCH_METRICS
-
     def infer(self, x, **fit_params):
-        """The network's output; with the competitive loss or ``uncertainty``, the experts'
-        forecasts as well."""
-        if self.mixture == "competitive" or self.uncertainty:
+        """The network's output; with the competitive loss, the experts' forecasts as well."""
+        if self.mixture == "competitive":
             fit_params = {**fit_params, "return_experts": True}
         return super().infer(x, **fit_params)
-
-    def get_loss(self, y_pred, y_true, X=None, training=False):
-        """The paper's total loss; with ``uncertainty``, its gradient also trains the spreads
-        on their likelihood (:meth:`~sklearn_gmoe.network.GuidedLoss.spread_nll`), while its
-        value stays the paper's total (the likelihood is recorded as ``train_spread_nll``)."""
-        total = super().get_loss(y_pred, y_true, X=X, training=training)
-        if not self.uncertainty:
-            return total
-        log_weights, experts, _, log_scales = y_pred[2:6]
-        nll = self.criterion_.spread_nll(log_weights, experts, log_scales,
-                                         y_true[1].to(self.device), self._spread())
-        self.history.record_batch(f"{'train' if training else 'valid'}_spread_nll", nll.item())
-        return total + (nll - nll.detach())  # the value of total, the gradient of both
 
     def _initialize_from_data(self, train, valid):
         """Fit the linear paths of the experts (a ridge regression of the change, in closed
@@ -1299,13 +1292,75 @@ class GMoERegressorClassifier(_ForecastNet):
         with torch.no_grad():
             module.expert_spread.bias.copy_(torch.as_tensor(np.log(np.maximum(scale, 1e-3))).reshape(1, -1))
 
+    def _after_training(self, train, valid):
+        """With ``uncertainty``, train the spreads, then calibrate them on ``valid``."""
+        self.std_scale_ = self.interval_quantiles_ = self.spread_history_ = None
+        if not self.uncertainty:
+            return
+        self._fit_spread(train, valid)
+        self._calibrate(valid)
+
+    def _spread_inputs(self, dataset):
+        """What the spreads are fitted on, for every window of ``dataset``, in chunks: the
+        experts' normalized LSTM states, the gate's log-weights, the experts' forecasts and
+        the true motion (the network in inference mode, nothing trained)."""
+        module = self.module_.eval()
+        parts = []
+        with torch.no_grad():
+            for start in range(0, len(dataset), _PREDICT_CHUNK):
+                x = dataset.windows[start : start + _PREDICT_CHUNK].to(self.device)
+                _, _, log_weights, experts, *_ = module(x, return_experts=True)
+                states = module.expert_norm(module.expert_lstm(x)[:, :, -1])
+                parts.append((states, log_weights, experts,
+                              dataset.motion[start : start + _PREDICT_CHUNK].to(self.device)))
+        return parts
+
+    def _fit_spread(self, train, valid):
+        """Train the experts' spread heads on the likelihood of the mixture (the forecast and
+        the gate fixed), by Adam at ``gate_lr`` (``lr`` without one) over the training windows,
+        keeping the epoch of the best likelihood on the validation windows (patience
+        ``patience``, at most ``max_epochs``); ``spread_history_`` holds the likelihoods."""
+        head = self.module_.expert_spread
+        spread = self._spread()
+
+        def nll(states, log_weights, experts, motion):
+            log_scales = head(states).reshape(experts.shape)
+            return GuidedLoss.spread_nll(log_weights, experts, log_scales, motion, spread)
+
+        def mean_nll(parts):
+            with torch.no_grad():
+                return float(sum(len(p[0][0]) * nll(*p) for p in parts) / sum(len(p[0][0]) for p in parts))
+
+        train_parts = self._spread_inputs(train)
+        valid_parts = self._spread_inputs(valid) if valid is not None and len(valid) else None
+        optimizer = torch.optim.Adam(head.parameters(), lr=self.gate_lr or self.lr)
+        best = (mean_nll(valid_parts) if valid_parts else np.inf,
+                {k: v.clone() for k, v in head.state_dict().items()})
+        history, misses = [], 0
+        states, experts = (torch.cat([p[i] for p in train_parts], dim=1) for i in (0, 2))
+        log_weights, motion = (torch.cat([p[i] for p in train_parts]) for i in (1, 3))
+        for _ in range(self.max_epochs):
+            order = torch.randperm(states.shape[1])
+            for batch in order.split(self.batch_size * 8):
+                optimizer.zero_grad()
+                nll(states[:, batch], log_weights[batch], experts[:, batch], motion[batch]).backward()
+                optimizer.step()
+            score = mean_nll(valid_parts) if valid_parts else mean_nll(train_parts)
+            history.append(score)
+            if score < best[0] - 1e-4:
+                best, misses = (score, {k: v.clone() for k, v in head.state_dict().items()}), 0
+            elif valid_parts:
+                misses += 1
+                if misses >= self.patience:
+                    break
+        if valid_parts:
+            head.load_state_dict(best[1])
+        self.spread_history_ = np.asarray(history)
+
     def _calibrate(self, valid):
         """The standard deviation's scale and the intervals' quantiles at each horizon step,
         from the standardized errors of the validation windows (a normal distribution's
         without them)."""
-        self.std_scale_ = self.interval_quantiles_ = None
-        if not self.uncertainty:
-            return
         if valid is None or len(valid) == 0:
             from scipy.stats import norm
 

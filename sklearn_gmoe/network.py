@@ -134,8 +134,8 @@ class GMoENetwork(nn.Module):
     With ``spread``, each expert also forecasts the spread of its forecast, a log-scale per
     horizon step and channel (``"laplace"``: ``b_i``, variance ``2 b_i^2``; ``"gaussian"``:
     ``sigma_i``), from its LSTM state with the gradient stopped: the spread learns from the
-    forecast's errors and never changes the forecast. The network then also returns the
-    variance of the mixture (:func:`mixture_moments`).
+    forecast's errors (:meth:`GuidedLoss.spread_nll`) and never changes the forecast. The
+    network then also returns the variance of the mixture (:func:`mixture_moments`).
 
     Parameters
     ----------

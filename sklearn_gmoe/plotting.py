@@ -346,6 +346,10 @@ def plot_snapshot(model, X, y=None, *, groups=None, instants=None, n_instants=4,
             ax.plot(times[lo:hi], X[channel].to_numpy()[lo:hi] * factor, "-", color="black",
                     label="measured")
             k = targets.index(channel)
+            if result.lower is not None:  # the 90 % prediction interval
+                ax.fill_between(future, result.lower[t, :, k] * factor,
+                                result.upper[t, :, k] * factor, color=FORECAST_COLOR, alpha=0.2,
+                                linewidth=0)
             ax.plot(future, result.motion[t, :, k] * factor, "o", color=FORECAST_COLOR,
                     markersize=3.5, markerfacecolor="none", label="forecast at t")
         for r in range(rows):
@@ -361,9 +365,13 @@ def plot_snapshot(model, X, y=None, *, groups=None, instants=None, n_instants=4,
                 plt.Line2D([], [], color=FORECAST_COLOR, marker="o", linestyle="none",
                            markerfacecolor="none", label="channel forecast at t"),
                 plt.Line2D([], [], color="black", label="measured")]
+    if result.lower is not None:
+        handles.append(plt.matplotlib.patches.Patch(color=FORECAST_COLOR, alpha=0.2,
+                                                    label="90 % interval"))
     fig.legend(handles=handles, loc="outside right center", fontsize="small")
     if title is None:
         title = (f"Lines up to t: estimated at each frame; circles: forecast at t for the next "
-                 f"{ahead:.2g} s" + ("; strip: annotated action" if labels is not None else ""))
+                 f"{ahead:.2g} s" + ("; band: its 90 % interval" if result.lower is not None else "")
+                 + ("; strip: annotated action" if labels is not None else ""))
     fig.suptitle(title)
     return fig

@@ -17,8 +17,9 @@ __all__ = ["forecast", "forecast_table", "format_table", "history_frame"]
 
 
 # ---------------------------------------------------------------------------------- forecasts
-def forecast(model, X, groups=None, steps=None):
-    """Action probabilities and motion forecast of every frame, the motion in the units of ``X``.
+def forecast(model, X, groups=None, steps=None, coverage=0.9):
+    """Action probabilities and motion forecast of every frame, the motion in the units of ``X``,
+    with its standard deviation and prediction interval when the model has them.
 
     Parameters
     ----------
@@ -32,14 +33,18 @@ def forecast(model, X, groups=None, steps=None):
         Recording of each frame.
     steps : sequence of int or None, default=None
         Only these horizon steps (1 is the next frame); None: all.
+    coverage : float, default=0.9
+        Probability of the prediction interval.
 
     Returns
     -------
     result : Bunch
         ``proba`` (n_frames, horizon, n_classes): the action probabilities of the next
         ``horizon`` frames; ``motion`` (n_frames, horizon, n_targets): the forecast target
-        channels; ``classes`` and ``targets``: the names along the last axes. Row ``t`` is
-        forecast from the window ending at frame ``t``.
+        channels; ``std``, ``lower`` and ``upper`` (same shape): its standard deviation and the
+        bounds of its ``coverage`` interval (None for a model without uncertainty);
+        ``classes`` and ``targets``: the names along the last axes. Row ``t`` is forecast from
+        the window ending at frame ``t``.
 
     Examples
     --------
@@ -58,11 +63,20 @@ def forecast(model, X, groups=None, steps=None):
     """
     transformers, estimator = split_pipeline(model)
     Xt = X if transformers is None else transformers.transform(X)
-    motion = estimator.predict(Xt, groups=groups, steps=steps)
+    std = lower = upper = None
+    if getattr(estimator, "std_scale_", None) is not None:
+        motion, std = estimator.predict(Xt, groups=groups, steps=steps, return_std=True)
+        half = estimator._half_width(std, coverage, steps)
+        lower, upper = motion - half, motion + half
+    else:
+        motion = estimator.predict(Xt, groups=groups, steps=steps)
     proba = estimator.predict_action_proba(Xt, groups=groups)[:, estimator._horizon_steps(steps)]
     return Bunch(
         proba=proba,
         motion=motion,
+        std=std,
+        lower=lower,
+        upper=upper,
         classes=np.asarray(estimator.classes_),
         targets=np.asarray(estimator.target_names_),
         steps=estimator._horizon_steps(steps) + 1,

@@ -146,8 +146,11 @@ def test_the_trained_model_forecasts_newtons_on_every_path(model_file, logs, tmp
                                    providers=["CPUExecutionProvider"])
     frames = X[list(model.feature_names_in_)].to_numpy(np.float32)
     windows = np.stack([frames[t - model.window + 1 : t + 1] for t in range(10, 40)])
-    _, motion = session.run(None, {"frames": windows})
+    _, motion, std = session.run(None, {"frames": windows})
     np.testing.assert_allclose(motion[..., k], batch[10:40], rtol=1e-4, atol=1e-2)
+    batch_std = model.predict(X, return_std=True)[1][10:40, :, k]
+    np.testing.assert_allclose(std[..., k], batch_std, rtol=1e-4, atol=1e-2)
+    assert np.median(batch_std) > 1  # newtons too
 
 
 @pytest.mark.skipif(not REAL_LOG.exists(), reason="the shared real logs are not here")

@@ -72,11 +72,13 @@ def _frames_for(model, X):
 
 
 def _batch(estimator, X):
-    """The estimator's predictions for every frame of X: action probabilities, motion, actions."""
+    """The estimator's predictions for every frame of X: action probabilities, motion, actions
+    and the motion's standard deviation (None without uncertainty)."""
     final = estimator
     if isinstance(estimator, Pipeline):  # a Pipeline routes predict only
         final, X = estimator[-1], estimator[:-1].transform(X)
-    return final.predict_action_proba(X), final.predict(X), final.predict_action(X)
+    std = final.predict(X, return_std=True)[1] if getattr(final, "uncertainty", False) else None
+    return final.predict_action_proba(X), final.predict(X), final.predict_action(X), std
 
 
 def _step_all(predictor, X):
@@ -98,9 +100,14 @@ def test_online_equals_batch_on_every_frame(models, recording, model):
     proba = np.stack([f.action_proba for f in forecasts])
     motion = np.stack([f.motion for f in forecasts])
     final = estimator[-1] if isinstance(estimator, Pipeline) else estimator
-    batch_proba, batch_motion, batch_actions = _batch(estimator, X)
+    batch_proba, batch_motion, batch_actions, batch_std = _batch(estimator, X)
     np.testing.assert_allclose(proba, batch_proba, rtol=0, atol=1e-4)
     np.testing.assert_allclose(motion, batch_motion, rtol=1e-4, atol=1e-4)
+    if batch_std is None:
+        assert all(f.std is None for f in forecasts)
+    else:
+        np.testing.assert_allclose(np.stack([f.std for f in forecasts]), batch_std, rtol=1e-4,
+                                   atol=1e-4)
     assert [f.next_action for f in forecasts] == list(batch_actions[:, 0])
     assert all(f.classes is final.classes_ for f in forecasts)
     assert list(forecasts[0].target_names) == list(final.target_names_)
@@ -225,12 +232,16 @@ def test_onnx_round_trip_equals_estimator(models, recording, model, tmp_path):
 
     session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
     final = estimator[-1] if isinstance(estimator, Pipeline) else estimator
-    proba, motion = session.run(None, {"frames": _windows(X, final.window)})  # all frames at once
-    batch_proba, batch_motion, _ = _batch(estimator, X)
+    proba, motion, *std = session.run(None, {"frames": _windows(X, final.window)})  # all at once
+    batch_proba, batch_motion, _, batch_std = _batch(estimator, X)
     np.testing.assert_allclose(proba, batch_proba, rtol=0, atol=1e-4)
     np.testing.assert_allclose(motion, batch_motion, rtol=1e-4, atol=1e-4)
+    if batch_std is None:
+        assert not std
+    else:
+        np.testing.assert_allclose(std[0], batch_std, rtol=1e-4, atol=1e-4)
     # One window, as a robot would run it.
-    proba_one, _ = session.run(None, {"frames": _windows(X, final.window)[[42]]})
+    proba_one, *_ = session.run(None, {"frames": _windows(X, final.window)[[42]]})
     np.testing.assert_allclose(proba_one[0], proba[42], rtol=0, atol=1e-6)
 
     meta = session.get_modelmeta().custom_metadata_map
