@@ -134,7 +134,7 @@ def main():
         start = test.start - est.window + 1
         test_scores[name] = scores(est, X.iloc[start:])
         report("test part", test_scores[name])
-        fitted[name] = (est, X)
+        fitted[name] = (est, X, y)
         if name == LOGS[0][8:18]:
             plain = GMoERegressorClassifier(
                 uncertainty=False, validation_fraction=est.validation_fraction, random_state=0,
@@ -142,6 +142,29 @@ def main():
             same = np.array_equal(plain.predict(X.iloc[start:]), est.predict(X.iloc[start:]))
             print(f"  predict with uncertainty=False: identical forecasts: {same}")
     real = [name for name in fitted if name != "synthetic"]
+    print("Rolling origin on the real logs: test blocks of 10 % at 70-80 %, 80-90 % and 90-100 % of "
+          "each log, each model trained on the frames before the block (its last 20 % of the "
+          "log for validation and calibration)")
+    for name in real:
+        X, y = fitted[name][1], fitted[name][2]
+        folds = []
+        for end in (0.8, 0.9, 1.0):
+            stop, test_start = round(end * len(X)), round((end - 0.1) * len(X))
+            valid_start = round((end - 0.3) * len(X))
+            est = GMoERegressorClassifier(validation_fraction=(test_start - valid_start) / test_start,
+                                          random_state=0).fit(X.iloc[:test_start], y.iloc[:test_start])
+            folds.append(scores(est, X.iloc[test_start - est.window + 1 : stop]))
+        for coverage in COVERAGES:
+            per_fold = [f[coverage].mean() for f in folds]
+            pooled = sum(f[f"inside {coverage}"].sum() for f in folds) / sum(
+                f["n"] * f["targets"] * len(f[coverage]) for f in folds)
+            print(f"  {name}: {coverage:.0%} interval coverage over the horizon, per block "
+                  f"{' '.join(f'{c:.3f}' for c in per_fold)}, all blocks {pooled:.3f}   "
+                  f"[target {TARGET[coverage]}]")
+        ratios = [f["ratio pooled"] for f in folds]
+        steps = np.min([f["ratio per step"] for f in folds], axis=0)
+        print(f"  {name}: error ratio top/bottom std decile per block {' '.join(f'{r:.1f}' for r in ratios)}"
+              f"; within each step, smallest over blocks and steps {steps.min():.2f}")
     if len(real) == 2:
         tests = [test_scores[name] for name in real]
         n = sum(t["n"] for t in tests)

@@ -637,8 +637,9 @@ class _ForecastNet(NeuralNet):
         if shift:
             out += self.scaler_.mean_[channels]
         if weight is not None:
-            wrenches = np.isin(channels, self.normalizer_.columns_)
-            out[..., wrenches] *= weight[:, None, None]
+            wrench = np.zeros(self.n_features_in_, dtype=bool)  # (np.isin costs 60 us a call)
+            wrench[self.normalizer_.columns_] = True
+            out[..., wrench[channels]] *= weight[:, None, None]
         return out
 
     def predict(self, X, groups=None, *, steps=None, targets=None, return_std=False):

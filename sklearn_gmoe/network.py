@@ -595,12 +595,14 @@ class _GMoEStepper(_WindowStepper):
             self.head_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
             self.head_bias += module.expert_head.bias.detach().cpu()[:, None]
             self.spread = module.spread
-            if module.spread is not None:  # the same folding for the spread head
+            if module.spread is not None:  # the same folding for the spread head, side by side
                 weight = module.expert_spread.weight.detach().cpu()
-                self.spread_weight = (scale.reshape(experts, hidden, 1) * weight).contiguous()
-                self.spread_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
-                self.spread_bias += module.expert_spread.bias.detach().cpu()[:, None]
-                self.log_scales = torch.empty(experts, 1, weight.shape[-1])
+                spread_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
+                spread_bias += module.expert_spread.bias.detach().cpu()[:, None]
+                self.head_weight = torch.cat(
+                    [self.head_weight, scale.reshape(experts, hidden, 1) * weight], dim=-1
+                ).contiguous()
+                self.head_bias = torch.cat([self.head_bias, spread_bias], dim=-1)
         self.targets = module.target_indices.cpu().numpy() if module.residual else None
         self.linear, self.linear_gate = (
             None if layer is None
@@ -614,7 +616,14 @@ class _GMoEStepper(_WindowStepper):
         self.projections = torch.zeros(self.window, experts, 1, 4 * hidden)
         self.gates = torch.empty(experts, 1, 4 * hidden)
         self.state = torch.empty(experts, 1, hidden)  # h
-        self.experts = torch.empty(experts, 1, self.head_weight.shape[-1])
+        self.experts = torch.empty(experts, 1, self.head_weight.shape[-1])  # (and log-scales)
+        shape = (experts, module.horizon, module.n_targets)
+        outputs = self.experts.numpy().reshape(experts, -1)
+        self._experts = outputs[:, : shape[1] * shape[2]].reshape(shape)
+        self._weighted = np.empty(shape, np.float32)
+        if self.spread is not None:
+            self._log_scales = outputs[:, shape[1] * shape[2] :].reshape(shape)
+            self._deviation = np.empty(shape, np.float32)
         self._gates, self._state = self.gates.numpy(), self.state.numpy()
         self._cell = np.empty((experts, 1, hidden), np.float32)
         self._product = np.empty_like(self._cell)
@@ -664,17 +673,19 @@ class _GMoEStepper(_WindowStepper):
                 np.multiply(i, cell, out=c)
             np.multiply(o, np.tanh(c, out=h), out=h)
         torch.baddbmm(self.head_bias, self.state, self.head_weight, out=self.experts)
-        experts = self.experts.numpy().reshape(self.n_experts, self.horizon, -1)
+        experts, p = self._experts, weights.T[:, :, None]  # (experts, horizon, 1)
+        motion = np.multiply(experts, p, out=self._weighted).sum(0)
         variance = None
-        if self.spread is not None:  # the mixture's variance, before experts is weighted
-            torch.baddbmm(self.spread_bias, self.state, self.spread_weight, out=self.log_scales)
-            variances = spread_variance(self.log_scales, self.spread).numpy().reshape(experts.shape)
-            _, variance = mixture_moments(*(torch.from_numpy(a) for a in
-                                            (weights.T[:, None, :, None], experts[:, None],
-                                             variances[:, None])))
-            variance = variance[0].numpy()
-        experts *= weights.T[:, :, None]
-        motion = experts.sum(0)
+        if self.spread is not None:  # mixture_moments, with the mean of the changes
+            spread = np.multiply(self._log_scales, 2.0, out=self._weighted)
+            np.exp(spread, out=spread)  # sigma_i^2, or b_i^2 for Laplace (variance 2 b_i^2)
+            if self.spread == "laplace":
+                spread *= 2.0
+            deviation = np.subtract(experts, motion, out=self._deviation)
+            np.square(deviation, out=deviation)
+            deviation += spread
+            deviation *= p
+            variance = deviation.sum(0)
         if self.linear is not None:
             torch.addmm(self.linear[1], self._windows[start], self.linear[0], out=self.shared)
             motion += self.shared.numpy().reshape(self.horizon, -1)
