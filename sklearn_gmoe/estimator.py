@@ -446,10 +446,7 @@ class _ForecastNet(NeuralNet):
         (N), or ``(values, None)`` without ``body_mass``."""
         if self.normalizer_ is None:
             return values, None
-        weight = self.normalizer_._body_weight(values)
-        values = values.copy()
-        values[:, self.normalizer_.columns_] /= weight[:, None]
-        return values, weight
+        return self.normalizer_._apply(values.copy())
 
     def _inputs(self, values):
         """The network's inputs from checked frames: ``(standardized float32 frames, body
@@ -1302,60 +1299,66 @@ class GMoERegressorClassifier(_ForecastNet):
         self._calibrate(valid)
 
     def _spread_inputs(self, dataset):
-        """What the spreads are fitted on, for every window of ``dataset``, in chunks: the
-        experts' normalized LSTM states, the gate's log-weights, the experts' forecasts and
-        the true motion (the network in inference mode, nothing trained)."""
+        """What the spreads read, for every window of ``dataset`` (the network in inference
+        mode): the experts' normalized LSTM states ``(experts, n, hidden)`` and the gate's
+        log-weights ``(n, horizon, experts)``."""
         module = self.module_.eval()
-        parts = []
+        states, log_weights = [], []
         with torch.no_grad():
             for start in range(0, len(dataset), _PREDICT_CHUNK):
                 x = dataset.windows[start : start + _PREDICT_CHUNK].to(self.device)
-                _, _, log_weights, experts, *_ = module(x, return_experts=True)
-                states = module.expert_norm(module.expert_lstm(x)[:, :, -1])
-                parts.append((states, log_weights, experts,
-                              dataset.motion[start : start + _PREDICT_CHUNK].to(self.device)))
-        return parts
+                states.append(module.expert_norm(module.expert_lstm(x)[:, :, -1]))
+                log_weights.append(module._gate_log_weights(x))
+        return torch.cat(states, dim=1), torch.cat(log_weights)
 
     def _fit_spread(self, train, valid):
         """Train the experts' spread heads on the likelihood of the mixture (the forecast and
         the gate fixed), by Adam at ``gate_lr`` (``lr`` without one) over the training windows,
         keeping the epoch of the best likelihood on the validation windows (patience
         ``patience``, at most ``max_epochs``); ``spread_history_`` holds the likelihoods."""
-        head = self.module_.expert_spread
+        module = self.module_
         spread = self._spread()
+        shape = (module.n_experts, -1, self.horizon, len(self.target_indices_))
 
-        def nll(states, log_weights, experts, motion):
-            log_scales = head(states).reshape(experts.shape)
-            return GuidedLoss.spread_nll(log_weights, experts, log_scales, motion, spread)
+        def nll(dataset, states, log_weights, rows):
+            x = dataset.windows[rows].to(self.device)
+            with torch.no_grad():  # the experts' forecasts, as the network makes them
+                experts = module.expert_head(states[:, rows]).reshape(shape) + module._shared(x)
+            log_scales = module.expert_spread(states[:, rows]).reshape(experts.shape)
+            return GuidedLoss.spread_nll(log_weights[rows], experts, log_scales,
+                                         dataset.motion[rows].to(self.device), spread)
 
-        def mean_nll(parts):
+        def mean_nll(dataset, inputs):
             with torch.no_grad():
-                return float(sum(len(p[0][0]) * nll(*p) for p in parts) / sum(len(p[0][0]) for p in parts))
+                chunks = torch.arange(len(dataset)).split(_PREDICT_CHUNK)
+                return float(sum(len(rows) * nll(dataset, *inputs, rows) for rows in chunks)) / len(dataset)
 
-        train_parts = self._spread_inputs(train)
-        valid_parts = self._spread_inputs(valid) if valid is not None and len(valid) else None
-        optimizer = torch.optim.Adam(head.parameters(), lr=self.gate_lr or self.lr)
-        best = (mean_nll(valid_parts) if valid_parts else np.inf,
-                {k: v.clone() for k, v in head.state_dict().items()})
+        def weights():
+            return {k: v.clone() for k, v in module.expert_spread.state_dict().items()}
+
+        monitored = valid if valid is not None and len(valid) else None
+        train_inputs = self._spread_inputs(train)
+        valid_inputs = None if monitored is None else self._spread_inputs(monitored)
+        optimizer = torch.optim.Adam(module.expert_spread.parameters(), lr=self.gate_lr or self.lr)
+        best = (np.inf if monitored is None else mean_nll(monitored, valid_inputs), weights())
         history, misses = [], 0
-        states, experts = (torch.cat([p[i] for p in train_parts], dim=1) for i in (0, 2))
-        log_weights, motion = (torch.cat([p[i] for p in train_parts]) for i in (1, 3))
         for _ in range(self.max_epochs):
-            order = torch.randperm(states.shape[1])
-            for batch in order.split(self.batch_size * 8):
+            for rows in torch.randperm(len(train)).split(self.batch_size * 8):
                 optimizer.zero_grad()
-                nll(states[:, batch], log_weights[batch], experts[:, batch], motion[batch]).backward()
+                nll(train, *train_inputs, rows).backward()
                 optimizer.step()
-            score = mean_nll(valid_parts) if valid_parts else mean_nll(train_parts)
-            history.append(score)
-            if score < best[0] - 1e-4:
-                best, misses = (score, {k: v.clone() for k, v in head.state_dict().items()}), 0
-            elif valid_parts:
+            if monitored is None:
+                history.append(mean_nll(train, train_inputs))
+                continue
+            history.append(mean_nll(monitored, valid_inputs))
+            if history[-1] < best[0] - 1e-4:
+                best, misses = (history[-1], weights()), 0
+            else:
                 misses += 1
                 if misses >= self.patience:
                     break
-        if valid_parts:
-            head.load_state_dict(best[1])
+        if monitored is not None:
+            module.expert_spread.load_state_dict(best[1])
         self.spread_history_ = np.asarray(history)
 
     def _calibrate(self, valid):

@@ -417,6 +417,16 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
                              f"a body mass is a positive number of kg.")
         return mass * self.g
 
+    def _apply(self, values, divide=True):
+        """Checked ``values`` with the wrenches divided (or multiplied) by the body weight, in
+        place, and the body weight of each frame."""
+        weight = self._body_weight(values)
+        if divide:
+            values[:, self.columns_] /= weight[:, None]
+        else:
+            values[:, self.columns_] *= weight[:, None]
+        return values, weight
+
     def transform(self, X):
         """Divide the wrench channels by the body weight (:meth:`body_weight`).
 
@@ -452,11 +462,7 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         values = validate_data(
             self, X, reset=False, ensure_all_finite="allow-nan", dtype=(np.float64, np.float32), copy=True
         )
-        weight = self._body_weight(values)[:, None]
-        if divide:
-            values[:, self.columns_] /= weight
-        else:
-            values[:, self.columns_] *= weight
+        values = self._apply(values, divide)[0]
         if frame is not None:
             return pd.DataFrame(values, columns=frame.columns, index=frame.index)
         return values
