@@ -300,8 +300,9 @@ def _demo_figures(args, result, X, y, groups):
     X_test, y_test = X.iloc[test], y.iloc[test] if hasattr(y, "iloc") else y[test]
     g_test = None if groups is None else groups[test]
     for name, model in result.models.items():
+        band = "; band: its 90 % interval" if getattr(model, "std_scale_", None) is not None else ""
         title = (f"{name} (seed {result.config['seeds'][0]}) on the test part. Lines up to t: "
-                 f"estimated at each frame; circles: forecast at t; strip: annotated action")
+                 f"estimated at each frame; circles: forecast at t{band}; strip: annotated action")
         save(plot_snapshot(model, X_test, y_test, groups=g_test, title=title),
              f"fig5_snapshot_{name.lower().replace(' (', '_').rstrip(')')}.png")
     return written

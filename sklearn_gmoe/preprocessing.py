@@ -421,10 +421,8 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         """Checked ``values`` with the wrenches divided (or multiplied) by the body weight, in
         place, and the body weight of each frame."""
         weight = self._body_weight(values)
-        if divide:
-            values[:, self.columns_] /= weight[:, None]
-        else:
-            values[:, self.columns_] *= weight[:, None]
+        # times the reciprocal, not divided by: the same floating-point numbers as ever
+        values[:, self.columns_] *= (1.0 / weight if divide else weight)[:, None]
         return values, weight
 
     def transform(self, X):
