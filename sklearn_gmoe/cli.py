@@ -403,7 +403,8 @@ The CSV has one row per frame and horizon step:
   step         1 .. horizon: the forecast is for the frame `step` frames later
   action       the most likely action at that step
   probability  its probability
-  <channel>    the forecast of each channel, in the units of the log (rad, N, N m)"""
+  <channel>    the forecast of each channel, in the units of the log (rad, N, N m)
+  <channel>_std  with --std: its standard deviation, in the same units"""
 
 
 def _predict(args):
@@ -413,7 +414,7 @@ def _predict(args):
     model = _load_model(args.model)
     X, _, groups = _load_logs([args.log], labels=False)
     try:
-        table = forecast_table(model, X, groups=groups, steps=args.steps)
+        table = forecast_table(model, X, groups=groups, steps=args.steps, std=args.std)
     except ValueError as error:
         raise UsageError(str(error)) from None
     if args.out.lower().endswith(".parquet"):
@@ -425,7 +426,8 @@ def _predict(args):
     else:
         table.to_csv(args.out, index=False, float_format="%.6g")
     _say(args, f"Wrote {len(table)} rows ({len(X)} frames x {table['step'].nunique()} steps, "
-               f"{table.shape[1] - 4} channels) to {args.out}")
+               f"{(table.shape[1] - 4) // (2 if args.std else 1)} channels"
+               f"{', with their std' if args.std else ''}) to {args.out}")
     return 0
 
 
@@ -538,6 +540,8 @@ def _parser():
                               "writes Parquet (needs pyarrow: the extra sklearn-gmoe[parquet])")
     predict.add_argument("--steps", type=_int_list, default=None, metavar="K,K",
                          help="only these horizon steps, 1 = the next frame (default: all)")
+    predict.add_argument("--std", action="store_true",
+                         help="also the standard deviation of each forecast, <channel>_std")
     predict.set_defaults(run=_predict)
 
     replay = commands.add_parser(

@@ -83,7 +83,7 @@ def forecast(model, X, groups=None, steps=None, coverage=0.9):
     )
 
 
-def forecast_table(model, X, groups=None, steps=None):
+def forecast_table(model, X, groups=None, steps=None, std=False):
     """The forecast of every frame as a tidy table, one row per frame and horizon step.
 
     Parameters
@@ -97,6 +97,9 @@ def forecast_table(model, X, groups=None, steps=None):
         Recording of each frame.
     steps : sequence of int or None, default=None
         Only these horizon steps (1 is the next frame); None: all.
+    std : bool, default=False
+        Also a column ``<channel>_std`` per forecast channel: the forecast's standard deviation
+        (a model with ``uncertainty``).
 
     Returns
     -------
@@ -105,7 +108,8 @@ def forecast_table(model, X, groups=None, steps=None):
         ``window - 1`` frames of a recording have a window padded with its first frame);
         ``step``: 1 to ``horizon``, the forecast frame is ``step`` frames later;
         ``action``: the most likely action at that step; ``probability``: its probability;
-        then one column per forecast channel, in the units of ``X`` (rad, N, N m).
+        then one column per forecast channel, in the units of ``X`` (rad, N, N m), and with
+        ``std`` their standard deviations.
 
     Examples
     --------
@@ -122,6 +126,9 @@ def forecast_table(model, X, groups=None, steps=None):
     ['time', 'step', 'action', 'probability', 'l_shoe_fz']
     """
     result = forecast(model, X, groups=groups, steps=steps)
+    if std and result.std is None:
+        raise ValueError("std=True needs a model with a forecast spread: a "
+                         "GMoERegressorClassifier with uncertainty=True (the default).")
     n_frames, horizon, n_targets = result.motion.shape
     time_index = X.index.to_numpy() if isinstance(X, pd.DataFrame) else np.arange(n_frames)
     best = result.proba.argmax(-1)
@@ -133,8 +140,11 @@ def forecast_table(model, X, groups=None, steps=None):
             "probability": np.take_along_axis(result.proba, best[..., None], -1).ravel(),
         }
     )
-    motion = pd.DataFrame(result.motion.reshape(-1, n_targets), columns=list(result.targets))
-    return pd.concat([table, motion], axis=1)
+    parts = [table, pd.DataFrame(result.motion.reshape(-1, n_targets), columns=list(result.targets))]
+    if std:
+        parts.append(pd.DataFrame(result.std.reshape(-1, n_targets),
+                                  columns=[f"{name}_std" for name in result.targets]))
+    return pd.concat(parts, axis=1)
 
 
 # ---------------------------------------------------------------------------------- histories

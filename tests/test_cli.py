@@ -255,6 +255,18 @@ def test_predict_writes_only_the_steps_asked_for(model_file, logs, tmp_path):
     np.testing.assert_allclose(table[table["step"] == 5]["l_shoe_fz"], full.motion[:, 4, k], rtol=1e-5)
 
 
+def test_predict_writes_the_std_when_asked(model_file, logs, tmp_path):
+    out = tmp_path / "std.csv"
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--steps", "2",
+                 "--std", "--quiet"]) == 0
+    table = pd.read_csv(out)
+    X, _ = load_recording(logs[0])
+    model = load(model_file)
+    _, std = model.predict(X, steps=[2], targets=["l_shoe_fz"], return_std=True)
+    np.testing.assert_allclose(table["l_shoe_fz_std"], std[:, 0, 0], rtol=1e-5)
+    assert table.shape[1] == 4 + 2 * len(model.target_names_)
+
+
 def test_predict_steps_beyond_the_horizon_are_a_one_line_error(model_file, logs, tmp_path, capsys):
     status, lines = run_error(["predict", str(model_file), str(logs[0]), "--out", str(tmp_path / "p.csv"),
                                "--steps", "6"], capsys)
