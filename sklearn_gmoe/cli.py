@@ -300,7 +300,7 @@ def _demo_figures(args, result, X, y, groups):
     X_test, y_test = X.iloc[test], y.iloc[test] if hasattr(y, "iloc") else y[test]
     g_test = None if groups is None else groups[test]
     for name, model in result.models.items():
-        band = "; band: its 90 % interval" if getattr(model, "std_scale_", None) is not None else ""
+        band = "; band: its 90 % interval" if model._has_spread() else ""
         title = (f"{name} (seed {result.config['seeds'][0]}) on the test part. Lines up to t: "
                  f"estimated at each frame; circles: forecast at t{band}; strip: annotated action")
         save(plot_snapshot(model, X_test, y_test, groups=g_test, title=title),

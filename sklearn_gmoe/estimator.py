@@ -713,7 +713,7 @@ class _ForecastNet(NeuralNet):
     def _predict(self, X, groups, steps, targets, spread):
         """``predict``: the motion, and with ``spread`` its standard deviation, in units."""
         check_is_fitted(self)
-        if spread and getattr(self, "std_scale_", None) is None:
+        if spread and not self._has_spread():
             raise ValueError(
                 f"This {type(self).__name__} forecasts no spread: fit a GMoERegressorClassifier "
                 f"with uncertainty=True (the default) for return_std and predict_interval."
@@ -729,11 +729,20 @@ class _ForecastNet(NeuralNet):
             self._to_units(motion[:, step_index][:, :, target_index], chunk_weight, out=out[part],
                            targets=target_index)
             if spread:
-                scaled = np.sqrt(variance[:, step_index][:, :, target_index], dtype=np.float64)
-                scaled *= self.std_scale_[step_index][None, :, None]
-                self._to_units(scaled, chunk_weight, out=std[part], targets=target_index,
-                               shift=False)
+                self._std_to_units(variance[:, step_index][:, :, target_index], chunk_weight,
+                                   out=std[part], steps=step_index, targets=target_index)
         return (out, std) if spread else out
+
+    def _has_spread(self):
+        """Whether the fitted model forecasts a calibrated spread (``uncertainty=True``)."""
+        return getattr(self, "std_scale_", None) is not None
+
+    def _std_to_units(self, variance, weight=None, out=None, steps=slice(None), targets=slice(None)):
+        """The network's variance ``(n, steps, targets)`` (of the 0-based horizon ``steps`` and
+        the ``targets`` positions) as the calibrated standard deviation in the units of X."""
+        std = np.sqrt(variance, dtype=np.float64)
+        std *= self.std_scale_[steps][None, :, None]
+        return self._to_units(std, weight, out=out, targets=targets, shift=False)
 
     def _horizon_steps(self, steps):
         """0-based positions of the 1-based horizon ``steps`` (all when None)."""

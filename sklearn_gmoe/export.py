@@ -35,7 +35,7 @@ class _DeployedNetwork(nn.Module):
         self.register_buffer("scale", buffer(scaler.scale_))
         self.register_buffer("target_mean", buffer(scaler.mean_[targets]))
         self.register_buffer("target_scale", buffer(scaler.scale_[targets]))
-        self.spread = getattr(net.module_, "spread", None) is not None
+        self.spread = net._has_spread()
         if self.spread:  # the calibrated standard deviation, per horizon step
             self.register_buffer("std_scale", buffer(net.std_scale_)[:, None])
         self.mass_column = None if normalizer is None else normalizer.mass_column_
@@ -144,8 +144,9 @@ def export_onnx(estimator, path, *, opset=17):
     import onnx  # the ``export`` extra
 
     transformers, net = split_pipeline(estimator)
-    if transformers is not None and any(step not in (None, "passthrough") for _, step in transformers.steps):
-        name = next(n for n, step in transformers.steps if step not in (None, "passthrough"))
+    steps = transformers.steps if transformers is not None else []
+    name = next((n for n, step in steps if step not in (None, "passthrough")), None)
+    if name is not None:
         raise ValueError(
             f"Cannot export the Pipeline step {name!r} ({type(transformers.named_steps[name]).__name__}): "
             f"the ONNX model holds the estimator only. Export the final estimator and apply the "

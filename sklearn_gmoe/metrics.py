@@ -159,7 +159,7 @@ def table_i(sums, *, b1, b2, penalty=0.0, per_step=False):
     def ratio(key, count):
         return total(key) / count if key in sums else nan
 
-    action_loss = ratio("log_loss", total("seen") if "seen" in sums else 1)
+    action_loss = ratio("log_loss", total("seen")) if "seen" in sums else nan
     motion_loss = ratio("squared", forecasts * sums["targets"])
     metrics = {
         "total_loss": b1 * action_loss + b2 * motion_loss + penalty,

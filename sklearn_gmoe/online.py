@@ -188,9 +188,7 @@ class OnlinePredictor:
             classes=self.classes,
             target_names=self.target_names,
             next_action=self.classes[proba[0].argmax()],
-            std=None if variance is None else self._net._to_units(
-                np.sqrt(variance, dtype=np.float64)[None] * self._net.std_scale_[:, None], weight,
-                shift=False)[0],
+            std=None if variance is None else self._net._std_to_units(variance[None], weight)[0],
         )
 
     # ------------------------------------------------------------------ frame checks

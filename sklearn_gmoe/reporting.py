@@ -64,7 +64,7 @@ def forecast(model, X, groups=None, steps=None, coverage=0.9):
     transformers, estimator = split_pipeline(model)
     Xt = X if transformers is None else transformers.transform(X)
     std = lower = upper = None
-    if getattr(estimator, "std_scale_", None) is not None:
+    if estimator._has_spread():
         motion, std = estimator.predict(Xt, groups=groups, steps=steps, return_std=True)
         half = estimator._half_width(std, coverage, steps)
         lower, upper = motion - half, motion + half
