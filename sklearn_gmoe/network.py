@@ -555,7 +555,10 @@ class _GMoEStepper(_WindowStepper):
     - the outputs go into preallocated buffers;
     - a residual network adds the last frame's targets, and each linear path (of the experts,
       of the gate) one product of the window (already contiguous in the ring buffer) with its
-      weights.
+      weights;
+    - with a spread, the experts' log-scales come from the same product as their forecasts (the
+      two heads side by side), and :func:`spread_variance` and :func:`mixture_moments` are
+      restated in numpy on preallocated buffers.
 
     :meth:`build` returns None for a network it does not know, which then runs as it is
     (:class:`_WindowStepper`).
