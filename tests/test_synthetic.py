@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import sklearn_gmoe.datasets as datasets
+import sklearn_gmoe.datasets._synthetic as datasets
 from sklearn_gmoe.channels import (
     ANGLES, CHANNELS, JOINTS, LEFT_KNEE_FLEXION, LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION,
     RIGHT_SHOE_VERTICAL_FORCE, VELOCITIES, WRENCHES,

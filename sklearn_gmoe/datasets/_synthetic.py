@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from sklearn.utils import check_random_state
 
-from .channels import ANGLES, CHANNELS, JOINTS, WRENCHES
+from ..channels import ANGLES, CHANNELS, JOINTS, WRENCHES
 
 __all__ = ["RecordingGapWarning", "load_recording", "make_recording"]
 
