@@ -1,84 +1,27 @@
-"""Tests of the online predictor, the log replay and the ONNX export."""
-
-import io
-import json
-import time
+"""OnlinePredictor: frame by frame, the same forecasts as the estimator on the recording."""
 
 import numpy as np
 import pandas as pd
 import pytest
 from sklearn.exceptions import NotFittedError
 from sklearn.pipeline import Pipeline, make_pipeline
-from sklearn.preprocessing import FunctionTransformer, StandardScaler
+from sklearn.preprocessing import StandardScaler
 
 from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
-from sklearn_gmoe.datasets import make_recording
-from sklearn_gmoe.export import export_onnx
 from sklearn_gmoe.online import Forecast, OnlinePredictor
-from sklearn_gmoe.replay import replay
-from sklearn_gmoe.preprocessing import BodyWeightNormalizer, SlidingWindows
+from sklearn_gmoe.preprocessing import BodyWeightNormalizer
 
-TARGETS = ["jRightKnee_roty_val", "jLeftHip_roty_vel", "l_shoe_fz", "r_shoe_tx"]
 N_STEPPED = 60  # frames stepped one by one in the equivalence tests
-TINY = dict(window=5, horizon=5, targets=TARGETS, max_epochs=2, random_state=0)
 
 
 @pytest.fixture(scope="module")
-def recording():
-    X, y = make_recording(duration=20.0, random_state=1)
-    assert y.nunique() > 2  # several actions, so that the mixture matters
-    return X, y
+def recording(online_recording):
+    return online_recording
 
 
 @pytest.fixture(scope="module")
-def models(recording):
-    """Small fitted models: the ways a model reaches the online predictor."""
-    X, y = recording
-    target_positions = [X.columns.get_loc(name) for name in TARGETS]
-    normalizer = BodyWeightNormalizer(mass=79.0).fit(X)
-    # A normalization in a transformer the predictor knows nothing of.
-    generic = Pipeline([
-        ("normalize", FunctionTransformer(normalizer.transform).fit(X)),
-        ("gmoe", GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, **TINY)),
-    ]).fit(X, y)
-    return {
-        "gmoe": GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, **TINY).fit(X, y),
-        # The paper's absolute experts, without the residual and the linear path.
-        "gmoe-absolute": GMoERegressorClassifier(
-            gate_hidden=(32,), expert_hidden=8, residual=False, linear_path=None, **TINY
-        ).fit(X, y),
-        # Two gate layers (two batch norms to fold) and two experts per action.
-        "gmoe-2x2": GMoERegressorClassifier(
-            gate_hidden=(32, 16), expert_hidden=8, experts_per_action=2, **TINY
-        ).fit(X, y),
-        # Fitted on an array: frames without channel names.
-        "lstm-array": LSTMRegressorClassifier(
-            action_hidden=(16, 8), motion_hidden=(16, 8), **{**TINY, "targets": target_positions}
-        ).fit(X.to_numpy(), y.to_numpy()),
-        # The body-weight normalization inside: one mass, or a channel with each frame's.
-        "body-mass": GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, body_mass=79.0,
-                                             **TINY).fit(X, y),
-        "body-mass-channel": GMoERegressorClassifier(
-            gate_hidden=(32,), expert_hidden=8, body_mass="body_mass", **TINY
-        ).fit(_frames_for("body-mass-channel", X), y),
-        "pipeline-generic": generic,
-    }
-
-
-def _frames_for(model, X):
-    if model == "body-mass-channel":  # two subjects, one after the other
-        return X.assign(body_mass=np.where(np.arange(len(X)) < len(X) // 3, 79.0, 61.5))
-    return X.to_numpy() if model == "lstm-array" else X
-
-
-def _batch(estimator, X):
-    """The estimator's predictions for every frame of X: action probabilities, motion, actions
-    and the motion's standard deviation (None without uncertainty)."""
-    final = estimator
-    if isinstance(estimator, Pipeline):  # a Pipeline routes predict only
-        final, X = estimator[-1], estimator[:-1].transform(X)
-    std = final.predict(X, return_std=True)[1] if getattr(final, "uncertainty", False) else None
-    return final.predict_action_proba(X), final.predict(X), final.predict_action(X), std
+def models(online_models):
+    return online_models
 
 
 def _step_all(predictor, X):
@@ -91,16 +34,16 @@ def _step_all(predictor, X):
     "model", ["gmoe", "gmoe-2x2", "gmoe-absolute", "lstm-array", "body-mass", "body-mass-channel",
               "pipeline-generic"]
 )
-def test_online_equals_batch_on_every_frame(models, recording, model):
+def test_online_equals_batch_on_every_frame(models, recording, model, frames_for, batch_outputs):
     """Frame by frame, including the padded first frames, equals the estimator on the recording."""
     estimator = models[model]
-    X = _frames_for(model, recording[0])[:N_STEPPED]
+    X = frames_for(model, recording[0])[:N_STEPPED]
     forecasts = _step_all(OnlinePredictor(estimator), X)
 
     proba = np.stack([f.action_proba for f in forecasts])
     motion = np.stack([f.motion for f in forecasts])
     final = estimator[-1] if isinstance(estimator, Pipeline) else estimator
-    batch_proba, batch_motion, batch_actions, batch_std = _batch(estimator, X)
+    batch_proba, batch_motion, batch_actions, batch_std = batch_outputs(estimator, X)
     np.testing.assert_allclose(proba, batch_proba, rtol=0, atol=1e-4)
     np.testing.assert_allclose(motion, batch_motion, rtol=1e-4, atol=1e-4)
     if batch_std is None:
@@ -217,90 +160,20 @@ def test_not_fitted_and_wrong_estimators(models):
         OnlinePredictor(StandardScaler())
 
 
-def _windows(X, window):
-    """Every frame's input window in the units of X, padded with the first frame."""
-    return SlidingWindows(window).fit_transform(np.asarray(X, dtype=np.float64)).astype(np.float32)
-
-
-@pytest.mark.parametrize("model", ["gmoe-2x2", "gmoe-absolute", "lstm-array", "body-mass",
-                                   "body-mass-channel"])
-def test_onnx_round_trip_equals_estimator(models, recording, model, tmp_path):
-    ort = pytest.importorskip("onnxruntime")
-    estimator = models[model]
-    X = _frames_for(model, recording[0])
-    path = export_onnx(estimator, tmp_path / "model.onnx")
-
-    session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
-    final = estimator[-1] if isinstance(estimator, Pipeline) else estimator
-    proba, motion, *std = session.run(None, {"frames": _windows(X, final.window)})  # all at once
-    batch_proba, batch_motion, _, batch_std = _batch(estimator, X)
-    np.testing.assert_allclose(proba, batch_proba, rtol=0, atol=1e-4)
-    np.testing.assert_allclose(motion, batch_motion, rtol=1e-4, atol=1e-4)
-    if batch_std is None:
-        assert not std
-    else:
-        np.testing.assert_allclose(std[0], batch_std, rtol=1e-4, atol=1e-4)
-    # One window, as a robot would run it.
-    proba_one, *_ = session.run(None, {"frames": _windows(X, final.window)[[42]]})
-    np.testing.assert_allclose(proba_one[0], proba[42], rtol=0, atol=1e-6)
-
-    meta = session.get_modelmeta().custom_metadata_map
-    assert json.loads(meta["classes"]) == list(final.classes_)
-    assert json.loads(meta["target_names"]) == list(final.target_names_)
-    assert int(meta["window"]) == final.window and int(meta["horizon"]) == final.horizon
-    channels = json.loads(meta["channels"])
-    if model == "lstm-array":
-        assert channels == [f"x{i}" for i in range(X.shape[1])]
-    else:
-        assert channels == list(X.columns)
-
-
-def test_onnx_refuses_transformers_it_cannot_export(models, recording, tmp_path):
-    pipeline = Pipeline([("scale", StandardScaler().fit(recording[0])), ("gmoe", models["gmoe"])])
-    with pytest.raises(ValueError, match="Cannot export the Pipeline step 'scale'"):
-        export_onnx(pipeline, tmp_path / "model.onnx")
-
-
-def test_replay_prints_the_live_prediction_and_summarizes(models, recording):
-    X, y = recording
-    estimator = models["gmoe"]
-    out = io.StringIO()
-    summary = replay(estimator, X, y, rate=None, file=out, every=5.0)
-
-    assert summary["steps"] == len(X)
-    assert 0 < summary["median_ms"] <= summary["p99_ms"] <= summary["max_ms"]
-    assert summary["budget_ms"] is None and summary["late"] == 0
-    next_action = estimator.predict_action(X)[:, 0]
-    assert summary["next_action_accuracy"] == pytest.approx(np.mean(next_action[:-1] == y[1:]))
-
-    lines = out.getvalue().splitlines()
-    assert lines[0].startswith(f"Replaying {len(X)} frames")
-    assert lines[-2].startswith(f"{len(X)} steps: median")
-    rows = [line.split() for line in lines[3:-2]]
-    assert 2 <= len(rows) < len(X) / 3  # changes and every 5 s, not a line per frame
-    times = X.index.to_numpy()
-    for row in rows:  # each line shows the prediction and measured label at its time
-        t = int(np.argmin(np.abs(times - float(row[0]))))
-        assert row[1] == next_action[t]
-        assert row[3] == (y.iloc[t + 1] if t + 1 < len(X) else row[3])
-    assert rows[-1][0] == f"{times[-1]:.2f}"  # the last frame is shown
-
-
-def test_replay_keeps_the_rate(models, recording):
-    X = recording[0].iloc[:20]
-    start = time.perf_counter()
-    summary = replay(models["lstm-array"], X.to_numpy(), rate=200.0, file=None)
-    assert time.perf_counter() - start >= 19 / 200.0
-    assert summary["steps"] == 20 and summary["budget_ms"] == 5.0
-    assert "next_action_accuracy" not in summary
-
-
-def test_replay_errors_name_the_frame(models, recording):
-    X = recording[0].iloc[:10].copy()
-    X.iloc[6, X.columns.get_loc("l_shoe_fz")] = np.nan
-    with pytest.raises(ValueError, match=r"Frame 6 \(time 0.24 s\).*'l_shoe_fz'"):
-        replay(models["gmoe"], X, rate=None, file=None)
-    with pytest.raises(ValueError, match=r"lacks 1 of the model's channels: \['r_shoe_tz'\]"):
-        replay(models["gmoe"], X.drop(columns="r_shoe_tz"), rate=None, file=None)
-    with pytest.raises(ValueError, match="y has 3 labels but X has 6 frames"):
-        replay(models["gmoe"], X.iloc[:6], y=["walking"] * 3, rate=None, file=None)
+def test_the_predictor_describes_its_model_and_counts_frames(models, recording):
+    X = recording[0]
+    estimator = models["body-mass-channel"]
+    predictor = OnlinePredictor(estimator)
+    assert (predictor.window, predictor.horizon) == (5, 5)
+    assert list(predictor.channels) == list(X.columns) + ["body_mass"]
+    assert predictor.n_channels == X.shape[1] + 1
+    assert list(predictor.classes) == sorted(recording[1].unique())
+    assert list(predictor.target_names) == list(estimator.target_names_)
+    frames = X.assign(body_mass=79.0)
+    for t in range(3):
+        forecast = predictor.step(frames.iloc[t])
+        # the next action is the most likely one of the first horizon step
+        assert forecast.next_action == predictor.classes[forecast.action_proba[0].argmax()]
+    assert predictor.n_frames == 3
+    assert repr(predictor) == ("OnlinePredictor(GMoERegressorClassifier, window=5, horizon=5, "
+                               "n_frames=3)")
