@@ -1,54 +1,52 @@
-"""The experiment: splits, trials, references on the same test frames; its reports."""
+"""run_experiment and split_in_time: the paper's split, the trials, the references beside them."""
 
 import numpy as np
-import pandas as pd
 import pytest
+from sklearn.preprocessing import StandardScaler
 
-from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
 from sklearn_gmoe.channels import PAPER_TARGETS
 from sklearn_gmoe.datasets import make_recording
 from sklearn_gmoe.experiment import run_experiment, split_in_time
-from sklearn_gmoe.metrics import action_codes
 from sklearn_gmoe.preprocessing import BodyWeightNormalizer
-from sklearn_gmoe.references import persistence_scores
-from sklearn_gmoe.reporting import forecast, forecast_table, format_table, history_frame
+from sklearn_gmoe.reporting import history_frame
 
-WINDOW, HORIZON = 5, 5
+WINDOW, HORIZON = 5, 5  # those of conftest's experiment_result
 REFERENCES = ["ridge + logistic regression", "zero velocity", "current action continues",
               "mean + class prior"]
 
 
-def tiny_networks():
-    return {
-        "GMoE": GMoERegressorClassifier(gate_hidden=(16,), expert_hidden=8),
-        "LSTM": LSTMRegressorClassifier(action_hidden=(16, 8), motion_hidden=(16, 8)),
-    }
+@pytest.fixture(scope="module")
+def recording(experiment_recording):
+    return experiment_recording
 
 
 @pytest.fixture(scope="module")
-def recording():
-    return make_recording(duration=40.0, random_state=3)
+def result(experiment_result):
+    assert experiment_result.config["window"] == WINDOW
+    assert experiment_result.config["horizon"] == HORIZON
+    return experiment_result
 
 
-@pytest.fixture(scope="module")
-def result(recording):
-    X, y = recording
-    return run_experiment(X, y, trials=2, networks=tiny_networks(), max_epochs=2,
-                          window=WINDOW, horizon=HORIZON, random_state=0)
-
-
-@pytest.mark.parametrize("n_frames", [1000, 1237, 12000])
-def test_split_is_70_20_10_in_time_without_overlap(n_frames):
+@pytest.mark.parametrize("n_frames, first, second", [(1000, 700, 900), (1237, 866, 1113),
+                                                     (12000, 8400, 10800)])
+def test_split_is_70_20_10_in_time_without_overlap(n_frames, first, second):
     train, valid, test = split_in_time(n_frames)
     assert (train.start, train.stop, valid.stop, test.stop) == (
         0, valid.start, test.start, n_frames)
     sizes = np.array([train.stop, valid.stop - valid.start, test.stop - test.start])
     assert np.all(np.abs(sizes - np.array([0.7, 0.2, 0.1]) * n_frames) <= 1)
+    # round(0.7 n) and round(0.9 n), by hand
+    assert (train.stop, valid.stop) == (first, second)
 
 
-def test_split_rejects_bad_fractions():
+def test_split_takes_other_fractions():
+    assert split_in_time(10, (0.5, 0.3, 0.2)) == (slice(0, 5), slice(5, 8), slice(8, 10))
+
+
+@pytest.mark.parametrize("fractions", [(0.5, 0.2, 0.2), (0.8, 0.3, -0.1), (0.5, 0.5)])
+def test_split_rejects_bad_fractions(fractions):
     with pytest.raises(ValueError, match="sum"):
-        split_in_time(100, (0.5, 0.2, 0.2))
+        split_in_time(100, fractions)
 
 
 def test_table_has_every_model_and_column(result):
@@ -62,12 +60,53 @@ def test_table_has_every_model_and_column(result):
     assert networks[["total_loss_std", "accuracy_std", "mae_std"]].notna().all().all()
     assert (networks["max_epochs"] == 2).all() and (networks["epochs"] <= 2).all()
     assert networks.loc["GMoE", "parameters"] == result.models["GMoE"].n_parameters_
+    assert networks["trials"].tolist() == [2, 2] and set(networks["kind"]) == {"network"}
     # what a reference does not predict is missing, not zero
     assert np.isnan(table.loc["zero velocity", "accuracy"])
     assert np.isnan(table.loc["zero velocity", "total_loss"])
     assert np.isnan(table.loc["current action continues", "mae"])
     assert table.loc[REFERENCES, ["total_loss_std", "accuracy_std", "mae_std"]].isna().all().all()
     assert "current label" in table.loc["current action continues", "note"]
+    assert table.loc[REFERENCES, "trials"].tolist() == [1] * 4
+    assert table.loc["zero velocity", "parameters"] == 0
+
+
+def test_a_networks_row_is_the_mean_and_std_of_its_trials(result):
+    for name in ("GMoE", "LSTM"):
+        trials = result.trials[result.trials["model"] == name]
+        row = result.table.loc[name]
+        for metric in ("total_loss", "accuracy", "mae"):
+            values = trials[metric].to_numpy()
+            assert row[metric] == pytest.approx(values.sum() / 2)
+            # the sample standard deviation of two values: |a - b| / sqrt(2)
+            assert row[f"{metric}_std"] == pytest.approx(abs(values[0] - values[1]) / np.sqrt(2))
+        assert row["epochs"] == trials["epochs"].mean()
+        assert row["fit_time_s"] == pytest.approx(trials["fit_time_s"].mean())
+
+
+def test_a_references_row_averages_its_horizon_steps(result):
+    per_step = result.per_step
+    for name in REFERENCES:
+        steps = per_step[per_step["model"] == name]
+        assert len(steps) == HORIZON
+        for metric in ("accuracy", "mae"):
+            expected = steps[metric].mean() if steps[metric].notna().all() else np.nan
+            np.testing.assert_allclose(result.table.loc[name, metric], expected, rtol=1e-12)
+
+
+def test_the_config_records_the_split_and_the_seeds(result, recording):
+    X, y = recording
+    config = result.config
+    assert len(X) == 1000  # 40 s at 25 Hz
+    assert result.splits == (slice(0, 700), slice(700, 900), slice(900, 1000))
+    assert config["split"] == {"train": [0, 700], "validation": [700, 900], "test": [900, 1000]}
+    assert config["frames"] == 1000
+    assert config["fs"] == pytest.approx(25.0)  # from the time index
+    assert config["duration_s"] == pytest.approx(40.0)
+    assert config["seeds"] == [0, 1] and config["trials"] == 2
+    # the actions are those of the frames a network fits on (training and validation parts)
+    assert config["actions"] == sorted(np.unique(np.asarray(y)[:900]))
+    assert config["n_targets"] == len(PAPER_TARGETS)
 
 
 def test_networks_fit_on_the_training_part_and_stop_on_the_validation_part(result, recording):
@@ -105,7 +144,32 @@ def test_references_are_scored_on_the_same_test_frames(result, recording):
     assert result.table.loc["current action continues", "accuracy"] == pytest.approx(accuracy)
 
 
-def test_trials_differ_by_seed_and_a_seed_repeats(result, recording):
+def test_the_class_prior_reference_uses_the_training_frequencies(result, recording):
+    X, y = recording
+    train, _, test = result.splits
+    classes = np.array(result.config["actions"])
+    labels = np.asarray(y)
+    counts = np.array([(labels[train] == c).sum() for c in classes]) + 1.0
+    prior = counts / counts.sum()
+    future = [labels[t + k] for t in range(test.start + WINDOW - 1, test.stop - HORIZON)
+              for k in range(1, HORIZON + 1)]
+    accuracy = np.mean(np.array(future) == classes[prior.argmax()])
+    action_loss = -np.mean([np.log(prior[list(classes).index(a)]) for a in future])
+    # the mean of the training part is 0 in standardized units: the MAE is the mean |Z|
+    values = X.to_numpy()
+    Z = StandardScaler().fit(values[train]).transform(values)[:, [X.columns.get_loc(c)
+                                                                    for c in PAPER_TARGETS]]
+    rows = [t + k for t in range(test.start + WINDOW - 1, test.stop - HORIZON)
+            for k in range(1, HORIZON + 1)]
+    mae, mse = np.abs(Z[rows]).mean(), np.square(Z[rows]).mean()
+    row = result.table.loc["mean + class prior"]
+    assert row["accuracy"] == pytest.approx(accuracy)
+    assert row["mae"] == pytest.approx(mae, rel=1e-5)
+    assert row["total_loss"] == pytest.approx(1.0 * action_loss + 0.2 * mse, rel=1e-5)
+    assert row["parameters"] == len(classes) + len(PAPER_TARGETS)
+
+
+def test_trials_differ_by_seed_and_a_seed_repeats(result, recording, tiny_networks):
     trials = result.trials
     assert list(trials["seed"]) == [0, 0, 1, 1]
     gmoe = trials[trials["model"] == "GMoE"]
@@ -116,6 +180,9 @@ def test_trials_differ_by_seed_and_a_seed_repeats(result, recording):
     columns = ["total_loss", "accuracy", "mae", "epochs"]
     np.testing.assert_array_equal(again.trials[columns].to_numpy(),
                                   trials[trials["seed"] == 1][columns].to_numpy())
+    # without references: the networks only
+    assert list(again.table.index) == ["GMoE", "LSTM"]
+    assert set(again.per_step["kind"]) == {"network"}
 
 
 def test_per_step_and_history_tables(result):
@@ -134,51 +201,15 @@ def test_per_step_and_history_tables(result):
     assert history_frame(result.histories).equals(history)
 
 
-def test_forecast_is_the_estimators_in_the_units_of_the_recording(result, recording):
-    X, _ = recording
-    model = result.models["GMoE"]
-    out = forecast(model, X, steps=[1, 4])
-    assert list(out.targets) == list(PAPER_TARGETS)
-    np.testing.assert_array_equal(out.motion, model.predict(X, steps=[1, 4]))
-    np.testing.assert_array_equal(out.proba, model.predict_action_proba(X)[:, [0, 3]])
-    fz = list(out.targets).index("l_shoe_fz")
-    assert np.median(out.motion[..., fz]) > 100  # newtons, not body weights
-
-
-def test_forecast_table_is_tidy(result, recording):
-    X, _ = recording
-    frames = X.iloc[100:140]
-    table = forecast_table(result.models["GMoE"], frames)
-    out = forecast(result.models["GMoE"], frames)
-    assert len(table) == 40 * HORIZON
-    assert list(table.columns[:4]) == ["time", "step", "action", "probability"]
-    row = table[(table["time"] == frames.index[7]) & (table["step"] == 3)].iloc[0]
-    assert row["probability"] == pytest.approx(out.proba[7, 2].max())
-    assert row["action"] == out.classes[out.proba[7, 2].argmax()]
-    assert row["l_shoe_fz"] == pytest.approx(out.motion[7, 2, list(out.targets).index("l_shoe_fz")])
-
-
-def test_unknown_actions_count_as_errors():
-    codes = action_codes(np.array(["a", "b"]), ["a", "a", "c", "c", "c", "b"])
-    assert codes.tolist() == [0, 0, -1, -1, -1, 1]
-    Z = np.zeros((6, 1))
-    scores = persistence_scores(Z, codes, None, window=1, horizon=1, target_indices=[0])
-    # frames 0..4 forecast 1..5: a->a right, a->c wrong, c->c unknown (wrong), c->c, c->b wrong
-    assert scores["current action continues"]["accuracy"].tolist() == [0.2]
-
-
-def test_too_short_a_recording_is_a_clear_error():
+def test_too_short_a_recording_is_a_clear_error(tiny_networks):
     X, y = make_recording(duration=4.0, random_state=0)
     with pytest.raises(ValueError, match="window \\+ horizon"):
         run_experiment(X, y, networks=tiny_networks(), trials=1, max_epochs=1)
 
 
-def test_format_table_marks_what_does_not_apply(result):
-    lines = format_table(result.table).splitlines()
-    gmoe = next(line for line in lines if line.startswith("GMoE"))
-    zero = next(line for line in lines if line.startswith("zero velocity"))
-    assert gmoe.count("±") >= 3
-    assert zero.split()[2:4] == ["—", "—"]  # total loss and accuracy
-    table = pd.DataFrame({"total_loss": [np.nan], "accuracy": [0.5], "mae": [np.nan],
-                          "parameters": [1234]}, index=["x"])
-    assert format_table(table).splitlines()[-1].split() == ["x", "—", "0.500", "—", "1.2", "k"]
+def test_bad_trials_and_networks_are_clear_errors(recording):
+    X, y = recording
+    with pytest.raises(ValueError, match="trials must be at least 1, got 0"):
+        run_experiment(X, y, trials=0)
+    with pytest.raises(TypeError, match=r"networks\['scaler'\] is a StandardScaler"):
+        run_experiment(X, y, networks={"scaler": StandardScaler()})
