@@ -99,7 +99,7 @@ def main():
 
     # Without the predictor: the network on one window, and the estimator's public API.
     module = gmoe.module_.eval()
-    windows = torch.from_numpy(gmoe._inputs(arrays)[0])
+    windows = torch.from_numpy(gmoe.units_.to_inputs(arrays)[0])
     windows = windows.unfold(0, gmoe.window, 1).transpose(1, 2).contiguous()
     with torch.inference_mode():
         report("plain module_ forward, one window", *timed(lambda w: module(w[None]), windows, 500))

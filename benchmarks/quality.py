@@ -51,7 +51,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier
 from sklearn_gmoe.channels import PAPER_TARGETS
 from sklearn_gmoe.datasets import load_recording, make_recording
-from sklearn_gmoe.estimator import _ridge_features
+from sklearn_gmoe.linear import ridge_features
 from sklearn_gmoe.experiment import split_in_time
 from sklearn_gmoe.metrics import action_codes
 
@@ -145,7 +145,7 @@ def ridge_reference(split, change, test=None):
         train, valid = (split.samples(p, window) for p in split.parts[:2])
 
         def features(s):
-            return _ridge_features(s["windows"], split.targets) if change else s["flat"]
+            return ridge_features(s["windows"], split.targets) if change else s["flat"]
 
         def goal(s):
             return (s["motion"] - s["last"][:, None] if change else s["motion"]).reshape(len(s["motion"]), -1)

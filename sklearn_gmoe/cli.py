@@ -285,6 +285,7 @@ def _demo_figures(args, result, X, y, groups):
     import matplotlib.pyplot as plt
 
     from .plotting import plot_history, plot_horizon, plot_snapshot
+    from .uncertainty import has_spread
 
     written = []
 
@@ -300,7 +301,7 @@ def _demo_figures(args, result, X, y, groups):
     X_test, y_test = X.iloc[test], y.iloc[test] if hasattr(y, "iloc") else y[test]
     g_test = None if groups is None else groups[test]
     for name, model in result.models.items():
-        band = "; band: its 90 % interval" if model._has_spread() else ""
+        band = "; band: its 90 % interval" if has_spread(model) else ""
         title = (f"{name} (seed {result.config['seeds'][0]}) on the test part. Lines up to t: "
                  f"estimated at each frame; circles: forecast at t{band}; strip: annotated action")
         save(plot_snapshot(model, X_test, y_test, groups=g_test, title=title),
@@ -376,7 +377,7 @@ def _evaluate(args):
         metrics = evaluate(model, X, y, groups=groups)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    Z, _ = estimator._inputs(np.asarray(X if transformers is None else transformers.transform(X),
+    Z, _ = estimator.units_.to_inputs(np.asarray(X if transformers is None else transformers.transform(X),
                                         dtype=np.float64))
     codes = action_codes(estimator.classes_, y)
     references = persistence_scores(Z, codes, groups, window=estimator.window,

@@ -17,12 +17,14 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.utils import Bunch
 from threadpoolctl import threadpool_limits
 
-from .estimator import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier, _ForecastNet
+from .base import ForecastNet
+from .estimator import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier
 from .metrics import METRICS, action_codes
-from .preprocessing import _resolve_targets, check_groups, check_labels, forecast_windows
-from .progress import EpochProgress, _Progress
+from .preprocessing import forecast_windows, resolve_targets
+from .progress import EpochProgress, FitsProgress
 from .references import REFERENCES, reference_scores
 from .reporting import history_frame
+from .validation import check_groups, check_labels
 
 __all__ = ["PAPER_TABLE", "run_experiment", "split_in_time"]
 
@@ -202,12 +204,12 @@ def run_experiment(
                     "GMoE (paper)": GMoERegressorClassifier(**PAPER_GMOE),
                     "LSTM": LSTMRegressorClassifier()}
     for name, template in networks.items():
-        if not isinstance(template, _ForecastNet):
+        if not isinstance(template, ForecastNet):
             raise TypeError(f"networks[{name!r}] is a {type(template).__name__}: expected a "
                             f"GMoERegressorClassifier or LSTMRegressorClassifier.")
     targets = None if targets is None else list(targets)
     names = np.asarray(X.columns, dtype=object) if all(isinstance(c, str) for c in X.columns) else None
-    target_indices = _resolve_targets(targets, names, X.shape[1])
+    target_indices = resolve_targets(targets, names, X.shape[1])
     fs = _infer_fs(X, fs)
     network_window = window
     if window is None:
@@ -222,7 +224,7 @@ def run_experiment(
     codes = action_codes(classes, labels)
     validation_fraction = (fit_end - train.stop) / fit_end  # 2/9, exactly on the frame
 
-    bars = _Progress(progress, total=trials * len(networks))
+    bars = FitsProgress(progress, total=trials * len(networks))
     records, per_step, histories, models = [], [], {}, {}
     config = {
         "frames": len(X),

@@ -10,6 +10,7 @@ import torch
 from torch import nn
 
 from .preprocessing import split_pipeline
+from .uncertainty import has_spread
 
 __all__ = ["export_onnx"]
 
@@ -17,59 +18,25 @@ __all__ = ["export_onnx"]
 class _DeployedNetwork(nn.Module):
     """The fitted network from raw frames to outputs in the units of X, for export.
 
-    ``frames`` ``(batch, window, n_channels)`` in the units of X -> the estimator's inputs (its
-    ``_inputs``: wrenches divided by the body weight, standardization) -> network -> action
-    probabilities and the motion in the units of X (its ``_to_units``: the wrenches times the
-    body weight of the window's last frame).
+    ``frames`` ``(batch, window, n_channels)`` in the units of X -> the estimator's inputs
+    (:meth:`FrameUnits.to_inputs <sklearn_gmoe.units.FrameUnits.to_inputs>`: wrenches divided
+    by the body weight, standardization) -> network -> action probabilities and the motion in
+    the units of X (the wrenches times the body weight of the window's last frame).
     """
 
     def __init__(self, net):
         super().__init__()
         self.network = net.module_
-        scaler, targets, normalizer = net.scaler_, net.target_indices_, net.normalizer_
-
-        def buffer(values, dtype=np.float32):
-            return torch.as_tensor(np.asarray(values, dtype=dtype))
-
-        self.register_buffer("mean", buffer(scaler.mean_))
-        self.register_buffer("scale", buffer(scaler.scale_))
-        self.register_buffer("target_mean", buffer(scaler.mean_[targets]))
-        self.register_buffer("target_scale", buffer(scaler.scale_[targets]))
-        self.spread = net._has_spread()
-        if self.spread:  # the calibrated standard deviation, per horizon step
-            self.register_buffer("std_scale", buffer(net.std_scale_)[:, None])
-        self.mass_column = None if normalizer is None else normalizer.mass_column_
-        if normalizer is not None:
-            wrench = np.isin(np.arange(net.n_features_in_), normalizer.columns_)
-            self.register_buffer("wrench", buffer(wrench, bool))
-            self.register_buffer("wrench_target", buffer(np.isin(targets, normalizer.columns_), bool))
-            self.g = float(normalizer.g)
-            if self.mass_column is None:
-                self.register_buffer("weight", buffer(normalizer.mass * normalizer.g).reshape(1, 1, 1))
-            else:
-                keep = np.ones(net.n_features_in_)
-                keep[self.mass_column] = 0.0  # a unit, not a signal
-                self.register_buffer("keep", buffer(keep))
-        self.normalized = normalizer is not None
+        self.units = net.units_.torch()
+        self.spread = has_spread(net)
 
     def forward(self, frames):
-        if self.normalized:
-            weight = (self.weight if self.mass_column is None
-                      else frames[..., self.mass_column : self.mass_column + 1] * self.g)
-            frames = torch.where(self.wrench, frames / weight, frames)
-        inputs = (frames - self.mean) / self.scale
-        if self.normalized and self.mass_column is not None:
-            inputs = inputs * self.keep
+        inputs, weight = self.units.to_inputs(frames)
         log_proba, motion, *variance = self.network(inputs)
-        motion = motion * self.target_scale + self.target_mean
-        if self.normalized:
-            motion = torch.where(self.wrench_target, motion * weight[:, -1:], motion)
+        motion = self.units.to_units(motion, weight)
         if not self.spread:
             return log_proba.exp(), motion
-        std = variance[0].sqrt() * self.std_scale * self.target_scale
-        if self.normalized:
-            std = torch.where(self.wrench_target, std * weight[:, -1:], std)
-        return log_proba.exp(), motion, std
+        return log_proba.exp(), motion, self.units.std_to_units(variance[0], weight)
 
 
 def export_onnx(estimator, path, *, opset=17):

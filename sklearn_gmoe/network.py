@@ -242,7 +242,7 @@ class GMoENetwork(nn.Module):
             self.expert_head.weight[:, :, columns] = 0.0
             self.expert_head.bias[:, columns] = 0.0
 
-    def _gate_log_weights(self, x):
+    def gate_log_weights(self, x):
         """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""
         logits = self.gate(x)
         if self.linear_gate is not None:
@@ -257,9 +257,9 @@ class GMoENetwork(nn.Module):
 
     def action_log_proba(self, x):
         """The gate alone: action log-probabilities ``(batch, horizon, n_classes)``."""
-        return self._action_log_proba(self._gate_log_weights(x))
+        return self._action_log_proba(self.gate_log_weights(x))
 
-    def _shared(self, x):
+    def shared_forecast(self, x):
         """What every expert's forecast starts from, ``(batch, horizon, targets)``, or 0."""
         shared = 0.0
         if self.residual:
@@ -274,11 +274,11 @@ class GMoENetwork(nn.Module):
         log-weights ``(batch, horizon, experts)`` and forecasts ``(experts, batch, horizon,
         targets)``, then with ``spread`` the mixture's variance ``(batch, horizon, targets)``
         (and with ``return_experts`` the experts' log-scales, shaped as their forecasts)."""
-        log_weights = self._gate_log_weights(x)
+        log_weights = self.gate_log_weights(x)
         last_state = self.expert_norm(self.expert_lstm(x)[:, :, -1])  # (experts, batch, hidden)
         shape = (self.n_experts, x.shape[0], self.horizon, self.n_targets)
         experts = self.expert_head(last_state).reshape(shape)
-        shared = self._shared(x)
+        shared = self.shared_forecast(x)
         weights = log_weights.exp().permute(2, 0, 1).unsqueeze(-1)  # (experts, batch, horizon, 1)
         change = (weights * experts).sum(dim=0)
         motion = change + shared  # the weights sum to 1
@@ -491,7 +491,7 @@ class GuidedLoss(nn.Module):
 # ---------------------------------------------------------------------------------------------
 
 
-class _WindowStepper:
+class WindowStepper:
     """Runs a network on the last ``window`` standardized frames, one new frame at a time.
 
     The frames live in a ring buffer written twice (at ``i`` and ``i + window``), so the window
@@ -540,7 +540,7 @@ class _WindowStepper:
         return log_proba[0].exp().cpu().numpy(), motion[0].cpu().numpy(), variance
 
 
-class _GMoEStepper(_WindowStepper):
+class GMoEStepper(WindowStepper):
     """The function of :class:`GMoENetwork` for one window, restated.
 
     The same function, computed with less work and fewer operations per frame:
@@ -561,7 +561,7 @@ class _GMoEStepper(_WindowStepper):
       restated in numpy on preallocated buffers.
 
     :meth:`build` returns None for a network it does not know, which then runs as it is
-    (:class:`_WindowStepper`).
+    (:class:`WindowStepper`).
     """
 
     @classmethod

@@ -18,7 +18,7 @@ import pandas as pd
 import torch
 
 from .preprocessing import split_pipeline
-from .network import _GMoEStepper, _WindowStepper
+from .network import GMoEStepper, WindowStepper
 
 __all__ = ["Forecast", "OnlinePredictor"]
 
@@ -80,6 +80,8 @@ class OnlinePredictor:
 
     Attributes
     ----------
+    net : GMoERegressorClassifier or LSTMRegressorClassifier
+        The estimator that forecasts (the last step of a Pipeline).
     window, horizon : int
         The estimator's input window and forecast horizon, in frames.
     channels : ndarray of str or None
@@ -126,7 +128,8 @@ class OnlinePredictor:
     def __init__(self, estimator):
         self.estimator = estimator
         self._transformers, net = split_pipeline(estimator)
-        self._net = net
+        self.net = net
+        self._units = net.units_
         self.window, self.horizon = net.window, net.horizon
         self.n_channels = estimator.n_features_in_
         self.channels = getattr(estimator, "feature_names_in_", None)
@@ -136,8 +139,8 @@ class OnlinePredictor:
         self._channels_out = getattr(net, "feature_names_in_", None)
         self.classes, self.target_names = net.classes_, net.target_names_
         n_channels = net.n_features_in_
-        self._stepper = (_GMoEStepper.build(net.module_, net.window, n_channels)
-                         or _WindowStepper(net.module_, net.window, n_channels, net.device))
+        self._stepper = (GMoEStepper.build(net.module_, net.window, n_channels)
+                         or WindowStepper(net.module_, net.window, n_channels, net.device))
         self.reset()
 
     def __repr__(self):
@@ -177,18 +180,18 @@ class OnlinePredictor:
         values = self._frame_values(frame)
         if self._transformers is not None:
             values = self._transform(values)
-        inputs, weight = self._net._inputs(values[None])
+        inputs, weight = self._units.to_inputs(values[None])
         with torch.inference_mode():
             proba, motion, variance = self._stepper.push(inputs[0])
         self.n_frames += 1
         proba = proba.astype(np.float64)
         return Forecast(
             action_proba=proba,
-            motion=self._net._to_units(motion[None], weight)[0],
+            motion=self._units.to_units(motion[None], weight)[0],
             classes=self.classes,
             target_names=self.target_names,
             next_action=self.classes[proba[0].argmax()],
-            std=None if variance is None else self._net._std_to_units(variance[None], weight)[0],
+            std=None if variance is None else self._units.std_to_units(variance[None], weight)[0],
         )
 
     # ------------------------------------------------------------------ frame checks
@@ -295,10 +298,10 @@ class OnlinePredictor:
                     "fitted on."
                 )
         out = np.asarray(out, dtype=np.float64)
-        if out.shape != (1, self._net.n_features_in_):
+        if out.shape != (1, self.net.n_features_in_):
             raise ValueError(
                 f"The Pipeline's transformers turned a frame into shape {out.shape}; the "
-                f"estimator takes {self._net.n_features_in_} channels per frame. The steps "
+                f"estimator takes {self.net.n_features_in_} channels per frame. The steps "
                 f"before the estimator must transform frames one by one."
             )
         self._check_finite(out[0], self._channels_out, "transformed frame")

@@ -33,9 +33,9 @@ _PACKAGES = ("sklearn.", "sklearn_gmoe.", "skorch.", "torch.optim.", "torch.nn."
 
 
 def _is_network_estimator(obj):
-    from .estimator import _ForecastNet
+    from .base import ForecastNet
 
-    return isinstance(obj, _ForecastNet)
+    return isinstance(obj, ForecastNet)
 
 
 def _class_name(cls):

@@ -15,41 +15,10 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from .channels import CHANNELS, PAPER_TARGETS, WRENCHES
+from .validation import check_groups
 
 __all__ = ["SlidingWindows", "BodyWeightNormalizer", "forecast_windows", "segment_starts",
            "split_pipeline"]
-
-
-def check_groups(groups, n_frames):
-    """``groups`` as an array of one recording per frame (None stays None), or a clear error."""
-    if groups is None:
-        return None
-    groups = np.asarray(groups)
-    if groups.shape != (n_frames,):
-        raise ValueError(
-            f"groups must give the recording of each frame: expected {n_frames} values, "
-            f"got shape {groups.shape}."
-        )
-    return groups
-
-
-def check_labels(y, n_frames):
-    """The action label of each frame as an array, or a clear error (missing, wrong length)."""
-    if y is None:
-        raise ValueError("This estimator requires y to be passed, but the target y is None: give "
-                         "the action label of each frame.")
-    labels = np.asarray(y.to_numpy() if isinstance(y, pd.Series) else y)
-    if labels.ndim != 1:
-        raise ValueError(f"y must be 1-D, one action label per frame; got shape {labels.shape}.")
-    if len(labels) != n_frames:
-        raise ValueError(f"y has {len(labels)} labels but X has {n_frames} frames.")
-    missing = pd.isna(labels)
-    if missing.any():
-        raise ValueError(
-            f"y has a missing label at row {int(np.flatnonzero(missing)[0])}. The label "
-            f"'None' is a class; read files with pandas keep_default_na=False."
-        )
-    return labels
 
 
 def forecast_windows(n_frames, groups, window, horizon, what="X"):
@@ -377,13 +346,13 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         self._validate_params()
         X = validate_data(self, X, reset=True, ensure_all_finite="allow-nan")
         names = getattr(self, "feature_names_in_", None)
-        self.columns_ = _resolve_channels(self.columns, names, X.shape[1], "columns", WRENCHES)
+        self.columns_ = resolve_channels(self.columns, names, X.shape[1], "columns", WRENCHES)
         self.mass_column_ = None
         if isinstance(self.mass, str):
             if names is None:
                 raise ValueError(f"mass={self.mass!r} names a channel, but X has no channel "
                                  f"names: pass X as a DataFrame.")
-            self.mass_column_ = int(_resolve_channels([self.mass], names, X.shape[1], "mass")[0])
+            self.mass_column_ = int(resolve_channels([self.mass], names, X.shape[1], "mass")[0])
             if self.mass_column_ in self.columns_:
                 raise ValueError(f"The body-mass channel {self.mass!r} is among the channels to "
                                  f"normalize.")
@@ -417,9 +386,25 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
                              f"a body mass is a positive number of kg.")
         return mass * self.g
 
-    def _apply(self, values, divide=True):
-        """Checked ``values`` with the wrenches divided (or multiplied) by the body weight, in
-        place, and the body weight of each frame."""
+    def apply_weight(self, values, divide=True):
+        """Checked float ``values`` with the wrenches divided (or multiplied) by the body
+        weight, in place, and the body weight of each frame: :meth:`transform` without the
+        input checks (the estimators check their frames themselves).
+
+        Parameters
+        ----------
+        values : ndarray of shape (n_frames, n_channels)
+            Frames, float, the channels of fit; changed in place.
+        divide : bool, default=True
+            Divide the wrenches by the body weight (False: multiply them by it).
+
+        Returns
+        -------
+        values : ndarray of shape (n_frames, n_channels)
+            ``values``, normalized.
+        weight : ndarray of shape (n_frames,)
+            The body weight (N) of each frame.
+        """
         weight = self._body_weight(values)
         # times the reciprocal, not divided by: the same floating-point numbers as ever
         values[:, self.columns_] *= (1.0 / weight if divide else weight)[:, None]
@@ -460,13 +445,13 @@ class BodyWeightNormalizer(OneToOneFeatureMixin, TransformerMixin, BaseEstimator
         values = validate_data(
             self, X, reset=False, ensure_all_finite="allow-nan", dtype=(np.float64, np.float32), copy=True
         )
-        values = self._apply(values, divide)[0]
+        values = self.apply_weight(values, divide)[0]
         if frame is not None:
             return pd.DataFrame(values, columns=frame.columns, index=frame.index)
         return values
 
 
-def _resolve_channels(selection, names, n_channels, what, default_names=None):
+def resolve_channels(selection, names, n_channels, what, default_names=None):
     """Positions of the channels in ``selection`` (names or indices), with a clear error.
 
     ``selection=None`` means ``default_names`` (those present by name; all 144 of the paper's
@@ -512,12 +497,12 @@ def _resolve_channels(selection, names, n_channels, what, default_names=None):
     return np.asarray(positions)
 
 
-def _resolve_targets(targets, names, n_channels, exclude=None):
+def resolve_targets(targets, names, n_channels, exclude=None):
     """Positions of the forecast channels: ``targets`` (names or positions), or for None the
     paper's targets that X has (by name, or by position among the paper's 144 channels), or
     every channel (but ``exclude``) when it has none of them."""
     if targets is not None:
-        return _resolve_channels(targets, names, n_channels, "targets")
+        return resolve_channels(targets, names, n_channels, "targets")
     if names is not None:
         found = np.flatnonzero(np.isin(names, PAPER_TARGETS))
     elif n_channels == len(CHANNELS):

@@ -5,7 +5,7 @@ import sys
 
 from skorch.callbacks import Callback
 
-__all__ = ["EpochProgress"]
+__all__ = ["EpochProgress", "FitsProgress"]
 
 
 class EpochProgress(Callback):
@@ -55,7 +55,7 @@ class EpochProgress(Callback):
         self.bar_ = None  # a fitted model pickles without the bar
 
 
-class _Progress:
+class FitsProgress:
     """A tqdm bar over the fits, and one-line messages that do not break it (stderr)."""
 
     def __init__(self, enabled, total):

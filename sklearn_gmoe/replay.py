@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from .online import OnlinePredictor
-from .preprocessing import check_labels
+from .validation import check_labels
 
 __all__ = ["replay"]
 
@@ -82,7 +82,7 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
         times = np.arange(n_frames) / fs
     budget = 1000.0 / rate if rate else None
     out = _Printer(file)
-    what = type(predictor._net).__name__
+    what = type(predictor.net).__name__
     pace = f"{rate:g} frames/s ({budget:.0f} ms a frame)" if rate else "full speed"
     out(f"Replaying {n_frames} frames ({times[-1] - times[0]:.1f} s) through {what}, at {pace}.")
     out(

@@ -12,6 +12,8 @@ from sklearn.pipeline import Pipeline
 from sklearn.utils import Bunch
 
 from .preprocessing import split_pipeline
+from .uncertainty import half_width, has_spread
+from .windows import horizon_steps
 
 __all__ = ["forecast", "forecast_table", "format_table", "history_frame"]
 
@@ -64,13 +66,14 @@ def forecast(model, X, groups=None, steps=None, coverage=0.9):
     transformers, estimator = split_pipeline(model)
     Xt = X if transformers is None else transformers.transform(X)
     std = lower = upper = None
-    if estimator._has_spread():
+    step_index = horizon_steps(steps, estimator.horizon)
+    if has_spread(estimator):
         motion, std = estimator.predict(Xt, groups=groups, steps=steps, return_std=True)
-        half = estimator._half_width(std, coverage, steps)
+        half = half_width(std, coverage, estimator.interval_quantiles_, step_index)
         lower, upper = motion - half, motion + half
     else:
         motion = estimator.predict(Xt, groups=groups, steps=steps)
-    proba = estimator.predict_action_proba(Xt, groups=groups)[:, estimator._horizon_steps(steps)]
+    proba = estimator.predict_action_proba(Xt, groups=groups)[:, step_index]
     return Bunch(
         proba=proba,
         motion=motion,
@@ -79,7 +82,7 @@ def forecast(model, X, groups=None, steps=None, coverage=0.9):
         upper=upper,
         classes=np.asarray(estimator.classes_),
         targets=np.asarray(estimator.target_names_),
-        steps=estimator._horizon_steps(steps) + 1,
+        steps=step_index + 1,
     )
 
 

@@ -126,7 +126,7 @@ def test_a_body_mass_channel_serves_several_subjects(recording):
     np.testing.assert_allclose(on_b[..., wrench], 1.2 * on_a[..., wrench], rtol=1e-9)
     np.testing.assert_allclose(on_b[..., ~wrench], on_a[..., ~wrench], rtol=1e-9)
     # the mass is a unit, not an input: the network sees the same frames for A and B
-    np.testing.assert_allclose(est._inputs(b.to_numpy())[0], est._inputs(a.to_numpy())[0], atol=1e-6)
+    np.testing.assert_allclose(est.units_.to_inputs(b.to_numpy())[0], est.units_.to_inputs(a.to_numpy())[0], atol=1e-6)
     with pytest.raises(ValueError, match="body-mass channel 'body_mass' has 0.0 at row 3"):
         est.predict(a.assign(body_mass=np.where(np.arange(len(a)) == 3, 0.0, 70.0)))
     with pytest.raises(ValueError, match="targets include the body-mass channel"):
@@ -424,22 +424,22 @@ def test_paper_gmoe_is_the_papers_network():
 def test_the_linear_path_is_a_ridge_regression_of_the_change(recording):
     from sklearn.linear_model import Ridge
 
-    from sklearn_gmoe.estimator import _ridge_features
+    from sklearn_gmoe.linear import ridge_features
 
     X, y = recording
     est = small("gmoe", window=3, max_epochs=1).fit(X, y)
     assert est.linear_alpha_ in est.alphas
-    Z = est._inputs(est._check_frames(X, reset=False))[0].astype(np.float64)
+    Z = est.units_.to_inputs(X.to_numpy())[0].astype(np.float64)
     targets = est.target_indices_
     train_end = round(len(X) * 0.8)
     t = np.arange(2, train_end - 5)  # training frames with a full window and horizon
     windows = Z[t[:, None] + np.arange(-2, 1)]
     change = Z[t[:, None] + np.arange(1, 6)][:, :, targets] - Z[t][:, None, targets]
-    ridge = Ridge(alpha=est.linear_alpha_).fit(_ridge_features(windows, targets), change.reshape(len(t), -1))
+    ridge = Ridge(alpha=est.linear_alpha_).fit(ridge_features(windows, targets), change.reshape(len(t), -1))
     linear = est.module_.linear
     with torch.no_grad():
         path = linear(torch.as_tensor(windows.reshape(len(t), -1), dtype=torch.float32)).numpy()
-    np.testing.assert_allclose(path, ridge.predict(_ridge_features(windows, targets)), rtol=1e-3, atol=1e-4)
+    np.testing.assert_allclose(path, ridge.predict(ridge_features(windows, targets)), rtol=1e-3, atol=1e-4)
     assert not linear.weight.requires_grad  # fixed while the experts train
 
 
@@ -451,7 +451,7 @@ def test_the_linear_gate_is_a_logistic_regression_of_the_actions(recording):
     est = small("gmoe", window=2, horizon=1, Cs=(0.01,), max_epochs=1, validation_fraction=0.0,
                 experts_per_action=2).fit(X, y)
     np.testing.assert_array_equal(est.gate_C_, [0.01])
-    Z = est._inputs(est._check_frames(X, reset=False))[0].astype(np.float64)
+    Z = est.units_.to_inputs(X.to_numpy())[0].astype(np.float64)
     t = np.arange(1, len(X) - 1)  # frames with a full window and horizon
     windows = Z[t[:, None] + np.arange(-1, 1)].reshape(len(t), -1)
     codes = np.searchsorted(est.classes_, np.asarray(y)[t + 1])
@@ -467,7 +467,7 @@ def test_the_linear_gate_is_a_logistic_regression_of_the_actions(recording):
 
 
 def test_the_linear_gate_penalty_is_chosen_on_validation(recording):
-    from sklearn_gmoe.estimator import _fit_logistic
+    from sklearn_gmoe.linear import fit_logistic
 
     X, y = recording
     est = small("gmoe", Cs=(1e-4, 0.1), max_epochs=1).fit(X, y)
@@ -476,12 +476,12 @@ def test_the_linear_gate_penalty_is_chosen_on_validation(recording):
     np.testing.assert_array_equal(est.gate_C_, [0.1] * est.horizon)
     features = torch.randn(50, 3)
     codes = torch.zeros(50, 2, dtype=torch.int64)
-    _, _, C = _fit_logistic((features, codes), None, 2, (10.0, 0.1, 1.0))
+    _, _, C = fit_logistic((features, codes), None, 2, (10.0, 0.1, 1.0))
     np.testing.assert_array_equal(C, [1.0, 1.0])  # without validation, the middle one
 
 
 def test_each_step_of_the_linear_gate_has_its_own_penalty():
-    from sklearn_gmoe.estimator import _fit_logistic
+    from sklearn_gmoe.linear import fit_logistic
 
     # Step 0's action follows the first feature, step 1's is noise: on validation, step 0 wants
     # the weak penalty, step 1 the strong one (its best gate is the class prior).
@@ -490,7 +490,7 @@ def test_each_step_of_the_linear_gate_has_its_own_penalty():
     features = torch.randn(400, 30, generator=generator)
     codes = torch.stack([(features[:, 0] > 0).long(), torch.randint(0, 2, (400,), generator=generator)], 1)
     train, valid = (features[:100], codes[:100]), (features[100:], codes[100:])
-    coef, intercept, C = _fit_logistic(train, valid, 2, (1e-4, 10.0))
+    coef, intercept, C = fit_logistic(train, valid, 2, (1e-4, 10.0))
     np.testing.assert_array_equal(C, [10.0, 1e-4])
     assert abs(coef[1, 0] - coef[0, 0]) > 1.0  # step 0: a steep boundary on the first feature
     assert float(coef[2:].abs().max()) < 1e-2  # step 1: all but flat
@@ -524,11 +524,11 @@ def test_experts_that_never_help_are_switched_off(recording):
     head = est.module_.expert_head
     assert torch.all(head.weight == 0) and torch.all(head.bias == 0)
     # The forecast is then the last frame plus the linear path, whatever the gate says.
-    Z = torch.as_tensor(est._inputs(est._check_frames(X, reset=False))[0])
+    Z = torch.as_tensor(est.units_.to_inputs(X.to_numpy())[0])
     window = Z[100:103][None]
     with torch.no_grad():
-        expected = est.module_._shared(window)[0].numpy()
-    np.testing.assert_allclose(est._to_units(expected), est.predict(X)[102], rtol=1e-5, atol=1e-5)
+        expected = est.module_.shared_forecast(window)[0].numpy()
+    np.testing.assert_allclose(est.units_.to_units(expected), est.predict(X)[102], rtol=1e-5, atol=1e-5)
 
 
 def test_experts_that_help_are_kept(recording):
@@ -547,10 +547,10 @@ def test_experts_that_help_are_kept(recording):
 
 
 def test_no_training_batch_holds_a_single_window():
-    from sklearn_gmoe.estimator import _NoSingletonBatches
+    from sklearn_gmoe.windows import NoSingletonBatches
 
     for n in range(1, 100):
-        batches = list(_NoSingletonBatches(range(n), 32))
+        batches = list(NoSingletonBatches(range(n), 32))
         assert min(len(b) for b in batches) >= 2, n
         assert len(batches) == -(-n // 32)
         if n > 1:  # every window once

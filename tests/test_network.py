@@ -268,7 +268,7 @@ def test_switching_off_the_experts_at_some_steps_leaves_the_shared_part_there():
     before = net(x)[1]
     net.switch_off_experts([0, 3])
     after = net(x)[1]
-    shared = net._shared(x).expand(7, 5, 2)
+    shared = net.shared_forecast(x).expand(7, 5, 2)
     torch.testing.assert_close(after[:, [0, 3]], shared[:, [0, 3]])
     torch.testing.assert_close(after[:, [1, 2, 4]], before[:, [1, 2, 4]])
     assert not torch.allclose(before[:, 0], shared[:, 0])

@@ -1,0 +1,627 @@
+"""The skorch net that both estimators are: the training hooks, ``fit`` and the predictions.
+
+:class:`ForecastNet` turns frames and per-frame action labels into windows
+(:mod:`~sklearn_gmoe.windows`), trains a network on them with skorch's loop and the package's
+callbacks (:mod:`~sklearn_gmoe.callbacks`), and forecasts in the units of X
+(:mod:`~sklearn_gmoe.units`). :class:`~sklearn_gmoe.GMoERegressorClassifier` and
+:class:`~sklearn_gmoe.LSTMRegressorClassifier` are its two networks.
+"""
+
+import numbers
+import warnings
+
+import numpy as np
+import pandas as pd
+import torch
+from skorch import NeuralNet
+from skorch.callbacks import LRScheduler
+from sklearn.base import BaseEstimator
+from sklearn.preprocessing import StandardScaler
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.metaestimators import available_if
+from sklearn.utils.validation import check_is_fitted, check_random_state
+
+from .callbacks import EarlyStopping, ExpertsOffEarlyStopping, epoch_scores
+from .metrics import action_codes, add_sums, step_sums, table_i
+from .network import GuidedLoss
+from .preprocessing import BodyWeightNormalizer, SlidingWindows, forecast_windows, resolve_channels, resolve_targets
+from .uncertainty import half_width, has_spread
+from .units import FrameUnits
+from .validation import check_frames, check_groups, check_labels
+from .windows import NoSingletonBatches, WindowDataset, forward_chunks, horizon_steps
+
+__all__ = ["ForecastNet"]
+
+# The per-epoch metrics recorded in ``history_`` besides skorch's train_loss and valid_loss,
+# with whether lower is better.
+EPOCH_METRICS = {"action_loss": True, "motion_loss": True, "accuracy": False, "mae": True}
+
+
+class ForecastNet(NeuralNet):
+    """What the two estimators share: the skorch hooks, ``fit`` and the predictions.
+
+    Subclasses define ``module``, ``_network_params`` and their ``__init__``; they change the
+    training through the hooks ``_criterion_params``, ``_starts_from_forecast``,
+    ``_epoch_metrics``, ``_initialize_from_data`` and ``_after_training``.
+    """
+
+    _parameter_constraints = {
+        "window": [Interval(numbers.Integral, 1, None, closed="left")],
+        "horizon": [Interval(numbers.Integral, 1, None, closed="left")],
+        "targets": [list, tuple, np.ndarray, pd.Index, None],
+        "classes": ["array-like", None],
+        "body_mass": [Interval(numbers.Real, 0, None, closed="neither"), str, None],
+        "b1": [Interval(numbers.Real, 0, None, closed="left")],
+        "b2": [Interval(numbers.Real, 0, None, closed="left")],
+        "l1": [Interval(numbers.Real, 0, None, closed="left")],
+        "l2": [Interval(numbers.Real, 0, None, closed="left")],
+        "validation_fraction": [Interval(numbers.Real, 0, 1, closed="left")],
+        "patience": [Interval(numbers.Integral, 1, None, closed="left")],
+        "max_epochs": [Interval(numbers.Integral, 1, None, closed="left")],
+        "batch_size": [Interval(numbers.Integral, 1, None, closed="left")],
+        "lr": [Interval(numbers.Real, 0, None, closed="neither")],
+        "monitor": [StrOptions({"valid_loss", "valid_motion_loss", "valid_mae"})],
+        "tol": [Interval(numbers.Real, 0, None, closed="left")],
+        "random_state": ["random_state"],
+    }
+
+    def __init__(self, *, optimizer, lr, max_epochs, batch_size, callbacks, verbose, device, **kwargs):
+        # skorch parameters that the subclasses' signatures do not show: the loss, no skorch
+        # validation split (fit splits in time itself), and mini-batches shuffled every epoch.
+        kwargs.setdefault("criterion", GuidedLoss)
+        kwargs.setdefault("train_split", None)
+        kwargs.setdefault("iterator_train__shuffle", True)
+        super().__init__(
+            optimizer=optimizer,
+            lr=lr,
+            max_epochs=max_epochs,
+            batch_size=batch_size,
+            callbacks=callbacks,
+            verbose=verbose,
+            device=device,
+            **kwargs,
+        )
+
+    def _network_params(self):
+        """Keyword arguments of the network, besides those of the data."""
+        raise NotImplementedError
+
+    def _criterion_params(self):
+        """Keyword arguments of the loss besides the gains."""
+        return {}
+
+    def _starts_from_forecast(self):
+        """Whether the network, its experts switched off, is a forecast worth keeping."""
+        return False
+
+    def _epoch_metrics(self):
+        """The metrics recorded per epoch besides the loss, with whether lower is better."""
+        return EPOCH_METRICS
+
+    # ------------------------------------------------------------------ skorch hooks
+    def initialize_module(self):
+        """Build the network for the channels, classes and targets seen in :meth:`fit`."""
+        kwargs = {
+            "n_channels": self.n_features_in_,
+            "n_classes": len(self.classes_),
+            "n_targets": len(self.target_indices_),
+            "window": self.window,
+            "horizon": self.horizon,
+            **self._network_params(),
+            **self.get_params_for("module"),
+        }
+        self.module_ = self.initialized_instance(self.module, kwargs)
+        return self
+
+    def get_iterator(self, dataset, training=False):
+        """skorch's iterators; the training one never yields a batch of one sample."""
+        if not training:
+            return super().get_iterator(dataset, training=False)
+        kwargs = self.get_params_for("iterator_train")
+        batch_size = kwargs.pop("batch_size", self.batch_size)
+        batch_size = len(dataset) if batch_size == -1 else batch_size
+        shuffle = kwargs.pop("shuffle", False)
+        sampler = (torch.utils.data.RandomSampler if shuffle else torch.utils.data.SequentialSampler)(dataset)
+        return self.iterator_train(dataset, batch_sampler=NoSingletonBatches(sampler, batch_size), **kwargs)
+
+    def initialize_criterion(self):
+        """Build the loss ``b1 * L1 + b2 * L2`` with this estimator's gains."""
+        kwargs = {"b1": self.b1, "b2": self.b2, **self._criterion_params(),
+                  **self.get_params_for("criterion")}
+        self.criterion_ = self.initialized_instance(self.criterion, kwargs)
+        return self
+
+    def get_params_for_optimizer(self, prefix, named_parameters):
+        """Optimizer arguments; Adam-like optimizers run fused on CPU unless told otherwise."""
+        args, kwargs = super().get_params_for_optimizer(prefix, named_parameters)
+        if prefix == "optimizer" and self.optimizer in (torch.optim.Adam, torch.optim.AdamW):
+            # Same update as the default implementation, about 1.5x faster per epoch on CPU.
+            kwargs.setdefault("fused", True)
+        return args, kwargs
+
+    def get_default_callbacks(self):
+        """skorch's defaults, the paper's per-epoch metrics, learning-rate decay, early stopping."""
+        callbacks = list(super().get_default_callbacks()) + epoch_scores(self._epoch_metrics())
+        callbacks.append(
+            ("lr_decay", LRScheduler(torch.optim.lr_scheduler.StepLR, step_size=5, gamma=0.9))
+        )
+        if self.validation_fraction > 0:
+            from_start = self._starts_from_forecast() and self.monitor != "valid_loss"
+            stopping = ExpertsOffEarlyStopping if from_start else EarlyStopping
+            callbacks.append(
+                (
+                    "early_stopping",
+                    stopping(
+                        monitor=self.monitor,
+                        patience=self.patience,
+                        threshold=self.tol,
+                        threshold_mode="abs",
+                        load_best=True,
+                    ),
+                )
+            )
+        return callbacks
+
+    def get_split_datasets(self, X, y=None, **fit_params):
+        """:meth:`fit` hands over the (training, validation) datasets it split in time order."""
+        return X
+
+    def get_loss(self, y_pred, y_true, X=None, training=False):
+        """The paper's total loss: ``b1 * L1 + b2 * L2`` plus the l1/l2 weight penalties.
+
+        The action and motion losses, accuracy and MAE of each batch go to ``history_``.
+        """
+        actions, motion = (t.to(self.device) for t in y_true)
+        total, action_loss, motion_loss = self.criterion_(y_pred, (actions, motion))
+        total = total + self._penalty()
+        prefix = "train" if training else "valid"
+        with torch.no_grad():
+            batch = {
+                "action_loss": action_loss,
+                "motion_loss": motion_loss,
+                "accuracy": (y_pred[0].argmax(-1) == actions).float().mean(),
+                "mae": (y_pred[1] - motion).abs().mean(),
+            }
+        for name, value in batch.items():
+            self.history.record_batch(f"{prefix}_{name}", value.item())
+        return total
+
+    def _penalty(self):
+        """l1 and l2 penalties on the weight matrices (not on biases or normalization)."""
+        if not (self.l1 or self.l2):
+            return 0.0
+        penalty = 0.0
+        for name, param in self.module_.named_parameters():
+            if param.dim() >= 2 and name.rsplit(".", 1)[-1].startswith("weight"):
+                if self.l1:
+                    penalty = penalty + self.l1 * param.abs().sum()
+                if self.l2:
+                    penalty = penalty + self.l2 * param.pow(2).sum()
+        return penalty
+
+    def get_metadata_routing(self):
+        """Metadata routing as for any scikit-learn estimator: ``fit`` and friends take ``groups``.
+
+        skorch's default routes to an internal validation splitter, which these estimators do not
+        use: validation is always the last part of the training frames.
+        """
+        return BaseEstimator.get_metadata_routing(self)
+
+    # ------------------------------------------------------------------ data checks
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        # fit needs y, the action label of each frame
+        tags.target_tags.required = True
+        tags.target_tags.one_d_labels = True
+        return tags
+
+    def _check_params(self):
+        """scikit-learn's validation of the parameters (``_parameter_constraints``), plus the
+        checks that relate several parameters (in the subclasses)."""
+        BaseEstimator._validate_params(self)
+
+    def _codes(self, labels, warm=False):
+        """Index of each label in ``classes_``; an error for a label not in them."""
+        codes = action_codes(self.classes_, labels)
+        unknown = codes < 0
+        if unknown.any():
+            new = list(dict.fromkeys(labels[unknown]))
+            where = ("the network trained on" if warm else "classes=")
+            raise ValueError(
+                f"y has actions not in {where} {list(self.classes_)}: {new[:5]} (first at row "
+                f"{int(np.flatnonzero(unknown)[0])}). "
+                + ("warm_start=True continues training with the actions of the first fit: fit "
+                   "without warm_start, or declare every action with classes=." if warm
+                   else "Declare every action in classes.")
+            )
+        return codes
+
+    def _resolve_targets(self, names, n_channels):
+        mass = None if self.normalizer_ is None else self.normalizer_.mass_column_
+        targets = resolve_targets(self.targets, names, n_channels, exclude=mass)
+        if mass is not None and mass in targets:
+            raise ValueError(f"targets include the body-mass channel {self.body_mass!r}: it is a "
+                             f"unit, not a signal to forecast.")
+        return targets
+
+    # ------------------------------------------------------------------ windows
+    def _samples(self, n_frames, groups, what="X"):
+        """Past and future rows of each frame, and which frames have both complete."""
+        return forecast_windows(n_frames, groups, self.window, self.horizon, what)
+
+    @property
+    def units_(self):
+        """The conversions of the fitted model between the units of X and the network's
+        (:class:`~sklearn_gmoe.units.FrameUnits`): its inputs from frames, its forecasts and
+        their spread back in units."""
+        check_is_fitted(self)
+        return self._units()
+
+    def _units(self):
+        return FrameUnits(self.scaler_, self.target_indices_, self.normalizer_,
+                          getattr(self, "std_scale_", None))
+
+    def _targets(self, Xs, codes, future_rows, samples):
+        rows = future_rows[samples]
+        return codes[rows], Xs[rows[:, :, None], self.target_indices_]
+
+    # ------------------------------------------------------------------ public API
+    def fit(self, X, y, groups=None):
+        """Train the network on the frames of one or several recordings.
+
+        The last ``validation_fraction`` of the frames (in row order) is held out for early
+        stopping; channels are standardized with statistics of the other, training frames.
+        Training uses every frame with a full window of history and a full horizon of future
+        within its recording.
+
+        With ``warm_start=True`` (a skorch parameter), each ``fit`` after the first continues
+        training the network it has, with the channels, targets, actions (``classes_``) and
+        standardization (``scaler_``) of the first; an action the first did not know is an
+        error (declare all of them with ``classes``).
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        y : array-like of shape (n_frames,)
+            Action label of each frame (any hashable labels; the string ``"None"`` is a class).
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame. Windows and targets never cross from one recording
+            into another.
+
+        Returns
+        -------
+        self
+            The fitted estimator.
+        """
+        self._check_params()
+        # warm_start continues the network it has: same channels, actions and standardization
+        warm = self.warm_start and self.initialized_ and hasattr(self, "scaler_")
+        values = check_frames(self, X, reset=not warm)
+        labels = check_labels(y, len(values))
+        groups = check_groups(groups, len(values))
+        if not warm:
+            names = getattr(self, "feature_names_in_", None)
+            self.normalizer_ = None
+            if self.body_mass is not None:
+                self.normalizer_ = BodyWeightNormalizer(mass=self.body_mass).fit(
+                    X if names is not None else values)
+            self.target_indices_ = self._resolve_targets(names, values.shape[1])
+            self.target_names_ = (
+                names[self.target_indices_]
+                if names is not None
+                else np.array([f"x{i}" for i in self.target_indices_], dtype=object)
+            )
+            self.classes_ = np.unique(labels if self.classes is None else np.asarray(self.classes))
+        codes = self._codes(labels, warm)
+
+        n_frames = len(values)
+        validation = np.arange(n_frames) >= round(n_frames * (1 - self.validation_fraction))
+        # The validation part is a recording of its own: no training window reaches into it.
+        recording = pd.factorize(groups)[0] if groups is not None else np.zeros(n_frames, int)
+        past_rows, future_rows, samples = self._samples(n_frames, 2 * recording + validation, None)
+        train, valid = samples & ~validation, samples & validation
+        parts = [(~validation, "training")] + [(validation, "validation")] * (self.validation_fraction > 0)
+        for part, name in parts:
+            if not (samples & part).any():  # the error, for this part alone
+                self._samples(int(part.sum()), recording[part],
+                              f"The {name} part of X (validation_fraction="
+                              f"{self.validation_fraction}, {int(part.sum())} of {n_frames} frames)")
+        if not warm:
+            normalized = values if self.normalizer_ is None else self.normalizer_.apply_weight(values.copy())[0]
+            self.scaler_ = StandardScaler().fit(normalized[~validation])
+        Xs, _ = self._units().to_inputs(values)
+
+        def dataset(mask):
+            actions, motion = self._targets(Xs, codes, future_rows, mask)
+            return WindowDataset(Xs[past_rows[mask]], actions, motion)
+
+        datasets = (dataset(train), dataset(valid) if valid.any() else None)
+        seed = None
+        if self.random_state is not None:
+            seed = int(check_random_state(self.random_state).randint(np.iinfo(np.int32).max))
+        with torch.random.fork_rng(devices=[]):
+            if seed is not None:
+                torch.manual_seed(seed)
+            if not warm:
+                self.initialize()
+                self._initialize_from_data(*datasets)
+            self.interrupted_ = False
+            super().partial_fit(datasets, None)  # skorch's loop; it catches a KeyboardInterrupt
+            self._after_training(*datasets)
+        if self.interrupted_:
+            # early stopping has restored the best weights; the unfinished epoch leaves no row
+            if len(self.history_) and "train_loss" not in self.history_[-1]:
+                del self.history_[-1]
+            best = self.best_epoch()
+            kept = (f"the weights of epoch {best} (best on validation so far)" if best is not None
+                    else "the weights reached when interrupted")
+            warnings.warn(f"Training interrupted after {len(self.history_)} complete epoch(s): the "
+                          f"network keeps {kept}.", UserWarning, stacklevel=2)
+        return self
+
+    def fit_loop(self, X, y=None, epochs=None, **fit_params):
+        """skorch's training loop, noting an interruption (Ctrl-C, not early stopping)."""
+        try:
+            return super().fit_loop(X, y, epochs=epochs, **fit_params)
+        except KeyboardInterrupt:
+            self.interrupted_ = not any(getattr(callback, "stopped_", False)
+                                        for _, callback in self.callbacks_)
+            raise
+
+    def _no_partial_fit(self):
+        raise AttributeError(
+            f"{type(self).__name__} does not support partial_fit: fit builds the windows, the "
+            f"standardization and the actions from whole recordings. Use warm_start=True to "
+            f"continue training with each fit."
+        )
+
+    @available_if(_no_partial_fit)
+    def partial_fit(self, X, y=None, classes=None, **fit_params):
+        """Not supported (the estimators have no ``partial_fit``): windows, the scaler and the
+        actions are set up by :meth:`fit`. ``warm_start=True`` makes each :meth:`fit` continue
+        training the network it has (same actions, same standardization)."""
+
+    def best_epoch(self):
+        """The epoch (from 1) whose weights the network kept: the best on ``monitor``, or
+        None when no epoch was validated."""
+        check_is_fitted(self)
+        key = f"{self.monitor}_best"
+        best = [row["epoch"] for row in self.history_ if row.get(key)]
+        return best[-1] if best else None
+
+    def _initialize_from_data(self, train, valid):
+        """Set what the network computes in closed form from the training and validation
+        datasets (``valid`` may be None) before training (nothing here)."""
+
+    def _after_training(self, train, valid):
+        """Fit what follows training, on the training and validation datasets (``valid`` may
+        be None): nothing here."""
+
+    def _frames(self, X, groups=None):
+        """The network's inputs, their units (:attr:`units_`), the body weight of each frame
+        (or None) and the rows of each frame's window."""
+        units = self.units_
+        Xs, weight = units.to_inputs(check_frames(self, X, reset=False))
+        groups = check_groups(groups, len(Xs))
+        rows, _ = SlidingWindows(self.window).window_indices(len(Xs), groups)
+        return Xs, units, weight, rows
+
+    def _action_log_proba(self, X, groups=None):
+        Xs, _, _, rows = self._frames(X, groups)
+        return np.concatenate([log_proba for _, log_proba, *_ in
+                               forward_chunks(self.module_, Xs, rows, motion=False, device=self.device)])
+
+    def predict(self, X, groups=None, *, steps=None, targets=None, return_std=False):
+        """Forecast the target channels of the next ``horizon`` frames after each frame.
+
+        Row ``t`` is predicted from frames ``t - window + 1 ... t``; frames without a full
+        history (the first ``window - 1`` of each recording) use a window padded with the
+        recording's earliest frame.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order, with the channels seen in :meth:`fit`.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+        steps : sequence of int or None, default=None
+            Only these horizon steps (1 is the next frame), in this order; None: all. The output
+            holds only them, which bounds its memory on long recordings.
+        targets : sequence of str or int, or None, default=None
+            Only these forecast channels (names of ``target_names_`` or positions among them),
+            in this order; None: all.
+        return_std : bool, default=False
+            Also return the standard deviation of each forecast: that of the mixture of the
+            experts' distributions, calibrated on the validation part (``std_scale_``). Needs
+            ``uncertainty=True``.
+
+        Returns
+        -------
+        motion : ndarray of shape (n_frames, n_steps, n_targets)
+            ``motion[t, k]`` forecasts frame ``t + k + 1`` (``t + steps[k]``), in the units of X.
+        std : ndarray of shape (n_frames, n_steps, n_targets)
+            Only with ``return_std``: the standard deviation of each forecast, in the units of X.
+        """
+        return self._predict(X, groups, steps, targets, spread=return_std)
+
+    def predict_interval(self, X, groups=None, *, coverage=0.9, steps=None, targets=None):
+        """Prediction intervals of the forecast: where each future value lies with probability
+        ``coverage``.
+
+        The interval is ``motion -+ q * std`` (:meth:`predict` with ``return_std``), ``q`` the
+        ``coverage`` quantile of the absolute errors on the validation part in units of ``std``
+        at that horizon step (``interval_quantiles_``): on data like the validation part, the
+        share of true values inside is ``coverage`` (``benchmarks/uncertainty.py``).
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order, with the channels seen in :meth:`fit`.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+        coverage : float, default=0.9
+            Probability of the interval, in (0, 1).
+        steps, targets : sequence or None, default=None
+            As in :meth:`predict`.
+
+        Returns
+        -------
+        lower, upper : ndarray of shape (n_frames, n_steps, n_targets)
+            The interval's bounds, in the units of X.
+        """
+        motion, std = self._predict(X, groups, steps, targets, spread=True)
+        half = half_width(std, coverage, self.interval_quantiles_, horizon_steps(steps, self.horizon))
+        return motion - half, motion + half
+
+    def _predict(self, X, groups, steps, targets, spread):
+        """``predict``: the motion, and with ``spread`` its standard deviation, in units."""
+        check_is_fitted(self)
+        if spread and not has_spread(self):
+            raise ValueError(
+                f"This {type(self).__name__} forecasts no spread: fit a GMoERegressorClassifier "
+                f"with uncertainty=True (the default) for return_std and predict_interval."
+            )
+        Xs, units, weight, rows = self._frames(X, groups)
+        step_index = horizon_steps(steps, self.horizon)
+        target_index = resolve_channels(targets, np.asarray(self.target_names_, dtype=object),
+                                         len(self.target_indices_), "targets")
+        out = np.empty((len(rows), len(step_index), len(target_index)))
+        std = np.empty_like(out) if spread else None
+        for part, _, motion, variance in forward_chunks(self.module_, Xs, rows, device=self.device):
+            chunk_weight = None if weight is None else weight[part]
+            units.to_units(motion[:, step_index][:, :, target_index], chunk_weight, out=out[part],
+                           targets=target_index)
+            if spread:
+                units.std_to_units(variance[:, step_index][:, :, target_index], chunk_weight,
+                                   out=std[part], steps=step_index, targets=target_index)
+        return (out, std) if spread else out
+
+    def predict_action_proba(self, X, groups=None):
+        """Probabilities of the actions at each of the next ``horizon`` frames.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+
+        Returns
+        -------
+        proba : ndarray of shape (n_frames, horizon, n_classes)
+            Columns in the order of ``classes_``; each ``proba[t, k]`` sums to 1.
+        """
+        return np.exp(self._action_log_proba(X, groups).astype(np.float64))
+
+    def predict_proba(self, X, groups=None):
+        """Probabilities of the next frame's action, ``P(a_{t+1} | frames t-window+1..t)``.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+
+        Returns
+        -------
+        proba : ndarray of shape (n_frames, n_classes)
+            Rows sum to 1; columns in the order of ``classes_``.
+        """
+        return self.predict_action_proba(X, groups)[:, 0]
+
+    def predict_action(self, X, groups=None):
+        """Most likely action at each of the next ``horizon`` frames.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+
+        Returns
+        -------
+        actions : ndarray of shape (n_frames, horizon)
+            Labels from ``classes_``.
+        """
+        return self.classes_[self._action_log_proba(X, groups).argmax(-1)]
+
+    def evaluate(self, X, y, groups=None, per_step=False):
+        """The paper's test metrics (Table I) on labelled frames.
+
+        Computed on every frame with a full window of history and a full horizon of future
+        within its recording, against the frames and labels that follow it.
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        y : array-like of shape (n_frames,)
+            Action label of each frame.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+        per_step : bool, default=False
+            Return each metric per horizon step, arrays of shape (horizon,), instead of the mean.
+
+        Returns
+        -------
+        metrics : dict
+            ``total_loss`` (``b1 * action_loss + b2 * motion_loss`` plus the weight penalties,
+            as the paper reports it), ``action_loss`` (cross-entropy), ``motion_loss`` (MSE),
+            ``accuracy`` (of the actions over the horizon steps) and ``mae`` (over targets and
+            horizon steps), the errors in standardized units.
+        """
+        Xs, _ = self.units_.to_inputs(check_frames(self, X, reset=False))
+        labels = check_labels(y, len(Xs))
+        groups = check_groups(groups, len(Xs))
+        codes = action_codes(self.classes_, labels)  # -1, which no prediction matches
+        if (codes < 0).any():
+            warnings.warn(
+                f"y has actions not seen in fit: {sorted(set(labels[codes < 0].tolist()))[:5]} "
+                f"(known: {list(self.classes_)}). The network cannot predict them: they count as "
+                f"errors in the accuracy and are left out of the action loss.",
+                UserWarning,
+                stacklevel=2,
+            )
+        past_rows, future_rows, samples = self._samples(len(Xs), groups)
+        # Sums per horizon step, chunk by chunk: memory bounded by a chunk, not the recording.
+        sums = None
+        frames = np.flatnonzero(samples)
+        for part, log_proba, predicted, _ in forward_chunks(self.module_, Xs, past_rows[frames],
+                                                            device=self.device):
+            actions, motion = self._targets(Xs, codes, future_rows, frames[part])
+            sums = add_sums(sums, step_sums(actions, log_proba=log_proba, predicted=predicted,
+                                            motion=motion))
+        with torch.no_grad():
+            penalty = float(self._penalty())
+        return table_i(sums, b1=self.b1, b2=self.b2, penalty=penalty, per_step=per_step)
+
+    def score(self, X, y, groups=None, sample_weight=None):
+        """Accuracy of the next frame's action (the first horizon step of :meth:`evaluate`).
+
+        Parameters
+        ----------
+        X : array-like or DataFrame of shape (n_frames, n_channels)
+            Frames in time order.
+        y : array-like of shape (n_frames,)
+            Action label of each frame.
+        groups : array-like of shape (n_frames,), default=None
+            Recording of each frame.
+        sample_weight : None
+            Not supported (a Pipeline passes ``sample_weight=None`` when metadata routing is on).
+
+        Returns
+        -------
+        accuracy : float
+        """
+        if sample_weight is not None:
+            raise ValueError("sample_weight is not supported: every window counts the same.")
+        return float(self.evaluate(X, y, groups=groups, per_step=True)["accuracy"][0])
+
+    @property
+    def n_parameters_(self):
+        """Number of trainable parameters of the fitted network."""
+        check_is_fitted(self)
+        return sum(p.numel() for p in self.module_.parameters() if p.requires_grad)

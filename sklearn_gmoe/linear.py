@@ -1,0 +1,108 @@
+"""The closed-form linear paths: a ridge regression of the change over the horizon and a
+multinomial logistic regression of the actions, on the flattened input window.
+
+The default GMoE fits them before its networks train (the experts' shared linear path, the
+gate's linear path); :mod:`~sklearn_gmoe.references` scores the same models on their own.
+"""
+
+import numpy as np
+import torch
+from sklearn.linear_model import RidgeCV
+
+__all__ = ["ridge_features", "fold_ridge_features", "fit_ridge", "fit_logistic"]
+
+
+def ridge_features(windows, targets):
+    """``(n, window, channels)`` -> the window with the target channels relative to the last
+    frame, flattened, followed by the last frame: ``(n, (window + 1) * channels)``.
+
+    A linear map of these is a linear map of the window (:func:`fold_ridge_features`); the
+    ridge penalty on them prefers forecasts that depend on how the targets move, not where
+    they are, which carries over to postures not seen in training.
+    """
+    relative = windows.copy()
+    relative[:, :, targets] -= windows[:, -1:, targets]
+    return np.concatenate([relative.reshape(len(windows), -1), windows[:, -1]], axis=1)
+
+
+def fold_ridge_features(coef, window, n_channels, targets):
+    """Weights ``(out, window * channels)`` on the window equal to ``coef`` on its features."""
+    relative = coef[:, : window * n_channels].reshape(len(coef), window, n_channels)
+    weight = relative.copy()
+    # sum_s W_s (x_s - x_last) over the target channels: the last frame gets -sum_s W_s
+    weight[:, -1, targets] -= relative[:, :, targets].sum(axis=1)
+    weight[:, -1] += coef[:, window * n_channels :]
+    return weight.reshape(len(coef), -1)
+
+
+def fit_ridge(features, change, valid, alphas):
+    """Ridge regression for every alpha from one eigendecomposition; the best validation MAE.
+
+    Returns ``(coef (out, in), intercept (out,), alpha)``. Without validation samples, alpha is
+    chosen by generalized cross-validation (:class:`~sklearn.linear_model.RidgeCV`).
+    """
+    alphas = [float(a) for a in alphas]
+    if valid is None:
+        alphas = [RidgeCV(alphas=alphas).fit(features, change).alpha_]
+    feature_mean, change_mean = features.mean(axis=0), change.mean(axis=0)
+    centered = features - feature_mean
+    # (F'F + alpha I)^-1 F'D for every alpha from F'F = V diag(eigenvalues) V' (an SVD of F
+    # costs 50x more here)
+    eigenvalues, vectors = np.linalg.eigh(centered.T @ centered)
+    projected = vectors.T @ (centered.T @ (change - change_mean))
+    best = None
+    for alpha in alphas:
+        coef = vectors @ (projected / (np.maximum(eigenvalues, 0.0) + alpha)[:, None])  # (in, out)
+        intercept = change_mean - feature_mean @ coef
+        if valid is None:
+            return coef.T, intercept, alpha
+        mae = np.abs(valid[0] @ coef + intercept - valid[1]).mean()
+        if best is None or mae < best[0]:
+            best = (mae, coef.T, intercept, alpha)
+    return best[1:]
+
+
+def fit_logistic(train, valid, n_classes, Cs, max_iter=40):
+    """Multinomial logistic regressions of the action at each horizon step on the flattened
+    window, each step with the ``C`` of the best validation cross-entropy (the middle ``C``
+    without validation).
+
+    ``train`` and ``valid`` are ``(features (n, in), codes (n, horizon))`` tensors. The
+    objective of each step is scikit-learn's, ``sum(W ** 2) / 2 + C * sum(cross-entropy)``; the
+    steps are fitted together by L-BFGS, from the strongest penalty to the weakest, each fit
+    starting from the last. Returns ``(coef (horizon * classes, in), intercept (horizon *
+    classes,), C (horizon,))``, with the classes of each step together.
+    """
+    Cs = sorted(float(c) for c in Cs)
+    if valid is None:
+        Cs = [Cs[len(Cs) // 2]]
+    features, codes = train[0].float(), train[1]
+    horizon = codes.shape[1]
+    weight = torch.zeros(features.shape[1], horizon * n_classes, requires_grad=True)
+    bias = torch.zeros(weight.shape[1], requires_grad=True)
+
+    def cross_entropy(x, y):  # summed over the samples, per step
+        logits = (x @ weight + bias).reshape(len(x), horizon, n_classes)
+        return torch.nn.functional.cross_entropy(logits.transpose(1, 2), y, reduction="none").sum(0)
+
+    best = [np.inf] * horizon, torch.zeros_like(weight.T), torch.zeros_like(bias), np.zeros(horizon)
+    for C in Cs:
+        optimizer = torch.optim.LBFGS([weight, bias], max_iter=max_iter, line_search_fn="strong_wolfe")
+
+        def closure():
+            optimizer.zero_grad()
+            loss = (weight.square().sum() / 2 + C * cross_entropy(features, codes).sum()) / len(features)
+            loss.backward()
+            return loss
+
+        optimizer.step(closure)
+        with torch.no_grad():
+            scores = cross_entropy(valid[0].float(), valid[1]) if valid is not None else [0.0] * horizon
+            for step, score in enumerate(scores):
+                if score < best[0][step]:
+                    columns = slice(step * n_classes, (step + 1) * n_classes)
+                    best[0][step] = float(score)
+                    best[1][columns] = weight[:, columns].T
+                    best[2][columns] = bias[columns]
+                    best[3][step] = C
+    return best[1:]

@@ -1,0 +1,127 @@
+"""Checks of what the estimators are given: frames, action labels and recordings.
+
+Each check returns the input as the estimators use it, or raises a ``ValueError`` that names
+the problem (which channel, which row, what was expected).
+"""
+
+import warnings
+
+import numpy as np
+import pandas as pd
+from sklearn.utils.validation import check_array, validate_data
+
+__all__ = ["check_frames", "check_channels", "check_labels", "check_groups"]
+
+
+def check_groups(groups, n_frames):
+    """``groups`` as an array of one recording per frame (None stays None), or a clear error."""
+    if groups is None:
+        return None
+    groups = np.asarray(groups)
+    if groups.shape != (n_frames,):
+        raise ValueError(
+            f"groups must give the recording of each frame: expected {n_frames} values, "
+            f"got shape {groups.shape}."
+        )
+    return groups
+
+
+def check_labels(y, n_frames):
+    """The action label of each frame as an array, or a clear error (missing, wrong length)."""
+    if y is None:
+        raise ValueError("This estimator requires y to be passed, but the target y is None: give "
+                         "the action label of each frame.")
+    labels = np.asarray(y.to_numpy() if isinstance(y, pd.Series) else y)
+    if labels.ndim != 1:
+        raise ValueError(f"y must be 1-D, one action label per frame; got shape {labels.shape}.")
+    if len(labels) != n_frames:
+        raise ValueError(f"y has {len(labels)} labels but X has {n_frames} frames.")
+    missing = pd.isna(labels)
+    if missing.any():
+        raise ValueError(
+            f"y has a missing label at row {int(np.flatnonzero(missing)[0])}. The label "
+            f"'None' is a class; read files with pandas keep_default_na=False."
+        )
+    return labels
+
+
+def check_frames(estimator, X, reset):
+    """Frames as float64 values for ``estimator``, checked: numeric, finite, and the channels
+    seen in fit (by name and number).
+
+    In :meth:`fit` (``reset``) this is scikit-learn's ``validate_data``. At prediction the
+    same checks run by hand: ``validate_data`` on a DataFrame of 144 channels costs about
+    3 ms per call (``benchmarks/bench_online.py``), the whole budget of a prediction.
+    """
+    names = None
+    if isinstance(X, pd.DataFrame):
+        dtypes = X.dtypes
+        if all(pd.api.types.is_numeric_dtype(dtype) for dtype in set(dtypes)):
+            non_numeric = []
+        else:
+            non_numeric = [c for c, d in dtypes.items() if not pd.api.types.is_numeric_dtype(d)]
+        if non_numeric:
+            raise ValueError(
+                f"X has non-numeric channels {non_numeric[:5]}: every channel must be numeric "
+                f"(encode the action labels in y, not in X)."
+            )
+        names = np.asarray(X.columns, dtype=object)
+        if not all(isinstance(name, str) for name in names):
+            names = None
+        elif X.columns.has_duplicates:
+            duplicated = list(dict.fromkeys(X.columns[X.columns.duplicated()]))
+            raise ValueError(f"X has duplicate channel names {duplicated[:5]}: each channel "
+                             f"needs a name of its own.")
+    if reset:
+        values = validate_data(estimator, X, reset=True, dtype=np.float64, ensure_all_finite=False)
+    else:
+        if names is not None:
+            values = X.to_numpy(dtype=np.float64)
+        else:
+            values = check_array(X, dtype=np.float64, ensure_all_finite=False)
+        if values.ndim != 2 or values.shape[0] == 0:
+            raise ValueError(f"X must be 2-D with one row per frame; got shape {values.shape}.")
+        check_channels(estimator, names, values.shape[1])
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        fitted_names = getattr(estimator, "feature_names_in_", None)
+        column = fitted_names[col] if fitted_names is not None else f"column {col}"
+        label = f"row {row}" + (f" (index {X.index[row]!r})" if names is not None else "")
+        value = "NaN" if np.isnan(values[row, col]) else values[row, col]
+        raise ValueError(
+            f"X contains {value} in channel {column!r} at {label}; "
+            f"{int(bad.sum())} non-finite values (NaN or infinity) in all. Interpolate or "
+            f"drop them first."
+        )
+    return values
+
+def check_channels(estimator, names, n_channels):
+    """The channels of X at prediction time (``names`` or None, ``n_channels``) must be those
+    ``estimator`` saw in fit, in the same order."""
+    fitted = getattr(estimator, "feature_names_in_", None)
+    if fitted is not None and names is not None and not np.array_equal(names, fitted):
+        missing = [c for c in fitted if c not in set(names)]
+        unseen = [c for c in names if c not in set(fitted)]
+        if missing or unseen:
+            raise ValueError(
+                f"X does not have the channels seen in fit: missing {missing[:5]}, "
+                f"not seen in fit {unseen[:5]}."
+            )
+        first = int(np.flatnonzero(names != fitted)[0])
+        raise ValueError(
+            f"X has the channels of fit in another order (column {first} is {names[first]!r}, "
+            f"fit had {fitted[first]!r}): select them as X[est.feature_names_in_]."
+        )
+    if fitted is not None and names is None:
+        warnings.warn(
+            f"X has no channel names, but {type(estimator).__name__} was fitted with names: "
+            f"its columns are taken in the order of fit.",
+            UserWarning,
+            stacklevel=3,
+        )
+    if n_channels != estimator.n_features_in_:
+        raise ValueError(
+            f"X has {n_channels} features, but {type(estimator).__name__} is expecting "
+            f"{estimator.n_features_in_} features as input (the channels of fit)."
+        )
