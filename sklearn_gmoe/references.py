@@ -4,9 +4,10 @@ What a forecast has to beat, fitted and scored on the same windows of the same p
 networks of :func:`~sklearn_gmoe.experiment.run_experiment`:
 
 - *ridge and logistic regression*: linear models on the flattened input window, a ridge
-  regression for the motion (``alpha`` chosen on the validation part by MAE) and one
-  multinomial logistic regression per horizon step for the actions (``C`` chosen on the
-  validation part by accuracy);
+  regression for the motion (``alpha`` of :data:`RIDGE_ALPHAS` chosen on the validation part
+  by MAE) and a multinomial logistic regression per horizon step for the actions (``C`` of
+  :data:`LOGISTIC_CS` chosen for each step by the validation cross-entropy), fitted by the
+  same closed forms (:mod:`~sklearn_gmoe.linear`) as the default GMoE's linear paths;
 - *zero velocity*: the motion stays as in the last frame of the window;
 - *current action continues*: the action of the last frame lasts the whole horizon. It reads the
   current label, which the networks never see: it is a reference, not a competitor;
@@ -15,13 +16,12 @@ networks of :func:`~sklearn_gmoe.experiment.run_experiment`:
 """
 
 import time
-import warnings
 
 import numpy as np
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.linear_model import LogisticRegression, Ridge
+import torch
 from sklearn.utils import Bunch
 
+from .linear import fit_logistic, fit_ridge
 from .metrics import step_sums, table_i
 from .preprocessing import forecast_windows
 
@@ -116,49 +116,6 @@ def _no_fit_scores(samples, target_indices, b1, b2):
     }
 
 
-def _fit_step(inputs, actions, C):
-    """The logistic regression of one horizon step (a constant where it saw one action only)."""
-    if np.unique(actions).size < 2:
-        return int(actions[0])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        return LogisticRegression(C=C, max_iter=300).fit(inputs, actions)
-
-
-def _step_proba(model, inputs, n_classes):
-    """Probabilities over all ``n_classes``, also those a step never saw in training."""
-    proba = np.zeros((len(inputs), n_classes))
-    if isinstance(model, LogisticRegression):
-        proba[:, model.classes_] = model.predict_proba(inputs)
-    else:
-        proba[:, model] = 1.0
-    return proba
-
-
-def _logistic_per_step(train, valid, n_classes):
-    """One logistic regression per horizon step; ``C`` chosen on the validation part.
-
-    ``C`` is the one of :data:`LOGISTIC_CS` with the best validation accuracy over 5 horizon
-    steps spread from the first to the last (fitting every step for every ``C`` would triple
-    the cost for the same choice); every step is then fitted with it.
-    """
-    horizon = train.actions.shape[1]
-    probe_steps = np.unique(np.linspace(0, horizon - 1, 5).round().astype(int))
-    best = None
-    for C in LOGISTIC_CS:
-        fitted = {k: _fit_step(train.inputs, train.actions[:, k], C) for k in probe_steps}
-        accuracy = np.mean([
-            (_step_proba(fitted[k], valid.inputs, n_classes).argmax(-1) == valid.actions[:, k]).mean()
-            for k in probe_steps
-        ])
-        if best is None or accuracy > best[0]:
-            best = (accuracy, C, fitted)
-    _, C, fitted = best
-    models = [fitted[k] if k in fitted else _fit_step(train.inputs, train.actions[:, k], C)
-              for k in range(horizon)]
-    return models, C
-
-
 def reference_scores(Z, codes, n_classes, groups, parts, window, horizon, target_indices, b1, b2):
     """Fit the references on the training part (choices on the validation part) and score them
     on the test part: ``{name: (per-step scores, parameters, fit time, note)}``.
@@ -173,28 +130,24 @@ def reference_scores(Z, codes, n_classes, groups, parts, window, horizon, target
     )
     out = {}
 
-    # Ridge (motion, alpha by validation MAE) and logistic regression per step (actions).
+    # Ridge (motion, alpha by validation MAE) and logistic regression per step (actions, C by
+    # validation cross-entropy): the closed forms of the default GMoE's linear paths.
     start = time.perf_counter()
-    flat = train.motion.reshape(len(train.motion), -1)
-    best = None
-    for alpha in RIDGE_ALPHAS:
-        ridge = Ridge(alpha=alpha).fit(train.inputs, flat)
-        mae = np.abs(ridge.predict(valid.inputs) - valid.motion.reshape(len(valid.motion), -1)).mean()
-        if best is None or mae < best[0]:
-            best = (mae, alpha, ridge)
-    _, alpha, ridge = best
-    classifiers, C = _logistic_per_step(train, valid, n_classes)
+    flat = [part.motion.reshape(len(part.motion), -1) for part in (train, valid)]
+    coef, intercept, alpha = fit_ridge(train.inputs.astype(np.float64), flat[0],
+                                       (valid.inputs.astype(np.float64), flat[1]), RIDGE_ALPHAS)
+    weight, bias, C = fit_logistic(*[(torch.as_tensor(part.inputs), torch.as_tensor(part.actions))
+                                     for part in (train, valid)], n_classes, LOGISTIC_CS)
     fit_time = time.perf_counter() - start
-    predicted = ridge.predict(test.inputs).reshape(test.motion.shape)
-    proba = np.stack([_step_proba(m, test.inputs, n_classes) for m in classifiers], axis=1)
-    n_parameters = ridge.coef_.size + ridge.intercept_.size + sum(
-        m.coef_.size + m.intercept_.size for m in classifiers if isinstance(m, LogisticRegression)
-    )
+    predicted = (test.inputs.astype(np.float64) @ coef.T + intercept).reshape(test.motion.shape)
+    with torch.no_grad():
+        logits = torch.as_tensor(test.inputs) @ weight.T + bias
+        proba = torch.softmax(logits.reshape(*test.actions.shape, n_classes), dim=-1).double().numpy()
     out["ridge + logistic regression"] = (
         _scores(b1, b2, test.actions, test.motion, proba=proba, predicted=predicted),
-        n_parameters,
+        coef.size + intercept.size + weight.numel() + bias.numel(),
         fit_time,
-        f"alpha={alpha:g}, C={C:g} chosen on the validation part",
+        f"alpha={alpha:g}, C={' / '.join(f'{c:g}' for c in np.unique(C))} chosen on the validation part",
     )
 
     # Zero velocity and current action: nothing to fit.

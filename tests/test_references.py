@@ -89,23 +89,27 @@ def test_the_class_prior_is_the_training_frequencies_plus_one(sine_scores):
     assert (n_parameters, fit_time, note) == (2 + 1, 0.0, "")
 
 
-def test_a_step_that_saw_one_action_forecasts_it_for_sure(sine_scores):
+def test_a_step_that_saw_one_action_forecasts_it(sine_scores):
     scores, _, codes, future = sine_scores
     metrics, _, _, note = scores["ridge + logistic regression"]
     ones = (codes[future] == 1).sum(axis=0)
-    # action 0 with probability 1: right on its frames, and log(1e-12) (the clip) on the others
+    # training saw action 0 only: it is forecast everywhere, right on its frames
     np.testing.assert_allclose(metrics["accuracy"], 1 - ones / 16)
-    np.testing.assert_allclose(metrics["action_loss"], -np.log(1e-12) * ones / 16, rtol=1e-6)
+    # with near certainty (the unpenalized intercept), but not the certainty of a constant: an
+    # action the training part lacks costs less than the clip of log(1e-12) on its frames, and
+    # the frames of action 0 cost something too
+    assert np.all(ones > 0)
+    assert np.all((metrics["action_loss"] > 0) & (metrics["action_loss"] < -np.log(1e-12) * ones / 16))
     # noise-free: the weakest ridge penalty wins; all C tie, the first is kept
     assert note == "alpha=1, C=0.0001 chosen on the validation part"
 
 
-def test_the_ridge_counts_its_coefficients(sine_scores):
+def test_the_linear_references_count_their_coefficients(sine_scores):
     scores, *_ = sine_scores
     _, n_parameters, _, _ = scores["ridge + logistic regression"]
-    # 3 steps x 1 target outputs from 2 frames x 2 channels, with intercepts; the constant
-    # action steps have no parameters
-    assert n_parameters == 3 * 4 + 3
+    # ridge: 3 steps x 1 target outputs from 2 frames x 2 channels, with intercepts; logistic:
+    # 3 steps x 2 actions from the same 4 inputs, with intercepts
+    assert n_parameters == (3 * 4 + 3) + (3 * 2 * 4 + 3 * 2)
 
 
 def test_the_fit_free_references_are_the_persistence_scores_of_the_test_part(sine_scores):
