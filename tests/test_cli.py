@@ -1,5 +1,6 @@
 """The gmoe command: demo outputs, train/evaluate/predict round trip, one-line errors."""
 
+import io
 import json
 import os
 import subprocess
@@ -16,6 +17,7 @@ from sklearn_gmoe.cli import main
 from sklearn_gmoe.datasets import load_recording, make_recording
 from sklearn_gmoe.metrics import evaluate
 from sklearn_gmoe.online import OnlinePredictor
+from sklearn_gmoe.replay import replay
 from sklearn_gmoe.reporting import forecast
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -157,13 +159,34 @@ def test_the_trained_model_forecasts_newtons_on_every_path(model_file, logs, tmp
 def test_train_and_evaluate_on_a_real_log(tmp_path, capsys):
     path = tmp_path / "real.joblib"
     assert main(["train", str(REAL_LOG), "--out", str(path), *TINY]) == 0
+    capsys.readouterr()
     assert main(["evaluate", str(path), str(REAL_LOG)]) == 0
-    assert "GMoE" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    # the printed scores are evaluate's, on the log's gap-free segments
+    X, y, segments = load_recording(REAL_LOG, return_segments=True)
+    metrics = evaluate(joblib.load(path), X, y, groups=segments.to_numpy())
+    row = next(line for line in printed.splitlines() if line.startswith("GMoE"))
+    assert row.split()[1:4] == [f"{metrics[m]:.3f}" for m in ("total_loss", "accuracy", "mae")]
 
 
 def test_replay_streams_a_log(model_file, logs, capsys):
     assert main(["replay", str(model_file), str(logs[0]), "--rate", "0", "--quiet"]) == 0
-    assert capsys.readouterr().out.strip()
+    printed = capsys.readouterr().out.splitlines()
+    # what replay prints for the log's frames and labels, but the measured step times
+    X, y = load_recording(logs[0])
+    expected = io.StringIO()
+    replay(load(model_file), X, y, rate=None, file=expected)
+    expected = expected.getvalue().splitlines()
+    assert printed[0] == ("Replaying 600 frames (24.0 s) through GMoERegressorClassifier, at full "
+                          "speed.")
+    assert printed[:3] == expected[:3] and len(printed) == len(expected)
+    rows = list(zip(printed[3:-2], expected[3:-2]))
+    for got, want in rows[:-1]:  # time, next action, probability, measured label
+        assert got.split()[:4] == want.split()[:4]
+    assert rows[-1][0].split()[:3] == rows[-1][1].split()[:3]  # the last frame: no next label
+    assert printed[-2].startswith("600 steps: median")
+    assert printed[-1] == expected[-1]  # the share of right next actions
+    assert printed[-1].startswith("The predicted next action was the measured one at")
 
 
 def test_missing_files_are_one_line_errors(model_file, logs, capsys, tmp_path):

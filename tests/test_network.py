@@ -79,9 +79,13 @@ def _small_gmoe(**kwargs):
 
 
 def test_action_probabilities_sum_to_one_at_every_step():
-    log_proba, motion = _small_gmoe()(torch.randn(7, 4, 6))
+    net = _small_gmoe()
+    x = torch.randn(7, 4, 6)
+    log_proba, motion = net(x)
     assert log_proba.shape == (7, 5, 3) and motion.shape == (7, 5, 2)
     torch.testing.assert_close(log_proba.exp().sum(-1), torch.ones(7, 5))
+    # a softmax over the actions of each step of the gate's output, not over the steps
+    torch.testing.assert_close(log_proba, torch.log_softmax(net.gate(x).reshape(7, 5, 3), dim=-1))
 
 
 def test_a_certain_gate_selects_its_expert():

@@ -139,8 +139,14 @@ def test_action_colors_are_the_papers_then_distinct():
         "black", "tab:blue", "tab:red", "tab:green"]
     assert colors["None"] == "black"
     assert colors["lifting"] not in {"black", "tab:blue", "tab:red", "tab:green"}
-    many = action_colors([f"a{i}" for i in range(15)])
-    assert len(set(many.values())) >= 10
+    labels = [f"a{i}" for i in range(11)]
+    many = action_colors(labels)
+    # eleven other actions, eleven colors, none of them the paper's
+    assert len(set(many.values())) == 11
+    assert not set(many.values()) & {"black", "tab:blue", "tab:red", "tab:green"}
+    assert action_colors(labels) == many  # the same classes, the same colors
+    # more actions than colors: every action still gets one
+    assert set(action_colors([f"a{i}" for i in range(30)])) == {f"a{i}" for i in range(30)}
 
 
 def test_missing_matplotlib_is_a_clear_error(monkeypatch):

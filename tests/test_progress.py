@@ -6,7 +6,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from sklearn_gmoe.progress import EpochProgress, _Progress
+from sklearn_gmoe.progress import EpochProgress, FitsProgress
 
 
 def fake_net(max_epochs):
@@ -90,7 +90,7 @@ def test_epoch_bar_in_a_fit_ends_with_the_fit_and_is_not_kept(capsys):
 
 
 def test_the_fits_bar_counts_fits_and_says_what_runs(capsys):
-    bars = _Progress(True, total=6)
+    bars = FitsProgress(True, total=6)
     assert (bars.bar.total, bars.bar.desc, bars.bar.unit) == (6, "fits", "fit")
     bars.status("references")
     assert last_frame(capsys.readouterr().err).startswith("references:   0%")
@@ -105,7 +105,7 @@ def test_the_fits_bar_counts_fits_and_says_what_runs(capsys):
 
 
 def test_a_disabled_fits_bar_prints_nothing(capsys):
-    bars = _Progress(False, total=3)
+    bars = FitsProgress(False, total=3)
     assert bars.bar is None
     bars.status("references")
     bars.update()
@@ -116,7 +116,7 @@ def test_a_disabled_fits_bar_prints_nothing(capsys):
 
 def test_without_tqdm_the_fits_bar_prints_the_lines_only(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "tqdm.auto", None)
-    bars = _Progress(True, total=3)
+    bars = FitsProgress(True, total=3)
     assert bars.bar is None
     bars.status("references")
     bars.update()
