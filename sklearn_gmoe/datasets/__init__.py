@@ -11,12 +11,17 @@ action labels. It can resample to a uniform rate and reports gaps in time.
 
 :func:`make_recording` synthesizes a recording in the same format for users without data: a person
 walking in a room and switching between walking, rotating (turning), standing and other movements,
-with gait-driven joint motion and shoe forces of realistic shape and scale.
+with gait-driven joint motion and shoe forces of realistic shape and scale; its ``subject`` and
+``session`` seeds draw a person and the sensor calibration of a session, for testing generalization
+to new people and sessions under known shifts.
 """
 
 # The loader is in _logs, the synthetic recording in _synthetic (its body model in _movements),
-# what they share in _base. GRAVITY and SUPPORTED_ACTIONS are public too, as before, not in __all__.
+# what they share in _base. GRAVITY and SUPPORTED_ACTIONS are public too, as before, not in __all__,
+# and so are draw_subject and draw_session: the traits of a subject and the calibration of a
+# session that make_recording(subject=..., session=...) uses, without making a recording.
 from ._logs import RecordingGapWarning, load_recording
-from ._synthetic import GRAVITY, SUPPORTED_ACTIONS, make_recording  # noqa: F401
+from ._movements import draw_subject  # noqa: F401
+from ._synthetic import GRAVITY, SUPPORTED_ACTIONS, draw_session, make_recording  # noqa: F401
 
 __all__ = ["RecordingGapWarning", "load_recording", "make_recording"]

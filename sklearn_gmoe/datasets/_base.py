@@ -2,7 +2,8 @@
 
 Both :func:`~sklearn_gmoe.datasets.load_recording` and :func:`~sklearn_gmoe.datasets.make_recording`
 return the labels as a ``"label"`` Series of str on the time index of ``X``, and check rates
-(and the generator's duration and mass) the same way.
+(and the generator's duration and mass) the same way; :func:`check_seed` checks the generator's
+subject and session seeds.
 """
 
 import numbers
@@ -10,7 +11,7 @@ import numbers
 import numpy as np
 import pandas as pd
 
-__all__ = ["check_positive", "label_series"]
+__all__ = ["check_positive", "check_seed", "label_series"]
 
 
 def label_series(labels, index):
@@ -25,3 +26,13 @@ def check_positive(value, name):
             or value <= 0:
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
     return float(value)
+
+
+def check_seed(value, name):
+    """``value`` as an int if it is None or a non-negative integer (not a bool), else ValueError
+    naming ``name``."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+        raise ValueError(f"{name} must be None or a non-negative integer seed, got {value!r}")
+    return int(value)

@@ -1,18 +1,21 @@
 """The body model of the synthetic recording: what each action looks like on the 144 channels.
 
 The rest posture and its per-recording offsets, the conventions of the joint channels (anatomical
-degrees of freedom, the spine), gait templates, and one generator per action
+degrees of freedom, the spine), gait templates, the subjects (:func:`draw_subject`, and the
+:data:`GENERIC_SUBJECT` of the recordings without one) and one generator per action
 (:data:`GENERATORS`): given the times of the frames where the action contributes, a random
-generator and the per-block context (body weight, turning direction, weight bias), it returns the
-joint angle deviations from rest and their rates (deg, deg/s) and the shoe wrenches (N, N m).
-:func:`~sklearn_gmoe.datasets.make_recording` sequences, cross-fades and adds noise to them.
+generator and the context (body weight, subject, and per block the turning direction and weight
+bias), it returns the joint angle deviations from rest and their rates (deg, deg/s) and the shoe
+wrenches (N, N m). :func:`~sklearn_gmoe.datasets.make_recording` sequences, cross-fades and adds
+noise to them.
 """
 
 import numpy as np
 
 from ..channels import JOINTS
 
-__all__ = ["GENERATORS", "OFFSET_SCALE", "REST", "Motion"]
+__all__ = ["GENERATORS", "GENERIC_SUBJECT", "OFFSET_SCALE", "REST", "SUBJECT_RANGES", "Motion",
+           "draw_subject"]
 
 _JOINT = {joint: k for k, joint in enumerate(JOINTS)}
 
@@ -70,6 +73,43 @@ _DOF = {
 _SPINE = (("jL5S1", 1.0), ("jL4L3", 0.43), ("jL1T12", 0.43), ("jT9T8", 0.32))
 _SIDES = ("Right", "Left")
 _LATERAL = {"Right": -1.0, "Left": 1.0}  # +y points to the left
+
+
+#: The person of the recordings drawn without a subject: 1.75 m, 79 kg, the gait of the templates
+#: (stride and arm swing amplitudes 1, 3 deg of forward trunk lean in walking, stance over 61 % of a
+#: stride) and a cadence drawn per recording (``None``: 0.9 to 1.05 strides/s).
+GENERIC_SUBJECT = {"height": 1.75, "mass": 79.0, "cadence": None, "stride_amplitude": 1.0,
+                   "arm_swing": 1.0, "trunk_lean": 3.0, "stance": 0.61}
+
+#: Ranges of the subjects' traits (uniform draws): height (m) and body mass index (kg/m^2), which
+#: give the mass; the cadence's factor around the natural stride frequency of the height
+#: (0.975 strides/s at 1.75 m, in ``sqrt(1.75 / height)`` as a pendulum of the leg length); the
+#: amplitude of the sagittal leg curves and of the arm swing (factors of the templates), the forward
+#: trunk lean in walking (deg) and the stance fraction of a stride, after adult gait data.
+SUBJECT_RANGES = {"height": (1.55, 1.95), "bmi": (19.0, 29.0), "cadence_factor": (0.93, 1.07),
+                  "stride_amplitude": (0.88, 1.12), "arm_swing": (0.5, 1.5),
+                  "trunk_lean": (0.0, 6.0), "stance": (0.58, 0.64)}
+_CADENCE = 0.975  # strides/s of the generic subject, the middle of its per-recording range
+
+
+def draw_subject(seed):
+    """The traits of the person of seed ``seed`` (an int), as in :data:`GENERIC_SUBJECT`.
+
+    Drawn from :data:`SUBJECT_RANGES` by a generator of its own (the same seed gives the same person,
+    whatever else is drawn): height, mass (body mass index times height squared), cadence
+    (``0.975 * sqrt(1.75 / height)`` strides/s times the cadence factor), stride and arm swing
+    amplitudes, trunk lean and stance fraction. Values are Python floats.
+    """
+    rng = np.random.default_rng([int(seed), 0x5B])  # not the stream of a session of the same seed
+    ranges = SUBJECT_RANGES
+    height = rng.uniform(*ranges["height"])
+    mass = rng.uniform(*ranges["bmi"]) * height ** 2
+    cadence = _CADENCE * np.sqrt(GENERIC_SUBJECT["height"] / height) \
+        * rng.uniform(*ranges["cadence_factor"])
+    traits = {"height": height, "mass": mass, "cadence": cadence}
+    for name in ("stride_amplitude", "arm_swing", "trunk_lean", "stance"):
+        traits[name] = rng.uniform(*ranges[name])
+    return {name: round(float(value), 6) for name, value in traits.items()}
 
 
 def _fourier_template(points, harmonics):
@@ -193,12 +233,15 @@ def _vertical_profile(phase, stance, sharpness, dip):
     return np.where(on, norm * shape(s), 0.0), s, on
 
 
-def _foot_wrench(fz, fx, fy, x_cop, y_cop, free_moment):
+def _foot_wrench(fz, fx, fy, x_cop, y_cop, free_moment, size=1.0):
     """Wrench (fx, fy, fz, tx, ty, tz) of a force applied at the centre of pressure.
 
     The torques are about the shoe sensor origin: ``r x F`` with ``r = (x_cop, y_cop, 0)``, plus the
-    free moment about the vertical.
+    free moment about the vertical. ``size`` scales the centre of pressure (the foot's length over
+    that of the generic subject).
     """
+    if size != 1.0:
+        x_cop, y_cop = size * x_cop, size * y_cop
     return np.stack([fx, fy, fz, y_cop * fz, -x_cop * fz,
                      x_cop * fy - y_cop * fx + free_moment], axis=1)
 
@@ -210,17 +253,27 @@ _COP_Y_STAND = 0.01
 _FREE_MOMENT = 0.006
 
 
+def _person(ctx):
+    """The subject of the context and its foot size relative to the generic subject."""
+    subject = ctx.get("subject") or GENERIC_SUBJECT
+    return subject, subject["height"] / GENERIC_SUBJECT["height"]
+
+
 def _walking(t, rng, ctx):
     n = len(t)
     motion = Motion(n)
     bw = ctx["body_weight"]
-    stride = rng.uniform(0.9, 1.05)  # strides per second
+    subject, foot = _person(ctx)
+    stride = rng.uniform(0.9, 1.05)  # strides per second, unless the subject has a cadence
+    if subject["cadence"] is not None:
+        stride = subject["cadence"]
+    arm = subject["arm_swing"]
     phase_r, rate = _stride_phase(t, rng, stride, variability=0.035)
     amp, amp_rate = _smooth_noise(t, rng, 0.05, 0.3, 1)
     amp = 1.0 + 0.025 * amp[:, 0]
     amp_rate = 0.025 * amp_rate[:, 0]
-    scale = rng.uniform(0.95, 1.03, 3)
-    stance = 0.61
+    scale = rng.uniform(0.95, 1.03, 3) * subject["stride_amplitude"]
+    stance = subject["stance"]
     wrenches = []
     for side, offset in zip(_SIDES, (0.0, 0.5)):
         phase = phase_r + offset
@@ -243,10 +296,12 @@ def _walking(t, rng, ctx):
         motion.dof("ankle_inversion", side, 3 * np.cos(arg), -3 * w * np.sin(arg) * rate)
         # arm swing: the arm is forward when the leg of the same side is back
         arg = w * (phase - 0.52)
-        motion.dof("shoulder_flexion", side, 2 + 14 * np.cos(arg), -14 * w * np.sin(arg) * rate)
+        motion.dof("shoulder_flexion", side, 2 + 14 * arm * np.cos(arg),
+                   -14 * arm * w * np.sin(arg) * rate)
         motion.dof("shoulder_abduction", side, 3 + 0 * t, 0 * t)
         arg = w * (phase - 0.56)
-        motion.dof("elbow_flexion", side, 20 + 8 * np.cos(arg), -8 * w * np.sin(arg) * rate)
+        motion.dof("elbow_flexion", side, 20 + 8 * arm * np.cos(arg),
+                   -8 * arm * w * np.sin(arg) * rate)
 
         profile, s, on = _vertical_profile(phase, stance, 0.6, 0.32)
         fz = bw * profile * amp
@@ -256,7 +311,7 @@ def _walking(t, rng, ctx):
         x_cop = np.where(on, -0.03 + 0.19 * s, _COP_X_STAND)  # heel to toe
         y_cop = lateral * (0.012 - 0.02 * s)
         free = -lateral * (_FREE_MOMENT + 0.004 * np.sin(2 * np.pi * s)) * fz
-        wrenches.append(_foot_wrench(fz, fx, fy, x_cop, y_cop, free))
+        wrenches.append(_foot_wrench(fz, fx, fy, x_cop, y_cop, free, foot))
     # trunk: counter-rotation against the pelvis, lateral sway and forward lean at the step rate
     w = 2 * np.pi
     arg = w * (phase_r - 0.52)
@@ -264,7 +319,7 @@ def _walking(t, rng, ctx):
     arg = 2 * w * (phase_r - 0.15)
     motion.spine("x", 3 * np.cos(arg), -6 * w * np.sin(arg) * rate)
     arg = 2 * w * (phase_r - 0.05)
-    motion.spine("y", 3 + 1.5 * np.cos(arg), -3 * w * np.sin(arg) * rate)
+    motion.spine("y", subject["trunk_lean"] + 1.5 * np.cos(arg), -3 * w * np.sin(arg) * rate)
     arg = w * (phase_r - 0.52)
     motion.joint("jC1Head_rotz", -2.5 * np.cos(arg), 2.5 * w * np.sin(arg) * rate)
     arg = 2 * w * (phase_r - 0.3)
@@ -277,7 +332,10 @@ def _rotating(t, rng, ctx):
     motion = Motion(n)
     bw = ctx["body_weight"]
     turn = ctx["turn_direction"]  # +1 turning left, -1 right, per block
+    subject, foot = _person(ctx)
     stride = rng.uniform(0.7, 0.85)
+    if subject["cadence"] is not None:  # the subject's steps are faster or slower alike
+        stride *= subject["cadence"] / _CADENCE
     phase_r, rate = _stride_phase(t, rng, stride, variability=0.05)
     stance = 0.7
     wrenches = []
@@ -287,7 +345,7 @@ def _rotating(t, rng, ctx):
         inner = turn * lateral  # +1 for the leg on the side of the turn, which leads
         gain = 1.0 + 0.18 * inner
         phase = phase_r + offset
-        value, dvalue = _gait_curves(_TURN, phase)
+        value, dvalue = _gait_curves(_TURN * subject["stride_amplitude"], phase)
         for k, dof in enumerate(("hip_flexion", "knee_flexion", "ankle_dorsiflexion")):
             motion.dof(dof, side, gain * value[:, k], gain * dvalue[:, k] * rate)
         knee, knee_rate = gain * value[:, 1], gain * dvalue[:, 1] * rate
@@ -310,7 +368,7 @@ def _rotating(t, rng, ctx):
         x_cop = np.where(on, 0.02 + 0.1 * s, _COP_X_STAND)
         y_cop = lateral * (0.01 - 0.015 * s)
         free = (-lateral * _FREE_MOMENT + turn * 0.012) * fz  # twisting torque of the pivot
-        wrenches.append(_foot_wrench(fz, fx, fy, x_cop, y_cop, free))
+        wrenches.append(_foot_wrench(fz, fx, fy, x_cop, y_cop, free, foot))
     arg = w * phase_r
     motion.spine("z", 6 * turn + 3 * np.cos(arg), -3 * w * np.sin(arg) * rate)
     motion.spine("x", -2 * turn + 0 * t, 0 * t)  # lean into the turn
@@ -353,7 +411,8 @@ def _standing(t, rng, ctx):
         fy = -lateral * 0.013 * fz
         x_cop = _COP_X_STAND + 0.012 * ap
         y_cop = lateral * _COP_Y_STAND + 0.004 * ml
-        wrenches.append(_foot_wrench(fz, fx, fy, x_cop, y_cop, -lateral * _FREE_MOMENT * fz))
+        wrenches.append(_foot_wrench(fz, fx, fy, x_cop, y_cop, -lateral * _FREE_MOMENT * fz,
+                                     _person(ctx)[1]))
     return motion, np.concatenate(wrenches, axis=1)
 
 
@@ -397,12 +456,18 @@ def _none(t, rng, ctx):
         fy = -lateral * 0.015 * fz + bw * 0.02 * s_rate
         x_cop = _COP_X_STAND + 0.02 * b[:, 12]
         y_cop = lateral * _COP_Y_STAND + 0.008 * s
-        wrenches.append(_foot_wrench(fz, fx, fy, x_cop, y_cop, -lateral * _FREE_MOMENT * fz))
+        wrenches.append(_foot_wrench(fz, fx, fy, x_cop, y_cop, -lateral * _FREE_MOMENT * fz,
+                                     _person(ctx)[1]))
     return motion, np.concatenate(wrenches, axis=1)
 
 
 #: Motion and shoe wrenches of each action: ``GENERATORS[action](t, rng, ctx)`` returns a
 #: :class:`Motion` over the frames at times ``t`` and their wrenches, shape ``(len(t), 12)`` in
-#: the order of :data:`~sklearn_gmoe.channels.WRENCHES`; ``ctx`` holds ``body_weight`` (N) and, per
-#: frame, ``turn_direction`` (+1 left, -1 right) and ``weight_bias`` (share on the left foot).
+#: the order of :data:`~sklearn_gmoe.channels.WRENCHES`; ``ctx`` holds ``body_weight`` (N),
+#: optionally ``subject`` (traits as in :data:`GENERIC_SUBJECT`, which is the default) and, per
+#: frame, ``turn_direction`` (+1 left, -1 right) and ``weight_bias`` (share on the left foot). The
+#: subject sets the walking cadence (and scales the turning steps' rate alike), the amplitudes of
+#: the sagittal leg curves in walking and turning and of the arm swing, the trunk lean and stance
+#: fraction in walking, and through its height the length of the feet, over which the centre of
+#: pressure moves (torques); the generators draw the same numbers from ``rng`` whoever the subject.
 GENERATORS = {"walking": _walking, "rotating": _rotating, "standing": _standing, "none": _none}

@@ -3,7 +3,8 @@
 A recording in the format of the logs for users without data: a person walking in a room and
 switching between walking, rotating (turning), standing and other movements, with gait-driven joint
 motion and shoe forces of realistic shape and scale. This module draws the sequence of actions,
-cross-fades the motion between them and adds sensor noise; what each action looks like is in
+cross-fades the motion between them, adds sensor noise and the calibration of the session
+(:func:`draw_session`); what each action looks like, and who the subject is, is in
 :mod:`sklearn_gmoe.datasets._movements`.
 """
 
@@ -12,10 +13,10 @@ import pandas as pd
 from sklearn.utils import check_random_state
 
 from ..channels import CHANNELS, JOINTS, WRENCHES
-from ._base import check_positive, label_series
-from ._movements import GENERATORS, OFFSET_SCALE, REST
+from ._base import check_positive, check_seed, label_series
+from ._movements import GENERATORS, GENERIC_SUBJECT, OFFSET_SCALE, REST, draw_subject
 
-__all__ = ["GRAVITY", "SUPPORTED_ACTIONS", "make_recording"]
+__all__ = ["GRAVITY", "SESSION_RANGES", "SUPPORTED_ACTIONS", "draw_session", "make_recording"]
 
 #: Standard gravity (m/s^2): the body weight is ``mass * GRAVITY``.
 GRAVITY = 9.81
@@ -34,6 +35,38 @@ SUPPORTED_ACTIONS = tuple(_TRANSITIONS)
 
 #: Full width (s) of the cross-fade of the motion between two actions, centred on the label switch.
 _CROSSFADE = 0.5
+
+
+#: Ranges of the calibration of a session (uniform draws, per channel): the suit's joint angle
+#: offsets (deg; none on the ball-of-foot joints, which stay at 0 as in the logs), and for each shoe
+#: channel a gain, an offset (N for forces, N m for torques) and a linear drift of that offset (N and
+#: N m per minute).
+SESSION_RANGES = {"angle_offset": (-3.0, 3.0), "force_gain": (0.95, 1.05),
+                  "force_offset": (-5.0, 5.0), "torque_offset": (-0.5, 0.5),
+                  "force_drift": (-1.0, 1.0), "torque_drift": (-0.1, 0.1)}
+
+
+def draw_session(seed):
+    """The sensor calibration of the session of seed ``seed`` (an int), drawn from
+    :data:`SESSION_RANGES` by a generator of its own.
+
+    Returns a dict of dicts of Python floats: ``angle_offset`` (rad, by ``*_val`` channel),
+    ``gain`` (by shoe channel), ``offset`` (N or N m) and ``drift`` (N/s or N m/s).
+    """
+    rng = np.random.default_rng([int(seed), 0x5E])  # not the stream of a subject of the same seed
+    ranges = SESSION_RANGES
+    angle = np.deg2rad(rng.uniform(*ranges["angle_offset"], len(JOINTS)) * (OFFSET_SCALE > 0))
+    gain = rng.uniform(*ranges["force_gain"], len(WRENCHES))
+    force = np.array([name[-2] == "f" for name in WRENCHES])  # l_shoe_fx ... r_shoe_tz
+    offset = np.where(force, rng.uniform(*ranges["force_offset"], len(WRENCHES)),
+                      rng.uniform(*ranges["torque_offset"], len(WRENCHES)))
+    drift = np.where(force, rng.uniform(*ranges["force_drift"], len(WRENCHES)),
+                     rng.uniform(*ranges["torque_drift"], len(WRENCHES))) / 60.0
+    angles = [f"{joint}_val" for joint in JOINTS]
+    return {"angle_offset": dict(zip(angles, map(float, angle))),
+            "gain": dict(zip(WRENCHES, map(float, gain))),
+            "offset": dict(zip(WRENCHES, map(float, offset))),
+            "drift": dict(zip(WRENCHES, map(float, drift)))}
 
 
 def _check_actions(actions):
@@ -83,8 +116,9 @@ def _action_sequence(actions, duration, rng):
     return np.array(sequence), np.cumsum(lengths)
 
 
-def make_recording(duration=480.0, fs=25.0, mass=79.0,
-                   actions=("walking", "rotating", "standing", "none"), random_state=None):
+def make_recording(duration=480.0, fs=25.0, mass=None,
+                   actions=("walking", "rotating", "standing", "none"), random_state=None,
+                   subject=None, session=None):
     """Synthesize a labelled recording of a person walking in a room, in the format of the logs.
 
     The recording follows the paper's experiment (under 8 minutes of a subject walking naturally in a
@@ -93,21 +127,53 @@ def make_recording(duration=480.0, fs=25.0, mass=79.0,
     switches between actions at random, with smooth transitions, so that models trained on it face
     the same problems as on real data: short windows, transient phases and class imbalance.
 
+    Recordings of several people and sessions make a testbed of generalization with known shifts:
+    ``subject`` draws a person (body size and mass, gait style, cadence) and ``session`` the sensor
+    calibration of a recording session, each from a seed of its own, independently of
+    ``random_state``, which draws what happens in the recording.
+
     Parameters
     ----------
     duration : float, default=480.0
         Length of the recording in seconds.
     fs : float, default=25.0
         Sampling rate in Hz (the paper resamples to 25 Hz).
-    mass : float, default=79.0
+    mass : float or None, default=None
         Body mass in kg. It scales the shoe forces and torques (body weight ``mass * 9.81`` N); the
-        motion does not depend on it.
+        motion does not depend on it. None: the subject's mass, 79 kg without ``subject``. A mass
+        given with ``subject`` replaces the subject's, the rest of the person stays.
     actions : sequence of str, default=("walking", "rotating", "standing", "none")
         The actions the person performs, among ``"walking"``, ``"rotating"`` (turning on the spot),
         ``"standing"`` (quiet stance) and ``"none"`` (other movements in place). Only these labels
         appear.
     random_state : int, numpy.random.RandomState, numpy.random.Generator or None, default=None
-        Seed of the recording: the same integer gives the same recording.
+        Seed of the recording: the action sequence (blocks, durations, turning directions, weight
+        biases), the cadence (without ``subject``) and its drift, the stride-to-stride and
+        per-recording gait amplitudes, the posture offsets of the day (about 1 deg), all the
+        movements and the sensor noise. The same integer gives the same recording; with the same
+        ``random_state`` two subjects or two sessions perform the same sequence of actions, with
+        the same noise.
+    subject : int or None, default=None
+        Seed of the person (``sklearn_gmoe.datasets.draw_subject``), drawn
+        uniformly from these ranges: height 1.55 to 1.95 m and body mass index 19 to 29 kg/m^2,
+        so a mass of 46 to 110 kg; a walking cadence of ``0.975 * sqrt(1.75 / height)`` strides/s
+        times 0.93 to 1.07 (0.86 to 1.11 strides/s, taller people stride slower), which also
+        scales the rate of the turning steps; the amplitude of the sagittal hip, knee and ankle
+        curves in walking and turning (0.88 to 1.12 times the templates), of the arm and elbow
+        swing (0.5 to 1.5 times), a forward trunk lean in walking of 0 to 6 deg and a stance
+        fraction of 0.58 to 0.64 of a stride; the feet are as long as the height says (the
+        centre of pressure and so the torques scale with ``height / 1.75``). None: the generic
+        person of the default recording (1.75 m, 79 kg, gait of the templates, 3 deg of lean,
+        stance 0.61, a cadence drawn per recording from 0.9 to 1.05 strides/s).
+    session : int or None, default=None
+        Seed of the calibration of the recording session
+        (``sklearn_gmoe.datasets.draw_session``), constant over the recording and
+        drawn uniformly per channel: joint angle offsets of -3 to 3 deg (the suit's calibration;
+        none on the ball-of-foot joints), shoe gains of 0.95 to 1.05, offsets of -5 to 5 N and
+        -0.5 to 0.5 N m and a linear drift of those offsets of -1 to 1 N/min and -0.1 to 0.1
+        N m/min. The angles read ``true + offset``, the velocities are unchanged and each shoe
+        channel reads ``gain * true + offset + drift * time`` (noise included in ``true``).
+        None: a perfect calibration.
 
     Returns
     -------
@@ -118,11 +184,18 @@ def make_recording(duration=480.0, fs=25.0, mass=79.0,
     y : pandas.Series of str
         The action label of each frame (name ``"label"``, same index as ``X``).
 
+    With ``subject``, ``X.attrs["subject"]`` holds the person's ``seed``, ``height`` (m), ``mass``
+    (kg, the one used), ``cadence`` (strides/s), ``stride_amplitude``, ``arm_swing``,
+    ``trunk_lean`` (deg) and ``stance``; with ``session``, ``X.attrs["session"]`` holds its ``seed``
+    and, by channel, ``angle_offset`` (rad), ``gain``, ``offset`` (N, N m) and ``drift`` (per s).
+    Without them ``X.attrs`` is empty.
+
     Raises
     ------
     ValueError
-        If ``duration``, ``fs`` or ``mass`` is not a positive number, or ``actions`` is empty,
-        repeats a name or names an unsupported action (the message lists the supported ones).
+        If ``duration``, ``fs`` or ``mass`` is not a positive number, ``subject`` or ``session``
+        is not None or a non-negative integer, or ``actions`` is empty, repeats a name or names an
+        unsupported action (the message lists the supported ones).
 
     See Also
     --------
@@ -160,16 +233,21 @@ def make_recording(duration=480.0, fs=25.0, mass=79.0,
       free moment.
     - Velocities are the analytic time derivatives of the angles (motion and cross-fades), plus
       noise. Sensor noise is white: 0.15 deg on angles, 0.03 rad/s on velocities, 2 N on vertical
-      and 1.2 N on horizontal forces, 0.3 N m on torques. Each recording draws its own cadence, gait
-      amplitudes and small posture offsets (about 1 deg) around a rest posture taken from real
-      logs.
+      and 1.2 N on horizontal forces, 0.3 N m on torques. Each recording draws its own cadence
+      (without a subject), gait amplitudes (a few percent, on top of the subject's) and small
+      posture offsets (about 1 deg) around a rest posture taken from real logs.
+    - Subjects differ in what the wearable sensors see of them: mass (the wrenches), cadence,
+      amplitudes, lean, stance fraction and foot length; the vertical forces of the two feet sum
+      to the subject's body weight in quiet stance and on average over strides. The rest posture
+      is the same for all (its offsets come with ``random_state`` and ``session``).
 
     What is not: no whole-body dynamics (forces are not derived from the motion through a model of
     the body, so e.g. vertical accelerations and force are only consistent on average), no walking
     path or room geometry, no speed changes beyond the cadence drift, no inverse kinematics artefacts
-    (angle wrapping, marker or suit drift), no sensor drift or delay, and one generic subject: the
-    motion is the same for every ``mass``. Do not expect accuracies on it to carry over to real data
-    as numbers; it is for examples, tests and checking that models learn what they should.
+    (angle wrapping, marker drift), no delay between the sensors, no drift of the suit, and
+    subjects only as far as the traits above go: segment lengths do not enter the joint angles, and
+    mass does not change the motion. Do not expect accuracies on it to carry over to real data as
+    numbers; it is for examples, tests and checking that models learn what they should.
 
     Examples
     --------
@@ -184,10 +262,45 @@ def make_recording(duration=480.0, fs=25.0, mass=79.0,
     >>> body_weight = 79.0 * 9.81
     >>> bool(abs((X["l_shoe_fz"] + X["r_shoe_fz"]).mean() / body_weight - 1) < 0.05)
     True
+
+    Two subjects with the same ``random_state`` do the same things with other bodies:
+
+    >>> X1, y1 = make_recording(duration=60.0, subject=1, random_state=0)
+    >>> X2, y2 = make_recording(duration=60.0, subject=2, random_state=0)
+    >>> bool((y1 == y2).all())
+    True
+    >>> person = X2.attrs["subject"]
+    >>> sorted(person)  # doctest: +NORMALIZE_WHITESPACE
+    ['arm_swing', 'cadence', 'height', 'mass', 'seed', 'stance', 'stride_amplitude',
+     'trunk_lean']
+    >>> bool(1.55 <= person["height"] <= 1.95 and 0.86 <= person["cadence"] <= 1.11)
+    True
+    >>> body_weight = person["mass"] * 9.81
+    >>> bool(abs((X2["l_shoe_fz"] + X2["r_shoe_fz"]).mean() / body_weight - 1) < 0.05)
+    True
+
+    Two sessions of subject 1 differ by the calibration only: constant angle offsets, the same
+    velocities, shoe readings through gains, offsets and drifts:
+
+    >>> Xa, _ = make_recording(duration=60.0, subject=1, session=1, random_state=0)
+    >>> Xb, _ = make_recording(duration=60.0, subject=1, session=2, random_state=0)
+    >>> shift = Xb["jRightKnee_roty_val"] - Xa["jRightKnee_roty_val"]
+    >>> offsets = [Xs.attrs["session"]["angle_offset"]["jRightKnee_roty_val"] for Xs in (Xa, Xb)]
+    >>> bool(np.allclose(shift, offsets[1] - offsets[0], rtol=0, atol=1e-12))
+    True
+    >>> bool((Xa["jRightKnee_roty_vel"] == Xb["jRightKnee_roty_vel"]).all())
+    True
+    >>> gain = Xb.attrs["session"]["gain"]["l_shoe_fz"]
+    >>> bool(0.95 <= gain <= 1.05)
+    True
     """
     duration = check_positive(duration, "duration")
     fs = check_positive(fs, "fs")
-    mass = check_positive(mass, "mass")
+    subject, session = check_seed(subject, "subject"), check_seed(session, "session")
+    person = GENERIC_SUBJECT if subject is None else draw_subject(subject)
+    mass = person["mass"] if mass is None else check_positive(mass, "mass")
+    if subject is not None:
+        person = {**person, "mass": mass}
     actions = _check_actions(actions)
     rng = _as_generator(random_state)
 
@@ -237,6 +350,8 @@ def make_recording(duration=480.0, fs=25.0, mass=79.0,
         # per-block parameters of this action, valid over its block and the fades around it
         own = np.where(sequence[block_after[rows]] == a, block_after[rows], block_before[rows])
         ctx = {"body_weight": body_weight, "turn_direction": turn[own], "weight_bias": bias[own]}
+        if subject is not None:
+            ctx["subject"] = person
         seed = generator_seeds[SUPPORTED_ACTIONS.index(action)]
         motion, force = GENERATORS[action](t[rows], np.random.default_rng(seed), ctx)
         angle = (motion.q * w).T
@@ -258,9 +373,20 @@ def make_recording(duration=480.0, fs=25.0, mass=79.0,
     velocities += noise_rng.normal(0.0, 0.03, velocities.shape)
     force_noise = np.array([1.2, 1.2, 2.0, 0.3, 0.3, 0.3] * 2)
     values[:, 2 * len(JOINTS):] = wrench + noise_rng.normal(0.0, 1.0, wrench.shape) * force_noise
+    if session is not None:
+        calibration = draw_session(session)
+        angles += np.array(list(calibration["angle_offset"].values()))
+        readings = values[:, 2 * len(JOINTS):]
+        readings *= np.array(list(calibration["gain"].values()))
+        readings += np.array(list(calibration["offset"].values()))
+        readings += np.outer(t, list(calibration["drift"].values()))
 
     index = pd.Index(t, dtype=np.float64, name="time")
     X = pd.DataFrame(values, columns=list(CHANNELS), index=index, copy=False)
+    if subject is not None:
+        X.attrs["subject"] = {"seed": subject, **person}
+    if session is not None:
+        X.attrs["session"] = {"seed": session, **calibration}
     labels = np.asarray(actions, dtype=object)[sequence[block]]
     return X, label_series(labels, index)
 
