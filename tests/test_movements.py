@@ -10,17 +10,20 @@ import pytest
 
 from sklearn_gmoe.channels import JOINTS, WRENCHES
 from sklearn_gmoe.datasets import SUPPORTED_ACTIONS
-from sklearn_gmoe.datasets._movements import GENERATORS, OFFSET_SCALE, REST
+from sklearn_gmoe.datasets import draw_subject
+from sklearn_gmoe.datasets._movements import GENERATORS, GENERIC_SUBJECT, OFFSET_SCALE, REST
 
 ACTIONS = ("walking", "rotating", "standing", "none")
 BODY_WEIGHT = 700.0  # N
 
 
-def generate(action, seconds=6.0, fs=1000.0, turn=1.0, bias=0.5, seed=0):
+def generate(action, seconds=6.0, fs=1000.0, turn=1.0, bias=0.5, seed=0, subject=None):
     """Times, motion and wrenches of one action over ``seconds`` (one block: constant context)."""
     t = np.arange(int(round(seconds * fs))) / fs
     ctx = {"body_weight": BODY_WEIGHT, "turn_direction": np.full(t.size, turn),
            "weight_bias": np.full(t.size, bias)}
+    if subject is not None:
+        ctx["subject"] = subject
     motion, wrench = GENERATORS[action](t, np.random.default_rng(seed), ctx)
     return t, motion, wrench
 
@@ -123,3 +126,119 @@ def test_walking_legs_alternate_half_a_stride_apart():
     match = [np.corrcoef(right[:-lag], left[lag:])[0, 1] for lag in lags]
     assert max(match) > 0.95
     assert 0.45 <= lags[int(np.argmax(match))] / 100.0 <= 0.58
+
+
+# --------------------------------------------------------------------------------------------------
+# subjects
+# --------------------------------------------------------------------------------------------------
+
+def person(**traits):
+    """The generic subject with a fixed cadence (1 stride/s) and the given traits."""
+    return {**GENERIC_SUBJECT, "cadence": 1.0, **traits}
+
+
+def test_subjects_are_drawn_from_the_documented_ranges():
+    people = [draw_subject(seed) for seed in range(300)]
+    assert draw_subject(7) == draw_subject(7) and draw_subject(7) != draw_subject(8)
+    assert all(set(p) == set(GENERIC_SUBJECT) for p in people)
+    values = {name: np.array([p[name] for p in people]) for name in GENERIC_SUBJECT}
+    # the ranges of the docstring of make_recording (rounded to 6 decimals)
+    for name, (low, high) in {"height": (1.55, 1.95), "mass": (19 * 1.55 ** 2, 29 * 1.95 ** 2),
+                              "cadence": (0.86, 1.11), "stride_amplitude": (0.88, 1.12),
+                              "arm_swing": (0.5, 1.5), "trunk_lean": (0.0, 6.0),
+                              "stance": (0.58, 0.64)}.items():
+        v = values[name]
+        assert low - 1e-3 <= v.min() and v.max() <= high + 1e-3, name
+        assert np.ptp(v) > 0.6 * (high - low), name  # the ranges are used, not a point
+    bmi = values["mass"] / values["height"] ** 2
+    assert 19.0 - 1e-3 <= bmi.min() and bmi.max() <= 29.0 + 1e-3
+    # taller people weigh more and stride slower (a pendulum of the leg), on average
+    assert np.corrcoef(values["height"], values["mass"])[0, 1] > 0.3
+    assert np.corrcoef(values["height"], values["cadence"])[0, 1] < -0.3
+    ratio = values["cadence"] / (0.975 * np.sqrt(1.75 / values["height"]))
+    assert 0.93 - 1e-4 <= ratio.min() and ratio.max() <= 1.07 + 1e-4
+
+
+@pytest.mark.parametrize("action", ACTIONS)
+def test_the_generic_subject_is_no_subject_and_every_subject_draws_the_same_numbers(action):
+    rngs = []
+    outputs = []
+    for subject in (None, GENERIC_SUBJECT, draw_subject(3)):
+        t = np.arange(500) / 50.0
+        ctx = {"body_weight": BODY_WEIGHT, "turn_direction": np.ones(t.size),
+               "weight_bias": np.full(t.size, 0.5)}
+        if subject is not None:
+            ctx["subject"] = subject
+        rng = np.random.default_rng(4)
+        motion, wrench = GENERATORS[action](t, rng, ctx)
+        rngs.append(rng.random())
+        outputs.append((motion.q, motion.qd, wrench))
+    for a, b in zip(outputs[0], outputs[1]):
+        np.testing.assert_array_equal(a, b)
+    # the generator's stream stays aligned whoever the subject: the rest of a recording is the same
+    assert rngs[0] == rngs[1] == rngs[2]
+
+
+def test_stride_amplitude_scales_the_sagittal_leg_curves():
+    joints = [JOINTS.index(f"j{side}{joint}") for side in ("Right", "Left")
+              for joint in ("Hip_roty", "Knee_roty", "Ankle_roty")]
+    for action in ("walking", "rotating"):
+        _, base, _ = generate(action, seconds=10.0, fs=100.0, subject=person())
+        _, wide, _ = generate(action, seconds=10.0, fs=100.0, subject=person(stride_amplitude=1.1))
+        np.testing.assert_allclose(wide.q[joints], 1.1 * base.q[joints], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(wide.qd[joints], 1.1 * base.qd[joints], rtol=1e-12, atol=1e-9)
+        other = np.setdiff1d(np.arange(len(JOINTS)), joints)
+        knee_coupled = [JOINTS.index(f"j{s}Knee_rot{a}") for s in ("Right", "Left") for a in "xz"]
+        rest = np.setdiff1d(other, knee_coupled)  # the knee's rotx and rotz follow its flexion
+        np.testing.assert_array_equal(wide.q[rest], base.q[rest])
+
+
+def test_arm_swing_trunk_lean_and_foot_length_of_the_subject():
+    t, base, wrench = generate("walking", seconds=10.0, fs=100.0, subject=person())
+    _, other, wrench2 = generate("walking", seconds=10.0, fs=100.0,
+                                 subject=person(arm_swing=1.4, trunk_lean=5.0, height=1.925))
+    for side in ("Right", "Left"):
+        for joint, middle in (("Shoulder_rotz", 2.0), ("Elbow_rotz", 20.0)):
+            k = JOINTS.index(f"j{side}{joint}")
+            sign = np.sign(base.q[k].mean())
+            np.testing.assert_allclose(other.q[k] - sign * middle, 1.4 * (base.q[k] - sign * middle),
+                                       atol=1e-12)
+    for joint, ratio in (("jL5S1", 1.0), ("jL4L3", 0.43), ("jT9T8", 0.32)):
+        k = JOINTS.index(f"{joint}_roty")
+        np.testing.assert_allclose(other.q[k] - base.q[k], ratio * 2.0, atol=1e-12)  # 5 - 3 deg
+        np.testing.assert_array_equal(other.qd[k], base.qd[k])
+    # a 10 % longer foot: the same forces, applied 10 % farther from the sensor origin
+    forces = [WRENCHES.index(c) for c in WRENCHES if c[-2] == "f"]
+    torques = [WRENCHES.index(c) for c in WRENCHES if c[-2] == "t"]
+    np.testing.assert_array_equal(wrench2[:, forces], wrench[:, forces])
+    for side in ("l", "r"):
+        for c in ("tx", "ty"):
+            np.testing.assert_allclose(channel(wrench2, f"{side}_shoe_{c}"),
+                                       1.1 * channel(wrench, f"{side}_shoe_{c}"), atol=1e-9)
+    assert not np.allclose(wrench2[:, torques], wrench[:, torques])
+
+
+@pytest.mark.parametrize("stance", [0.58, 0.64])
+def test_stance_fraction_of_the_subject(stance):
+    _, _, wrench = generate("walking", seconds=120.0, fs=50.0, subject=person(stance=stance))
+    left, right = channel(wrench, "l_shoe_fz"), channel(wrench, "r_shoe_fz")
+    for fz in (left, right):
+        assert abs(np.mean(fz > 0) - stance) < 0.01
+    # double support over 2 stance - 1 of a stride, the body weight carried on average
+    assert abs(np.mean((left > 0) & (right > 0)) - (2 * stance - 1)) < 0.015
+    assert abs(np.mean(left + right) / BODY_WEIGHT - 1.0) < 0.03
+
+
+@pytest.mark.parametrize("cadence", [0.86, 1.1])
+def test_cadence_of_the_subject(cadence):
+    t, _, wrench = generate("walking", seconds=120.0, fs=100.0, subject=person(cadence=cadence))
+    on = channel(wrench, "r_shoe_fz") > 0
+    strikes = t[1:][on[1:] & ~on[:-1]]
+    measured = (strikes.size - 1) / (strikes[-1] - strikes[0])
+    assert abs(measured / cadence - 1.0) < 0.03  # 3.5 % stride-to-stride drift around it
+    # turning steps speed up or slow down alike (0.7 to 0.85 steps/s at the generic 0.975)
+    _, slow, _ = generate("rotating", seconds=60.0, fs=100.0, subject=person(cadence=0.975))
+    _, fast, _ = generate("rotating", seconds=60.0, fs=100.0, subject=person(cadence=cadence))
+    knee = JOINTS.index("jRightKnee_roty")
+    speed = np.abs(fast.qd[knee]).mean() / np.abs(slow.qd[knee]).mean()
+    assert abs(speed / (cadence / 0.975) - 1.0) < 0.05

@@ -12,7 +12,7 @@ from sklearn_gmoe.channels import (
     ANGLES, CHANNELS, JOINTS, LEFT_KNEE_FLEXION, LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION,
     RIGHT_SHOE_VERTICAL_FORCE, VELOCITIES, WRENCHES,
 )
-from sklearn_gmoe.datasets import load_recording, make_recording
+from sklearn_gmoe.datasets import draw_session, draw_subject, load_recording, make_recording
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ACTIONS = ("walking", "rotating", "standing", "none")
@@ -408,6 +408,12 @@ def test_same_seed_same_recording_other_seed_other_recording():
     ({"actions": ()}, "at least one"),
     ({"actions": ("walking", "jumping")}, "jumping.*walking.*rotating.*standing.*none"),
     ({"actions": ("walking", "walking")}, "repeat"),
+    ({"subject": -1}, "subject"),
+    ({"subject": 1.5}, "subject"),
+    ({"subject": "ann"}, "subject"),
+    ({"session": True}, "session"),
+    ({"session": -2}, "session"),
+    ({"subject": 1, "mass": 0.0}, "mass"),
 ])
 def test_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -416,7 +422,7 @@ def test_bad_arguments(kwargs, match):
 
 def test_docstring_examples():
     result = doctest.testmod(synthetic, optionflags=doctest.NORMALIZE_WHITESPACE)
-    assert result.attempted >= 7
+    assert result.attempted >= 20
     assert result.failed == 0
 
 
@@ -429,3 +435,169 @@ def test_rest_posture_matches_the_real_logs():
     assert (Xs[LEFT_SHOE_VERTICAL_FORCE][standing] > 0).all()
     posture = np.degrees(Xs[list(ANGLES)][standing].mean() - X[list(ANGLES)][real_standing].mean())
     assert np.median(np.abs(posture)) < 3.0
+
+
+# --------------------------------------------------------------------------------------------------
+# make_recording: subjects and sessions
+# --------------------------------------------------------------------------------------------------
+
+ANGLE_COLUMNS, VELOCITY_COLUMNS, WRENCH_COLUMNS = list(ANGLES), list(VELOCITIES), list(WRENCHES)
+
+
+def test_without_subject_and_session_the_recording_is_the_default_one():
+    for kwargs in ({"duration": 20.0, "random_state": 3},
+                   {"duration": 12.0, "fs": 50.0, "mass": 61.0, "actions": ("walking", "none"),
+                    "random_state": 4}):
+        X, y = make_recording(**kwargs)
+        X0, y0 = make_recording(**kwargs, subject=None, session=None)
+        pd.testing.assert_frame_equal(X, X0, check_exact=True)
+        pd.testing.assert_series_equal(y, y0, check_exact=True)
+        assert X.attrs == {}
+    # mass=None is 79 kg without a subject, as the default was
+    X, _ = make_recording(duration=8.0, random_state=5)
+    X79, _ = make_recording(duration=8.0, mass=79.0, random_state=5)
+    pd.testing.assert_frame_equal(X, X79, check_exact=True)
+
+
+def test_subjects_do_the_same_things_with_other_bodies():
+    X1, y1 = make_recording(duration=60.0, subject=1, random_state=0)
+    X2, y2 = make_recording(duration=60.0, subject=2, random_state=0)
+    X0, y0 = make_recording(duration=60.0, random_state=0)
+    pd.testing.assert_series_equal(y1, y2)
+    pd.testing.assert_series_equal(y1, y0)
+    assert X1.shape == X2.shape == (1500, 144) and list(X1.columns) == list(CHANNELS)
+    assert np.abs(X1.to_numpy() - X2.to_numpy()).max() > 10.0
+    for seed, X in ((1, X1), (2, X2)):
+        assert X.attrs["subject"] == {"seed": seed, **draw_subject(seed)}
+        assert "session" not in X.attrs
+    # another random_state: other actions for the same person
+    X3, y3 = make_recording(duration=60.0, subject=1, random_state=1)
+    assert X3.attrs["subject"] == X1.attrs["subject"] and not y3.equals(y1)
+
+
+@pytest.mark.parametrize("subject", [0, 2, 4])
+def test_feet_carry_the_body_weight_of_the_subject(subject):
+    mass = draw_subject(subject)["mass"]
+    X, y = make_recording(duration=40.0, actions=("standing", "walking"), subject=subject,
+                          random_state=6)
+    assert X.attrs["subject"]["mass"] == mass
+    total = (X[LEFT_SHOE_VERTICAL_FORCE] + X[RIGHT_SHOE_VERTICAL_FORCE]).to_numpy() / (mass * G)
+    # quiet stance is double support throughout: the feet carry the body weight at every frame
+    standing = (y.to_numpy() == "standing") & steady(y)
+    assert standing.sum() > 100
+    assert np.abs(total[standing] - 1.0).max() < 0.025
+    # walking: on average over the strides
+    walking = (y.to_numpy() == "walking") & steady(y)
+    assert abs(total[walking].mean() - 1.0) < 0.04
+    # a mass given with the subject replaces the subject's mass, and only that
+    X60, y60 = make_recording(duration=40.0, actions=("standing", "walking"), mass=60.0,
+                              subject=subject, random_state=6)
+    assert X60.attrs["subject"] == {**X.attrs["subject"], "mass": 60.0}
+    pd.testing.assert_frame_equal(X60[ANGLE_COLUMNS + VELOCITY_COLUMNS],
+                                  X[ANGLE_COLUMNS + VELOCITY_COLUMNS])
+    total60 = (X60[LEFT_SHOE_VERTICAL_FORCE] + X60[RIGHT_SHOE_VERTICAL_FORCE]).to_numpy()
+    assert np.abs(total60[standing] / (60.0 * G) - 1.0).max() < 0.025
+
+
+def heel_strikes(X, mass):
+    """Times at which the right foot is loaded again (its vertical force rises through 5 % BW)."""
+    on = X[RIGHT_SHOE_VERTICAL_FORCE].to_numpy() > 0.05 * mass * G
+    return X.index.to_numpy()[1:][on[1:] & ~on[:-1]]
+
+
+def test_cadence_and_gait_style_follow_the_subject():
+    people = {seed: draw_subject(seed) for seed in (0, 3, 5)}
+    recordings = {seed: make_recording(duration=90.0, actions="walking", subject=seed,
+                                       random_state=7)[0] for seed in people}
+    cadence = {}
+    for seed, X in recordings.items():
+        strikes = heel_strikes(X, people[seed]["mass"])
+        cadence[seed] = (strikes.size - 1) / (strikes[-1] - strikes[0])
+        assert abs(cadence[seed] / people[seed]["cadence"] - 1.0) < 0.02, seed
+        # stance: the share of the frames with the foot loaded
+        loaded = X[LEFT_SHOE_VERTICAL_FORCE].to_numpy() > 0.03 * people[seed]["mass"] * G
+        assert abs(loaded.mean() - people[seed]["stance"]) < 0.015, seed
+    # the same random_state: the same cadence drift, so the ratios are closer still
+    for a, b in ((0, 3), (3, 5)):
+        measured = cadence[a] / cadence[b]
+        assert abs(measured / (people[a]["cadence"] / people[b]["cadence"]) - 1.0) < 0.005
+        # the amplitudes of the leg curves and of the arm swing scale with the subject's
+        ratio = np.std(hip_flexion(recordings[a], "Right")) / np.std(hip_flexion(recordings[b],
+                                                                                 "Right"))
+        expected = people[a]["stride_amplitude"] / people[b]["stride_amplitude"]
+        assert abs(ratio / expected - 1.0) < 0.01
+        ratio = np.std(shoulder_flexion(recordings[a], "Left")) \
+            / np.std(shoulder_flexion(recordings[b], "Left"))
+        assert abs(ratio / (people[a]["arm_swing"] / people[b]["arm_swing"]) - 1.0) < 0.01
+        # the forward trunk lean moves the mean lumbar flexion (the posture offsets are shared)
+        lean = np.degrees(recordings[a]["jL5S1_roty_val"].mean()
+                          - recordings[b]["jL5S1_roty_val"].mean())
+        assert abs(lean - (people[a]["trunk_lean"] - people[b]["trunk_lean"])) < 0.05
+
+
+def test_sessions_shift_the_readings_by_their_calibration_only():
+    X0, y0 = make_recording(duration=30.0, subject=2, random_state=8)
+    X1, y1 = make_recording(duration=30.0, subject=2, session=1, random_state=8)
+    X2, y2 = make_recording(duration=30.0, subject=2, session=2, random_state=8)
+    t = X0.index.to_numpy()
+    pd.testing.assert_series_equal(y0, y1)
+    pd.testing.assert_series_equal(y0, y2)
+    assert X1.attrs["subject"] == X0.attrs["subject"]
+    for seed, X in ((1, X1), (2, X2)):
+        calibration = X.attrs["session"]
+        assert calibration == {"seed": seed, **draw_session(seed)}
+        # angles: the true ones plus a constant offset of a few degrees (none on the ball of foot)
+        shift = (X[ANGLE_COLUMNS] - X0[ANGLE_COLUMNS]).to_numpy()
+        assert shift.std(axis=0).max() < 1e-12
+        offsets = np.array([calibration["angle_offset"][c] for c in ANGLE_COLUMNS])
+        np.testing.assert_allclose(shift, np.broadcast_to(offsets, shift.shape), atol=1e-12)
+        ball_foot = np.array(["BallFoot" in c for c in ANGLE_COLUMNS])
+        assert (offsets[ball_foot] == 0).all()
+        assert np.degrees(np.abs(offsets)).max() <= 3.0
+        assert np.degrees(np.abs(offsets[~ball_foot])).min() > 0
+        # velocities: an offset has no derivative
+        pd.testing.assert_frame_equal(X[VELOCITY_COLUMNS], X0[VELOCITY_COLUMNS], check_exact=True)
+        # shoes: an affine reading of the true wrench, with a slowly drifting offset
+        for c in WRENCH_COLUMNS:
+            true, read = X0[c].to_numpy(), X[c].to_numpy()
+            expected = calibration["gain"][c] * true + calibration["offset"][c] \
+                + calibration["drift"][c] * t
+            np.testing.assert_allclose(read, expected, rtol=1e-12, atol=1e-9)
+            # the regression of the reading on the truth and the time recovers them, in range
+            slope, drift, intercept = np.linalg.lstsq(np.c_[true, t, np.ones_like(t)], read,
+                                                      rcond=None)[0]
+            assert 0.95 <= slope <= 1.05
+            force = c[-2] == "f"
+            assert abs(intercept) <= (5.0 if force else 0.5) + 1e-9
+            assert abs(drift * 60.0) <= (1.0 if force else 0.1) + 1e-9
+    # two sessions differ from each other by the difference of their calibrations
+    angle_shift = (X2[ANGLE_COLUMNS] - X1[ANGLE_COLUMNS]).to_numpy()
+    assert angle_shift.std(axis=0).max() < 1e-12 and np.abs(angle_shift).max() > np.deg2rad(1.0)
+    assert not np.allclose(X1[WRENCH_COLUMNS].to_numpy(), X2[WRENCH_COLUMNS].to_numpy())
+
+
+def test_sessions_are_drawn_from_the_documented_ranges():
+    sessions = [draw_session(seed) for seed in range(200)]
+    assert draw_session(3) == draw_session(3) and draw_session(3) != draw_session(4)
+
+    def values(key, kind):
+        return np.array([[s[key][c] for c in WRENCH_COLUMNS if c[-2] == kind] for s in sessions])
+
+    angle = np.degrees([[s["angle_offset"][c] for c in ANGLE_COLUMNS] for s in sessions])
+    gain = np.array([[s["gain"][c] for c in WRENCH_COLUMNS] for s in sessions])
+    for array, (low, high) in ((angle, (-3.0, 3.0)), (gain, (0.95, 1.05)),
+                               (values("offset", "f"), (-5.0, 5.0)),
+                               (values("offset", "t"), (-0.5, 0.5)),
+                               (values("drift", "f") * 60, (-1.0, 1.0)),
+                               (values("drift", "t") * 60, (-0.1, 0.1))):
+        assert low <= array.min() and array.max() <= high
+        assert np.ptp(array) > 0.9 * (high - low)
+    # the same seed for a subject and a session: unrelated draws, not the same stream
+    assert make_recording(duration=1.0, subject=5, session=5, random_state=0)[0].attrs["subject"] \
+        == {"seed": 5, **draw_subject(5)}
+    # (were the streams the same, the first uniform draws of both would be equal)
+    first_subject = np.array([(draw_subject(seed)["height"] - 1.55) / 0.4 for seed in range(50)])
+    first_session = np.array([(np.degrees(draw_session(seed)["angle_offset"][ANGLES[0]]) + 3.0) / 6.0
+                              for seed in range(50)])
+    assert np.abs(first_subject - first_session).max() > 0.5
+    assert abs(np.corrcoef(first_subject, first_session)[0, 1]) < 0.5
