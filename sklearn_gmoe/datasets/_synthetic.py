@@ -154,9 +154,8 @@ def make_recording(duration=480.0, fs=25.0, mass=None,
         ``random_state`` two subjects or two sessions perform the same sequence of actions, with
         the same noise.
     subject : int or None, default=None
-        Seed of the person (``sklearn_gmoe.datasets.draw_subject``), drawn
-        uniformly from these ranges: height 1.55 to 1.95 m and body mass index 19 to 29 kg/m^2,
-        so a mass of 46 to 110 kg; a walking cadence of ``0.975 * sqrt(1.75 / height)`` strides/s
+        Seed of the person (``sklearn_gmoe.datasets.draw_subject``), drawn uniformly from these
+        ranges: height 1.55 to 1.95 m and body mass index 19 to 29 kg/m^2, so a mass of 46 to 110 kg; a walking cadence of ``0.975 * sqrt(1.75 / height)`` strides/s
         times 0.93 to 1.07 (0.86 to 1.11 strides/s, taller people stride slower), which also
         scales the rate of the turning steps; the amplitude of the sagittal hip, knee and ankle
         curves in walking and turning (0.88 to 1.12 times the templates), of the arm and elbow
@@ -166,9 +165,8 @@ def make_recording(duration=480.0, fs=25.0, mass=None,
         person of the default recording (1.75 m, 79 kg, gait of the templates, 3 deg of lean,
         stance 0.61, a cadence drawn per recording from 0.9 to 1.05 strides/s).
     session : int or None, default=None
-        Seed of the calibration of the recording session
-        (``sklearn_gmoe.datasets.draw_session``), constant over the recording and
-        drawn uniformly per channel: joint angle offsets of -3 to 3 deg (the suit's calibration;
+        Seed of the calibration of the recording session (``sklearn_gmoe.datasets.draw_session``),
+        constant over the recording and drawn uniformly per channel: joint angle offsets of -3 to 3 deg (the suit's calibration;
         none on the ball-of-foot joints), shoe gains of 0.95 to 1.05, offsets of -5 to 5 N and
         -0.5 to 0.5 N m and a linear drift of those offsets of -1 to 1 N/min and -0.1 to 0.1
         N m/min. The angles read ``true + offset``, the velocities are unchanged and each shoe
@@ -180,15 +178,14 @@ def make_recording(duration=480.0, fs=25.0, mass=None,
     X : pandas.DataFrame of shape (round(duration * fs), 144)
         The channels of :data:`~sklearn_gmoe.channels.CHANNELS` in that order, float64: angles (rad),
         velocities (rad/s), shoe forces (N) and torques (N m). The index, named ``"time"``, is the
-        time in seconds from 0, at ``1 / fs`` steps.
+        time in seconds from 0, at ``1 / fs`` steps. With ``subject``, ``X.attrs["subject"]`` holds
+        the person's ``seed``, ``height`` (m), ``mass`` (kg, the one used), ``cadence``
+        (strides/s), ``stride_amplitude``, ``arm_swing``, ``trunk_lean`` (deg) and ``stance``;
+        with ``session``, ``X.attrs["session"]`` holds its ``seed`` and, by channel,
+        ``angle_offset`` (rad), ``gain``, ``offset`` (N, N m) and ``drift`` (per s). Without them
+        ``X.attrs`` is empty.
     y : pandas.Series of str
         The action label of each frame (name ``"label"``, same index as ``X``).
-
-    With ``subject``, ``X.attrs["subject"]`` holds the person's ``seed``, ``height`` (m), ``mass``
-    (kg, the one used), ``cadence`` (strides/s), ``stride_amplitude``, ``arm_swing``,
-    ``trunk_lean`` (deg) and ``stance``; with ``session``, ``X.attrs["session"]`` holds its ``seed``
-    and, by channel, ``angle_offset`` (rad), ``gain``, ``offset`` (N, N m) and ``drift`` (per s).
-    Without them ``X.attrs`` is empty.
 
     Raises
     ------
