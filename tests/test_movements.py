@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from sklearn_gmoe.channels import JOINTS, WRENCHES
-from sklearn_gmoe.datasets import SUPPORTED_ACTIONS
-from sklearn_gmoe.datasets import draw_subject
+from sklearn_gmoe.datasets import SUPPORTED_ACTIONS, draw_subject
 from sklearn_gmoe.datasets._movements import GENERATORS, GENERIC_SUBJECT, OFFSET_SCALE, REST
 
 ACTIONS = ("walking", "rotating", "standing", "none")
