@@ -135,3 +135,43 @@ def online_models(online_recording):
         ).fit(_online_frames_for("body-mass-channel", X), y),
         "pipeline-generic": generic,
     }
+
+
+# ------------------------------------------------------------------------------------------
+# The estimators' tests (test_base, test_estimator, test_validation, test_callbacks, test_linear,
+# test_windows, test_units): one recording, one small fitted GMoE, and small estimators.
+class _SmallEstimators:
+    """``small(kind, **params)``: a small GMoE (``"gmoe"``) or LSTM (``"lstm"``) of window 5 and
+    horizon 5 on four of the recording's channels, 2 epochs, seed 0."""
+
+    targets = ["jRightKnee_roty_val", "jLeftHip_roty_val", "l_shoe_fz", "r_shoe_fz"]
+    params = dict(window=5, horizon=5, targets=targets, max_epochs=2, random_state=0)
+    gmoe = dict(params, gate_hidden=(16,), expert_hidden=8)
+    lstm = dict(params, action_hidden=(16, 8), motion_hidden=(16, 8))
+
+    def __call__(self, kind, **kwargs):
+        from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
+
+        if kind == "gmoe":
+            return GMoERegressorClassifier(**{**self.gmoe, **kwargs})
+        return LSTMRegressorClassifier(**{**self.lstm, **kwargs})
+
+
+@pytest.fixture(scope="session")
+def small():
+    return _SmallEstimators()
+
+
+@pytest.fixture(scope="session")
+def recording():
+    """60 s of the synthetic recording (1500 frames, 4 actions)."""
+    from sklearn_gmoe.datasets import make_recording
+
+    return make_recording(duration=60.0, random_state=0)
+
+
+@pytest.fixture(scope="session")
+def fitted(recording, small):
+    """``small("gmoe")`` fitted on ``recording``: read it, never fit it again."""
+    X, y = recording
+    return small("gmoe").fit(X, y)

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 import sklearn
 from sklearn.base import BaseEstimator
-from sklearn.model_selection import GroupKFold, cross_validate
-from sklearn.pipeline import Pipeline
+from sklearn.model_selection import GridSearchCV, GroupKFold, cross_validate
+from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import FunctionTransformer
 
 from sklearn_gmoe.metrics import (METRICS, SCORERS, accuracy_scorer, action_codes, add_sums,
                                   evaluate, neg_mae_scorer, neg_total_loss_scorer, step_sums,
                                   table_i)
+from sklearn_gmoe.preprocessing import BodyWeightNormalizer
 
 
 # ---------------------------------------------------------------------------------- codes
@@ -183,3 +184,28 @@ def test_scorers_get_each_test_folds_groups_through_metadata_routing():
     # neg_mae is minus the sum of the groups the scorer was given: those of the test fold
     np.testing.assert_array_equal(result["test_neg_mae"], [-groups[t].sum() for t in folds])
     np.testing.assert_array_equal(result["test_accuracy"], [4.0, 4.0, 4.0])
+
+
+# ---------------------------------------------------------------------------------- with the estimators
+def test_the_scorers_score_a_fitted_estimator_and_a_pipeline_as_evaluate_does(recording, fitted, small):
+    X, y = recording
+    metrics = fitted.evaluate(X, y)
+    assert accuracy_scorer(fitted, X, y) == metrics["accuracy"]
+    assert neg_mae_scorer(fitted, X, y) == -metrics["mae"]
+    assert neg_total_loss_scorer(fitted, X, y) == -metrics["total_loss"]
+    pipe = make_pipeline(BodyWeightNormalizer(), small("gmoe", max_epochs=1)).fit(X, y)
+    assert accuracy_scorer(pipe, X, y) == pipe[-1].evaluate(pipe[0].transform(X), y)["accuracy"]
+
+
+def test_a_multi_metric_search_scores_each_fold_by_evaluate(recording, small):
+    X, y = recording
+    # two splits in time whose test parts hold only actions seen in training
+    cv = [(np.arange(0, 1000), np.arange(1000, 1500)), (np.arange(0, 1200), np.arange(1200, 1500))]
+    search = GridSearchCV(small("gmoe", max_epochs=1), {"b2": [0.1, 1.0]}, cv=cv, scoring=SCORERS,
+                          refit="neg_mae").fit(X, y)
+    train, test = cv[0]
+    by_hand = small("gmoe", max_epochs=1, b2=1.0).fit(X.iloc[train], y.iloc[train])
+    expected = by_hand.evaluate(X.iloc[test], y.iloc[test])
+    assert search.cv_results_["split0_test_neg_mae"][1] == -expected["mae"]
+    assert search.cv_results_["split0_test_accuracy"][1] == expected["accuracy"]
+    assert search.best_index_ == np.argmax(search.cv_results_["mean_test_neg_mae"])

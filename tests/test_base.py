@@ -1,0 +1,276 @@
+"""ForecastNet, the estimators' shared contract: shapes, labels, targets, groups, determinism, scikit-learn integration, fit's control (interruption, warm start, classes), predict and evaluate."""
+
+import pickle
+
+import numpy as np
+import pandas as pd
+import pytest
+import sklearn
+from skorch.callbacks import Callback
+from sklearn.base import clone
+from sklearn.exceptions import NotFittedError
+from sklearn.model_selection import GridSearchCV, GroupKFold, TimeSeriesSplit, cross_validate
+from sklearn.pipeline import make_pipeline
+
+from sklearn_gmoe.channels import PAPER_TARGETS
+from sklearn_gmoe.preprocessing import BodyWeightNormalizer
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_outputs_have_the_documented_shapes(recording, kind, small):
+    X, y = recording
+    est = small(kind).fit(X, y)
+    n = len(X)
+    assert est.predict(X).shape == (n, 5, len(small.targets))
+    proba = est.predict_proba(X)
+    assert proba.shape == (n, len(est.classes_))
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0, rtol=1e-5)
+    steps = est.predict_action_proba(X)
+    assert steps.shape == (n, 5, len(est.classes_))
+    np.testing.assert_allclose(steps.sum(axis=2), 1.0, rtol=1e-5)
+    np.testing.assert_array_equal(steps[:, 0], proba)
+    np.testing.assert_array_equal(est.predict_action(X), est.classes_[steps.argmax(-1)])
+    assert list(est.target_names_) == small.targets
+    assert list(est.feature_names_in_) == list(X.columns) and est.n_features_in_ == 144
+
+
+def test_string_labels_and_the_none_class(recording, small):
+    X, y = recording
+    labels = y.replace({"standing": "None"})
+    est = small("gmoe").fit(X, labels)
+    assert "None" in est.classes_ and list(est.classes_) == sorted(set(labels))
+    assert set(np.unique(est.predict_action(X))) <= set(est.classes_)
+
+
+def test_targets_by_index_and_all_channels(recording, small):
+    X, y = recording
+    by_index = small("gmoe", targets=[X.columns.get_loc(c) for c in small.targets]).fit(X.to_numpy(), y)
+    np.testing.assert_allclose(by_index.predict(X.to_numpy()), small("gmoe").fit(X, y).predict(X), rtol=1e-5)
+    paper = small("gmoe", targets=None).fit(X, y)  # None: the paper's targets, by name
+    assert list(paper.target_names_) == list(PAPER_TARGETS)
+    assert paper.predict(X.iloc[:10]).shape == (10, 5, 78)
+    unnamed = small("gmoe", targets=None).fit(X.to_numpy(), y)  # by position in the paper's order
+    np.testing.assert_array_equal(unnamed.target_indices_, paper.target_indices_)
+    # without any of the paper's channels: every channel
+    other = small("gmoe", targets=None).fit(X.iloc[:, :7].rename(columns=lambda c: f"c_{c}"), y)
+    assert other.predict(X.iloc[:10, :7].rename(columns=lambda c: f"c_{c}")).shape == (10, 5, 7)
+
+
+def test_same_seed_same_results_other_seed_other_results(recording, small):
+    X, y = recording
+    first = small("gmoe").fit(X, y)
+    again = small("gmoe").fit(X, y)
+    np.testing.assert_array_equal(first.predict(X), again.predict(X))
+    assert first.history_[:, "train_loss"] == again.history_[:, "train_loss"]
+    other = small("gmoe", random_state=1).fit(X, y)
+    assert not np.allclose(first.predict(X), other.predict(X))
+
+
+def test_clone_get_set_params(fitted, small):
+    params = fitted.get_params(deep=False)
+    for name, value in small.gmoe.items():
+        assert params[name] == value
+    copy = clone(fitted)
+    assert copy.get_params(deep=False)["expert_hidden"] == 8
+    assert not hasattr(copy, "classes_")
+    copy.set_params(b1=0.5, expert_hidden=12, optimizer__weight_decay=1e-4)
+    assert copy.b1 == 0.5 and copy.expert_hidden == 12
+
+
+def test_pickle_round_trip_predicts_the_same(recording, fitted):
+    X, _ = recording
+    restored = pickle.loads(pickle.dumps(fitted))
+    np.testing.assert_array_equal(restored.predict(X), fitted.predict(X))
+    np.testing.assert_array_equal(restored.predict_proba(X), fitted.predict_proba(X))
+
+
+def test_pipeline_and_grid_search(recording, small):
+    X, y = recording
+    pipe = make_pipeline(BodyWeightNormalizer(mass=79.0), small("gmoe", max_epochs=1))
+    search = GridSearchCV(
+        pipe,
+        {"gmoeregressorclassifier__b1": [0.5, 1.0], "gmoeregressorclassifier__expert_hidden": [4, 8]},
+        cv=TimeSeriesSplit(2),
+    ).fit(X, y)
+    assert len(search.cv_results_["params"]) == 4
+    # each candidate's score is its pipeline's next-action accuracy on each test fold
+    train, test = next(TimeSeriesSplit(2).split(X))
+    params = search.cv_results_["params"][0]
+    by_hand = clone(pipe).set_params(**params).fit(X.iloc[train], y.iloc[train])
+    assert search.cv_results_["split0_test_score"][0] == by_hand.score(X.iloc[test], y.iloc[test])
+    assert search.predict_proba(X).shape == (len(X), len(np.unique(y)))
+    # The forecast comes in the units of the final step's input: wrenches per body weight.
+    j = small.targets.index("l_shoe_fz")
+    assert np.abs(search.predict(X)[..., j]).max() < 5
+
+
+def test_groups_make_each_recording_predicted_on_its_own(recording, fitted):
+    X, _ = recording
+    first, second = X.iloc[:400], X.iloc[400:700]
+    both = pd.concat([first, second])
+    groups = np.repeat(["a", "b"], [400, 300])
+    np.testing.assert_allclose(fitted.predict(both, groups=groups)[400:], fitted.predict(second), rtol=1e-5)
+    # without groups, the first frames of the second recording see the end of the first
+    assert not np.allclose(fitted.predict(both)[400], fitted.predict(second)[0])
+
+
+def test_group_k_fold_over_recordings_through_metadata_routing(recording, small):
+    X, y = recording
+    groups = np.repeat([0, 1, 2], len(X) // 3)
+    with sklearn.config_context(enable_metadata_routing=True):
+        est = small("gmoe", max_epochs=1).set_fit_request(groups=True).set_score_request(groups=True)
+        result = cross_validate(est, X, y, cv=GroupKFold(3), params={"groups": groups},
+                                return_estimator=True, return_indices=True)
+    assert result["test_score"].shape == (3,)
+    # each fold trained on two recordings and scored on the third, which it never saw
+    for model, train, test, score in zip(result["estimator"], result["indices"]["train"],
+                                         result["indices"]["test"], result["test_score"]):
+        assert len(np.unique(groups[test])) == 1 and groups[test][0] not in groups[train]
+        assert score == model.score(X.iloc[test], y.iloc[test])
+
+
+def test_pipeline_scores_with_groups_through_metadata_routing(recording, small):
+    X, y = recording
+    groups = np.repeat([0, 1, 2], len(X) // 3)
+    with sklearn.config_context(enable_metadata_routing=True):
+        est = small("gmoe", max_epochs=1).set_fit_request(groups=True).set_score_request(groups=True)
+        pipe = make_pipeline(BodyWeightNormalizer(), est)
+        result = cross_validate(pipe, X, y, cv=GroupKFold(3), params={"groups": groups},
+                                return_estimator=True, return_indices=True)
+    for model, test, score in zip(result["estimator"], result["indices"]["test"], result["test_score"]):
+        assert score == model[-1].score(model[0].transform(X.iloc[test]), y.iloc[test])
+
+
+def test_predict_before_fit_raises_not_fitted(recording, small):
+    X, _ = recording
+    with pytest.raises(NotFittedError):
+        small("gmoe").predict(X)
+
+
+class _InterruptAfter(Callback):
+    """Raises KeyboardInterrupt (as Ctrl-C does) after ``n`` training batches."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def on_batch_end(self, net, training=False, **kwargs):
+        if training:
+            self.n -= 1
+            if self.n == 0:
+                raise KeyboardInterrupt
+
+
+def test_an_interrupted_fit_keeps_the_best_weights_and_warns(recording, small):
+    X, y = recording
+    one_epoch = small("gmoe", max_epochs=1).fit(X, y)
+    batches = one_epoch.history_[-1, "train_batch_count"]
+    est = small("gmoe", max_epochs=3, callbacks=[("stop", _InterruptAfter(batches + 3))])
+    with pytest.warns(UserWarning, match=r"interrupted after 1 complete epoch\(s\).*epoch 1"):
+        est.fit(X, y)
+    assert est.interrupted_ and len(est.history_) == 1 and est.best_epoch() == 1
+    # the three updates of epoch 2 are undone: the network is that of one epoch
+    np.testing.assert_array_equal(est.predict(X), one_epoch.predict(X))
+    assert not one_epoch.interrupted_
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_partial_fit_says_to_use_warm_start(recording, kind, small):
+    X, y = recording
+    est = small(kind)
+    assert not hasattr(est, "partial_fit")  # so that scikit-learn never calls it
+    with pytest.raises(AttributeError, match="has no attribute 'partial_fit'") as error:
+        est.partial_fit(X, y)
+    assert "warm_start=True" in str(error.value.__cause__)
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_declared_classes_fix_the_outputs_whatever_fit_sees(recording, kind, small):
+    X, y = recording
+    actions = sorted(y.unique())
+    part = y != actions[0]  # a fold that lacks one action
+    est = small(kind, max_epochs=1, classes=actions).fit(X[part.to_numpy()], y[part])
+    assert list(est.classes_) == actions
+    assert est.predict_proba(X).shape == (len(X), len(actions))
+    assert set(est.predict_action(X).ravel()) <= set(actions)
+    with pytest.raises(ValueError, match=r"not in classes=.*\['jumping'\] \(first at row 3\)"):
+        small(kind, classes=actions).fit(X.iloc[:50], y.iloc[:50].where(np.arange(50) != 3, "jumping"))
+
+
+def test_warm_start_keeps_the_actions_and_standardization(recording, small):
+    X, y = recording
+    first = y != "walking"
+    est = small("gmoe", max_epochs=1, warm_start=True).fit(X[first.to_numpy()], y[first])
+    classes, mean = est.classes_.copy(), est.scaler_.mean_.copy()
+    est.fit(X.iloc[:800][first.to_numpy()[:800]], y.iloc[:800][first.iloc[:800]])
+    assert len(est.history_) == 2  # the second fit continued the first
+    np.testing.assert_array_equal(est.classes_, classes)
+    np.testing.assert_array_equal(est.scaler_.mean_, mean)
+    with pytest.raises(ValueError, match=r"actions not in the network trained on.*'walking'"):
+        est.fit(X, y)
+
+
+def test_predict_returns_only_the_steps_and_targets_asked_for(recording, fitted):
+    X, _ = recording
+    full = fitted.predict(X)
+    names = list(fitted.target_names_)
+    part = fitted.predict(X, steps=[5, 1], targets=[names[2], names[0]])
+    np.testing.assert_array_equal(part, full[:, [4, 0]][:, :, [2, 0]])
+    np.testing.assert_array_equal(fitted.predict(X, targets=[1]), full[:, :, [1]])
+    with pytest.raises(ValueError, match="steps must be horizon steps from 1 to 5"):
+        fitted.predict(X, steps=[0])
+    with pytest.raises(ValueError, match="targets names channels that are not in"):
+        fitted.predict(X, targets=["l_shoe_tz"])
+
+
+def test_evaluate_matches_a_hand_computed_accuracy_and_mae(recording, fitted, small):
+    X, y = recording
+    metrics = fitted.evaluate(X, y, per_step=True)
+    assert metrics["accuracy"].shape == (5,)
+    actions = fitted.predict_action(X)
+    motion = fitted.predict(X)
+    frames = np.arange(4, len(X) - 5)  # a full window behind, a full horizon ahead
+    future = frames[:, None] + np.arange(1, 6)
+    hand_accuracy = (actions[frames] == y.to_numpy()[future]).mean(axis=0)
+    np.testing.assert_allclose(metrics["accuracy"], hand_accuracy)
+    scale = fitted.scaler_.scale_[fitted.target_indices_]
+    truth = X[small.targets].to_numpy()[future]
+    hand_mae = (np.abs(motion[frames] - truth) / scale).mean(axis=(0, 2))
+    np.testing.assert_allclose(metrics["mae"], hand_mae, rtol=1e-4)
+    assert fitted.score(X, y) == pytest.approx(hand_accuracy[0])
+    overall = fitted.evaluate(X, y)
+    assert overall["accuracy"] == pytest.approx(hand_accuracy.mean())
+    assert overall["total_loss"] == pytest.approx(overall["action_loss"] + 0.2 * overall["motion_loss"], rel=1e-5)
+
+
+def test_actions_unseen_in_fit_count_as_errors(recording, fitted):
+    X, y = recording
+    renamed = y.replace({"walking": "jumping"})
+    with pytest.warns(UserWarning, match=r"not seen in fit: \['jumping'\]"):
+        metrics = fitted.evaluate(X, renamed, per_step=True)
+    reference = fitted.evaluate(X, y, per_step=True)
+    frames = np.arange(4, len(X) - 5)
+    future = frames[:, None] + np.arange(1, 6)
+    walking = (y.to_numpy()[future] == "walking").mean(axis=0)
+    correct_walking = ((fitted.predict_action(X)[frames] == "walking") & (y.to_numpy()[future] == "walking")).mean(axis=0)
+    np.testing.assert_allclose(metrics["accuracy"], reference["accuracy"] - correct_walking)
+    assert walking.min() > 0
+    # the action loss is the cross-entropy over the frames of known actions only
+    proba = fitted.predict_action_proba(X)[frames]
+    truth = y.to_numpy()[future]
+    known = truth != "walking"
+    codes = np.searchsorted(fitted.classes_, np.where(known, truth, fitted.classes_[0]))
+    picked = np.take_along_axis(proba, codes[..., None], axis=2)[..., 0]
+    expected = [-np.log(picked[known[:, k], k]).mean() for k in range(5)]
+    np.testing.assert_allclose(metrics["action_loss"], expected, rtol=1e-4)
+
+
+def test_weight_penalties_enter_the_total_loss(recording, small):
+    X, y = recording
+    plain = small("gmoe", max_epochs=1).fit(X, y)
+    penalized = small("gmoe", max_epochs=1, l1=1e-3, l2=1e-3).fit(X, y)
+    metrics = penalized.evaluate(X, y)
+    assert metrics["total_loss"] > metrics["action_loss"] + 0.2 * metrics["motion_loss"]
+    plain_metrics = plain.evaluate(X, y)
+    assert plain_metrics["total_loss"] == pytest.approx(
+        plain_metrics["action_loss"] + 0.2 * plain_metrics["motion_loss"], rel=1e-5
+    )

@@ -1,0 +1,76 @@
+"""The training callbacks: early stopping keeps the best weights and is no interruption; experts are switched off exactly where they do not help; the per-epoch scores."""
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+
+def test_early_stopping_keeps_the_best_validation_weights(recording, small):
+    X, y = recording
+    # the paper's training (one rate, MSE, total loss watched): evaluate's total loss is its loss
+    est = small("gmoe", max_epochs=8, patience=2, lr=0.05, gate_lr=None, monitor="valid_loss",
+                tol=0.01, motion_loss="mse").fit(X, y)
+    cut = round(len(X) * 0.8)
+    # "best" as Keras and skorch mean it: the last epoch that improved by at least 0.01
+    best = dict(est.callbacks_)["early_stopping"].best_epoch_
+    assert len(est.history_) < 8 or best < 8
+    expected = est.history_[best - 1, "valid_loss"]
+    assert est.evaluate(X.iloc[cut:], y.iloc[cut:])["total_loss"] == pytest.approx(expected, rel=1e-4)
+    assert {"valid_action_loss", "valid_accuracy", "valid_mae"} <= set(est.history_[-1])
+
+
+def test_experts_that_never_help_are_switched_off(recording, small):
+    X, y = recording
+    # Steps far too large: every epoch's experts forecast worse than the linear path alone.
+    est = small("gmoe", window=3, max_epochs=3, lr=10.0).fit(X, y)
+    stopping = dict(est.callbacks_)["early_stopping"]
+    assert stopping.experts_off_.all() and len(stopping.experts_off_) == est.horizon
+    assert min(est.history_[:, "valid_mae"]) > stopping.start_score_
+    head = est.module_.expert_head
+    assert torch.all(head.weight == 0) and torch.all(head.bias == 0)
+    # The forecast is then the last frame plus the linear path, whatever the gate says.
+    Z = torch.as_tensor(est.units_.to_inputs(X.to_numpy())[0])
+    window = Z[100:103][None]
+    with torch.no_grad():
+        expected = est.module_.shared_forecast(window)[0].numpy()
+    np.testing.assert_allclose(est.units_.to_units(expected), est.predict(X)[102], rtol=1e-5, atol=1e-5)
+
+
+def test_experts_that_help_are_kept(recording, small):
+    X, y = recording
+    # A setting in which the experts do help on this short recording (with the gate's linear
+    # path they do at only two of the five steps).
+    est = small("gmoe", window=3, max_epochs=3, lr=1e-3, linear_gate=None).fit(X, y)
+    stopping = dict(est.callbacks_)["early_stopping"]
+    assert min(est.history_[:, "valid_mae"]) < stopping.start_score_
+    assert not stopping.experts_off_.all() and torch.any(est.module_.expert_head.weight != 0)
+    # Where the experts stay on, they beat the shared part on validation; elsewhere they are 0.
+    head = est.module_.expert_head.weight.detach().reshape(*est.module_.expert_head.weight.shape[:2],
+                                                           est.horizon, -1)
+    off = torch.as_tensor(stopping.experts_off_)
+    assert torch.all(head[:, :, off] == 0) and torch.any(head[:, :, ~off] != 0)
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_early_stopping_is_no_interruption(recording, kind, small):
+    # skorch's early stopping ends training by raising KeyboardInterrupt, as Ctrl-C does
+    X, y = recording
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "Training interrupted" warning
+        est = small(kind, max_epochs=30, patience=1, tol=10.0).fit(X, y)
+    assert len(est.history_) == 2 and not est.interrupted_  # stopped by the patience of 1
+
+
+def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording, small):
+    X, y = recording
+    est = small("gmoe", max_epochs=6, validation_fraction=0.0).fit(X, y)
+    assert len(est.history_) == 6
+    # each epoch's score is the mean over its batches, weighted by the batch sizes
+    for epoch in est.history_:
+        sizes = np.array([batch["train_batch_size"] for batch in epoch["batches"]])
+        for key in ["train_loss", "train_action_loss", "train_motion_loss", "train_accuracy", "train_mae"]:
+            values = np.array([batch[key] for batch in epoch["batches"]])
+            assert epoch[key] == pytest.approx((values * sizes).sum() / sizes.sum(), rel=1e-9)
+    np.testing.assert_allclose(est.history_[:, "event_lr"], [est.lr] * 5 + [0.9 * est.lr])

@@ -1,0 +1,119 @@
+"""The closed-form linear paths: the experts' shared ridge regression of the change and the gate's logistic regression, with their penalties chosen on validation."""
+
+import numpy as np
+import torch
+
+
+def test_the_linear_path_is_a_ridge_regression_of_the_change(recording, small):
+    from sklearn.linear_model import Ridge
+
+    from sklearn_gmoe.linear import ridge_features
+
+    X, y = recording
+    est = small("gmoe", window=3, max_epochs=1).fit(X, y)
+    assert est.linear_alpha_ in est.alphas
+    Z = est.units_.to_inputs(X.to_numpy())[0].astype(np.float64)
+    targets = est.target_indices_
+    train_end = round(len(X) * 0.8)
+    t = np.arange(2, train_end - 5)  # training frames with a full window and horizon
+    windows = Z[t[:, None] + np.arange(-2, 1)]
+    change = Z[t[:, None] + np.arange(1, 6)][:, :, targets] - Z[t][:, None, targets]
+    ridge = Ridge(alpha=est.linear_alpha_).fit(ridge_features(windows, targets), change.reshape(len(t), -1))
+    linear = est.module_.linear
+    with torch.no_grad():
+        path = linear(torch.as_tensor(windows.reshape(len(t), -1), dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(path, ridge.predict(ridge_features(windows, targets)), rtol=1e-3, atol=1e-4)
+    assert not linear.weight.requires_grad  # fixed while the experts train
+
+
+def test_the_linear_gate_is_a_logistic_regression_of_the_actions(recording, small):
+    from sklearn.linear_model import LogisticRegression
+
+    X, y = recording
+    # One horizon step, so that the gate's linear path is one scikit-learn LogisticRegression.
+    est = small("gmoe", window=2, horizon=1, Cs=(0.01,), max_epochs=1, validation_fraction=0.0,
+                experts_per_action=2).fit(X, y)
+    np.testing.assert_array_equal(est.gate_C_, [0.01])
+    Z = est.units_.to_inputs(X.to_numpy())[0].astype(np.float64)
+    t = np.arange(1, len(X) - 1)  # frames with a full window and horizon
+    windows = Z[t[:, None] + np.arange(-1, 1)].reshape(len(t), -1)
+    codes = np.searchsorted(est.classes_, np.asarray(y)[t + 1])
+    logistic = LogisticRegression(C=0.01, max_iter=1000, tol=1e-8).fit(windows, codes)
+    gate = est.module_.linear_gate
+    with torch.no_grad():
+        logits = gate(torch.as_tensor(windows, dtype=torch.float32)).numpy().astype(np.float64)
+    # Both experts of an action carry its logit: summed, their weights are its probability.
+    np.testing.assert_array_equal(logits[:, 0::2], logits[:, 1::2])
+    proba = np.exp(logits[:, 0::2]) / np.exp(logits[:, 0::2]).sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(proba, logistic.predict_proba(windows), atol=1e-3)
+    assert not gate.weight.requires_grad  # fixed while the gate's dense layers train
+
+
+def test_the_linear_gate_penalty_is_chosen_on_validation(recording, small):
+    from sklearn_gmoe.linear import fit_logistic
+
+    X, y = recording
+    est = small("gmoe", Cs=(1e-4, 0.1), max_epochs=1).fit(X, y)
+    # The weaker penalty forecasts the actions of this recording far better at every step (as
+    # the fit shows on its validation part): an all-but-flat gate is never chosen.
+    np.testing.assert_array_equal(est.gate_C_, [0.1] * est.horizon)
+    features = torch.randn(50, 3)
+    codes = torch.zeros(50, 2, dtype=torch.int64)
+    _, _, C = fit_logistic((features, codes), None, 2, (10.0, 0.1, 1.0))
+    np.testing.assert_array_equal(C, [1.0, 1.0])  # without validation, the middle one
+
+
+def test_each_step_of_the_linear_gate_has_its_own_penalty():
+    from sklearn_gmoe.linear import fit_logistic
+
+    # Step 0's action follows the first feature, step 1's is noise: on validation, step 0 wants
+    # the weak penalty, step 1 the strong one (its best gate is the class prior).
+    generator = torch.Generator().manual_seed(0)
+    # 30 features for 100 training samples: the weak penalty fits step 1's noise.
+    features = torch.randn(400, 30, generator=generator)
+    codes = torch.stack([(features[:, 0] > 0).long(), torch.randint(0, 2, (400,), generator=generator)], 1)
+    train, valid = (features[:100], codes[:100]), (features[100:], codes[100:])
+    coef, intercept, C = fit_logistic(train, valid, 2, (1e-4, 10.0))
+    np.testing.assert_array_equal(C, [10.0, 1e-4])
+    assert abs(coef[1, 0] - coef[0, 0]) > 1.0  # step 0: a steep boundary on the first feature
+    assert float(coef[2:].abs().max()) < 1e-2  # step 1: all but flat
+
+
+def test_fit_ridge_is_scikit_learns_ridge_for_the_alpha_of_the_best_validation_mae():
+    from sklearn.linear_model import Ridge
+
+    from sklearn_gmoe.linear import fit_ridge
+
+    rng = np.random.default_rng(0)
+    features = rng.normal(size=(120, 6))
+    targets = features @ rng.normal(size=(6, 3)) + 0.5 + rng.normal(scale=2.0, size=(120, 3))
+    train, valid = (features[:80], targets[:80]), (features[80:], targets[80:])
+    alphas = (0.01, 10.0, 1e4)
+    coef, intercept, alpha = fit_ridge(*train, valid, alphas)
+    maes = {a: np.abs(Ridge(alpha=a).fit(*train).predict(valid[0]) - valid[1]).mean() for a in alphas}
+    assert alpha == min(maes, key=maes.get)
+    ridge = Ridge(alpha=alpha).fit(*train)
+    np.testing.assert_allclose(coef, ridge.coef_, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(intercept, ridge.intercept_, rtol=1e-8)
+    # without validation samples, generalized cross-validation chooses
+    from sklearn.linear_model import RidgeCV
+
+    _, _, alpha = fit_ridge(*train, None, alphas)
+    assert alpha == RidgeCV(alphas=alphas).fit(*train).alpha_
+
+
+def test_the_folded_weights_are_the_same_linear_map_of_the_window():
+    from sklearn_gmoe.linear import fold_ridge_features, ridge_features
+
+    rng = np.random.default_rng(1)
+    windows = rng.normal(size=(7, 3, 4))  # 7 windows of 3 frames of 4 channels
+    targets = [0, 2]
+    coef = rng.normal(size=(5, 4 * 4))  # 5 outputs on (window + 1) x channels features
+    weight = fold_ridge_features(coef, 3, 4, targets)
+    np.testing.assert_allclose(windows.reshape(7, -1) @ weight.T,
+                               ridge_features(windows, targets) @ coef.T, rtol=1e-12, atol=1e-12)
+    # the features: target channels relative to the last frame, then the last frame
+    features = ridge_features(windows, targets).reshape(7, 4, 4)
+    np.testing.assert_allclose(features[:, :3, targets], windows[:, :, targets] - windows[:, -1:, targets])
+    np.testing.assert_array_equal(features[:, :3, [1, 3]], windows[:, :, [1, 3]])
+    np.testing.assert_array_equal(features[:, 3], windows[:, -1])

@@ -1,0 +1,87 @@
+"""The input checks: every bad frame, label, channel and parameter gets an error that names it."""
+
+import numpy as np
+import pytest
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_frames_name_the_channel_and_row(recording, bad, small):
+    X, y = recording
+    X = X.copy()
+    X.iloc[17, 3] = bad
+    with pytest.raises(ValueError, match=rf"channel '{X.columns[3]}' at row 17"):
+        small("gmoe").fit(X, y)
+
+
+def test_bad_labels_and_lengths_are_explained(recording, small):
+    X, y = recording
+    with pytest.raises(ValueError, match="y has 99 labels but X has 100 frames"):
+        small("gmoe").fit(X.iloc[:100], y.iloc[:99])
+    labels = y.iloc[:200].astype(object).copy()
+    labels.iloc[7] = np.nan
+    with pytest.raises(ValueError, match="missing label at row 7.*keep_default_na"):
+        small("gmoe").fit(X.iloc[:200], labels)
+    with pytest.raises(ValueError, match="at least window \\+ horizon = 10 frames"):
+        small("gmoe", validation_fraction=0.0).fit(X.iloc[:8], y.iloc[:8])
+
+
+def test_non_numeric_channels_are_named(recording, small):
+    X, y = recording
+    X = X.iloc[:200].copy()
+    X["label"] = y.iloc[:200]
+    with pytest.raises(ValueError, match=r"non-numeric channels \['label'\]"):
+        small("gmoe").fit(X, y.iloc[:200])
+
+
+def test_missing_or_reordered_channels_at_predict(recording, fitted):
+    X, _ = recording
+    with pytest.raises(ValueError, match=r"missing \['l_shoe_fz'\]"):
+        fitted.predict(X.drop(columns="l_shoe_fz"))
+    with pytest.raises(ValueError, match="another order.*column 0 is 'r_shoe_tz'"):
+        fitted.predict(X[X.columns[::-1]])
+    with pytest.raises(ValueError, match="X has 143 features, but GMoERegressorClassifier is expecting 144 features"):
+        fitted.predict(X.to_numpy()[:, :-1])
+
+
+def test_duplicate_channel_names_are_an_error(recording, small):
+    X, y = recording
+    twice = X.rename(columns={X.columns[1]: X.columns[0]})
+    with pytest.raises(ValueError, match=rf"duplicate channel names \['{X.columns[0]}'\]"):
+        small("gmoe").fit(twice, y)
+
+
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        ({"window": 0}, "window"),
+        ({"horizon": 0}, "horizon"),
+        ({"b1": -1.0}, "b1"),
+        ({"b2": -0.1}, "b2"),
+        ({"validation_fraction": 1.0}, "validation_fraction"),
+        ({"targets": ["no_such_channel"]}, r"not in the columns of X: \['no_such_channel'\]"),
+    ],
+)
+def test_invalid_hyperparameters_are_named(recording, params, match, small):
+    X, y = recording
+    with pytest.raises(ValueError, match=match):
+        small("gmoe", **params).fit(X.iloc[:200], y.iloc[:200])
+
+
+def test_groups_give_the_recording_of_each_frame():
+    from sklearn_gmoe.validation import check_groups
+
+    assert check_groups(None, 4) is None
+    np.testing.assert_array_equal(check_groups(["a", "a", "b"], 3), ["a", "a", "b"])
+    with pytest.raises(ValueError, match="expected 3 values, got shape \\(2,\\)"):
+        check_groups([0, 1], 3)
+
+
+def test_frames_named_by_position_without_channel_names(fitted, recording):
+    from sklearn_gmoe.validation import check_frames
+
+    X, _ = recording
+    values = X.to_numpy()[:10].copy()
+    values[4, 7] = np.nan
+    with pytest.warns(UserWarning, match="no channel names"), \
+            pytest.raises(ValueError, match=rf"NaN in channel '{X.columns[7]}' at row 4;"):
+        check_frames(fitted, values, reset=False)

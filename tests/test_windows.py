@@ -1,0 +1,93 @@
+"""Windows and mini-batches: training windows stay inside their recording and before validation, batches are shuffled and never hold one window."""
+
+import numpy as np
+import pytest
+from skorch.callbacks import Callback
+
+
+def test_no_training_batch_holds_a_single_window():
+    from sklearn_gmoe.windows import NoSingletonBatches
+
+    for n in range(1, 100):
+        batches = list(NoSingletonBatches(range(n), 32))
+        assert min(len(b) for b in batches) >= 2, n
+        assert len(batches) == -(-n // 32)
+        if n > 1:  # every window once
+            assert sorted(i for b in batches for i in b) == list(range(n))
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+@pytest.mark.parametrize("n_windows", [1, 33, 65])
+def test_fit_works_when_the_last_batch_would_hold_one_window(recording, kind, n_windows, small):
+    X, y = recording
+    # window 5 and horizon 5: a recording of n frames has n - 9 full windows
+    n = n_windows + 9
+    est = small(kind, max_epochs=1, validation_fraction=0.0, batch_size=32).fit(X.iloc[:n], y.iloc[:n])
+    # batch normalization trained on every window, none in a batch of its own
+    sizes = [batch["train_batch_size"] for batch in est.history_[-1, "batches"]]
+    assert min(sizes) >= 2 and sum(sizes) == max(n_windows, 2)
+
+
+class _DatasetSizes(Callback):
+    def on_train_begin(self, net, **kwargs):
+        self.sizes = None
+
+    def on_epoch_begin(self, net, dataset_train=None, dataset_valid=None, **kwargs):
+        self.sizes = (len(dataset_train), len(dataset_valid))
+
+
+def test_training_windows_stay_inside_recordings_and_before_validation(recording, small):
+    X, y = recording
+    X, y = X.iloc[:1000], y.iloc[:1000]
+    groups = np.repeat([0, 1], [300, 700])
+    sizes = _DatasetSizes()
+    small("gmoe", max_epochs=1, callbacks=[("sizes", sizes)]).fit(X, y, groups=groups)
+    # validation = last 200 frames; window 5 and horizon 5 need 9 frames beyond each start
+    assert sizes.sizes == ((300 - 9) + (500 - 9), 200 - 9)
+
+
+class _FirstBatches(Callback):
+    def initialize(self):
+        self.batches = []
+        return self
+
+    def on_batch_begin(self, net, batch=None, training=False, **kwargs):
+        if training and len(self.batches) < len(net.history_):
+            self.batches.append(batch[0].clone())
+
+
+def test_mini_batches_are_shuffled_every_epoch(recording, small):
+    X, y = recording
+    first = _FirstBatches()
+    est = small("gmoe", callbacks=[("first", first)]).fit(X, y)
+    in_order = est.scaler_.transform(X.to_numpy()[:36]).astype(np.float32)
+    assert not np.allclose(first.batches[0].numpy()[:, -1], in_order[4:36])
+    assert not np.allclose(first.batches[0], first.batches[1])
+
+
+def test_forward_chunks_are_one_forward_pass_cut_in_chunks(fitted, recording, monkeypatch):
+    from sklearn_gmoe import windows
+
+    X, _ = recording
+    Xs, _ = fitted.units_.to_inputs(X.to_numpy()[:50])
+    rows = np.arange(46)[:, None] + np.arange(5)  # 46 windows of 5 frames
+    whole = list(windows.forward_chunks(fitted.module_, Xs, rows))
+    monkeypatch.setattr(windows, "PREDICT_CHUNK", 20)
+    chunks = list(windows.forward_chunks(fitted.module_, Xs, rows))
+    assert [part for part, *_ in chunks] == [slice(0, 20), slice(20, 40), slice(40, 46)]
+    for i in (1, 2, 3):  # log-probabilities, motion, variance
+        np.testing.assert_allclose(np.concatenate([chunk[i] for chunk in chunks]), whole[0][i],
+                                   rtol=1e-5, atol=1e-6)
+    gate_only = list(windows.forward_chunks(fitted.module_, Xs, rows, motion=False))
+    assert gate_only[-1][2] is None
+    np.testing.assert_allclose(np.concatenate([chunk[1] for chunk in gate_only]), whole[0][1],
+                               rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("steps", [[0], [6], [1.0], [], [[1, 2]]])
+def test_horizon_steps_outside_the_horizon_are_an_error(steps):
+    from sklearn_gmoe.windows import horizon_steps
+
+    with pytest.raises(ValueError, match="steps must be horizon steps from 1 to 5"):
+        horizon_steps(steps, 5)
+    assert list(horizon_steps(None, 3)) == [0, 1, 2]
