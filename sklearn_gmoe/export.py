@@ -127,9 +127,10 @@ def export_onnx(estimator, path, *, opset=17):
         dtype=torch.float32,
     )
     path = str(path)
-    names = getattr(estimator, "feature_names_in_", None)
+    # the estimator's own channels: the Pipeline's steps before it can only pass them through
+    names = getattr(net, "feature_names_in_", None)
     if names is None:
-        names = [f"x{i}" for i in range(estimator.n_features_in_)]
+        names = [f"x{i}" for i in range(net.n_features_in_)]
     metadata = {
         "classes": json.dumps(np.asarray(net.classes_).tolist()),
         "target_names": json.dumps(np.asarray(net.target_names_).tolist()),

@@ -57,9 +57,6 @@ def test_onnx_refuses_transformers_it_cannot_export(online_models, online_record
         export_onnx(pipeline, tmp_path / "model.onnx")
 
 
-@pytest.mark.xfail(strict=True, raises=AttributeError,
-                   reason="export_onnx reads feature_names_in_ and n_features_in_ of the Pipeline, "
-                          "which a 'passthrough' first step lacks, not of its final estimator")
 def test_a_pipeline_of_passthrough_steps_exports_its_estimator(online_models, online_recording,
                                                                 tmp_path):
     ort = pytest.importorskip("onnxruntime")
