@@ -269,7 +269,13 @@ def test_weight_penalties_enter_the_total_loss(recording, small):
     plain = small("gmoe", max_epochs=1).fit(X, y)
     penalized = small("gmoe", max_epochs=1, l1=1e-3, l2=1e-3).fit(X, y)
     metrics = penalized.evaluate(X, y)
-    assert metrics["total_loss"] > metrics["action_loss"] + 0.2 * metrics["motion_loss"]
+    # the penalties of every weight matrix (not biases, not normalization scales)
+    weights = [p.detach().double() for name, p in penalized.module_.named_parameters()
+               if p.dim() >= 2 and name.rsplit(".", 1)[-1].startswith("weight")]
+    penalty = 1e-3 * sum(float(w.abs().sum()) for w in weights) + 1e-3 * sum(float(w.square().sum()) for w in weights)
+    assert penalty > 0.1
+    assert metrics["total_loss"] == pytest.approx(
+        metrics["action_loss"] + 0.2 * metrics["motion_loss"] + penalty, rel=1e-5)
     plain_metrics = plain.evaluate(X, y)
     assert plain_metrics["total_loss"] == pytest.approx(
         plain_metrics["action_loss"] + 0.2 * plain_metrics["motion_loss"], rel=1e-5

@@ -15,7 +15,8 @@ def test_early_stopping_keeps_the_best_validation_weights(recording, small):
     cut = round(len(X) * 0.8)
     # "best" as Keras and skorch mean it: the last epoch that improved by at least 0.01
     best = dict(est.callbacks_)["early_stopping"].best_epoch_
-    assert len(est.history_) < 8 or best < 8
+    # this rate overshoots: training stops two epochs (the patience) after the best one
+    assert best < 6 and len(est.history_) == best + 2
     expected = est.history_[best - 1, "valid_loss"]
     assert est.evaluate(X.iloc[cut:], y.iloc[cut:])["total_loss"] == pytest.approx(expected, rel=1e-4)
     assert {"valid_action_loss", "valid_accuracy", "valid_mae"} <= set(est.history_[-1])

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 from sklearn.utils.estimator_checks import check_estimator
 
 from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier
@@ -44,7 +45,13 @@ def test_experts_per_action_multiplies_the_experts(recording, small):
     one = small("gmoe", max_epochs=1).fit(X, y)
     two = small("gmoe", max_epochs=1, experts_per_action=2).fit(X, y)
     assert two.module_.n_experts == 2 * one.module_.n_experts == 2 * len(one.classes_)
-    np.testing.assert_allclose(two.predict_proba(X).sum(axis=1), 1.0, rtol=1e-5)
+    # an action's probability is the summed gate weight of its two experts
+    Z = torch.as_tensor(two.units_.to_inputs(X.to_numpy())[0])
+    windows = Z[np.arange(100, 110)[:, None] + np.arange(-4, 1)]
+    with torch.no_grad():
+        weights = two.module_.eval().gate_log_weights(windows).exp().numpy()  # (10, 5, 8)
+    pairs = weights.reshape(10, 5, len(two.classes_), 2).sum(axis=-1)
+    np.testing.assert_allclose(two.predict_action_proba(X)[100:110], pairs, rtol=1e-5, atol=1e-7)
 
 
 # The common checks fit on a few random rows: a window of one frame and a horizon of one, so
