@@ -18,7 +18,7 @@ import pandas as pd
 import torch
 
 from .preprocessing import split_pipeline
-from .network import GMoEStepper, WindowStepper
+from .steppers import GMoEStepper, WindowStepper
 
 __all__ = ["Forecast", "OnlinePredictor"]
 

@@ -1,0 +1,254 @@
+"""The networks of :mod:`~sklearn_gmoe.network` evaluated one new frame at a time, as the
+online predictor needs: the same function as the network's forward pass on the last ``window``
+frames, with less work per frame.
+
+:class:`WindowStepper` runs any network on a ring buffer of frames; :class:`GMoEStepper`
+restates the GMoE network for one window (input projections computed once per frame, batch
+normalizations folded, preallocated buffers).
+"""
+
+import numpy as np
+import torch
+from torch import nn
+
+from .network import GMoENetwork
+
+__all__ = ["WindowStepper", "GMoEStepper"]
+
+
+class WindowStepper:
+    """Runs a network on the last ``window`` standardized frames, one new frame at a time.
+
+    The frames live in a ring buffer written twice (at ``i`` and ``i + window``), so the window
+    in time order is always the contiguous slice ``frames[i + 1 : i + 1 + window]``: no copy and
+    no allocation per frame. The buffers are torch tensors with numpy views of the same memory:
+    numpy does the small element-wise work (less overhead per call), torch the matrix products.
+    """
+
+    def __init__(self, module, window, n_channels, device="cpu"):
+        self.window = window
+        self.module = module
+        self.device = torch.device(device)
+        self.frames = torch.zeros(2 * window, n_channels)
+        self._frames = self.frames.numpy()
+        self.position = -1  # ring index of the newest frame; -1 before the first
+
+    def reset(self):
+        self.position = -1
+
+    def push(self, x):
+        """Add a standardized frame ``x`` (n_channels,); return ``(proba, motion, variance)``
+        of its window.
+
+        ``proba`` is ``(horizon, n_classes)``, ``motion`` ``(horizon, n_targets)`` standardized,
+        ``variance`` its variance (None without a spread), float32 arrays. The first frame after :meth:`reset` fills the whole window, as the
+        estimators pad a recording's first windows with its earliest frame.
+        """
+        fill = self.position < 0
+        self.position = 0 if fill else (self.position + 1) % self.window
+        if fill:
+            self._frames[:] = x
+        else:
+            self._frames[self.position] = x
+            self._frames[self.position + self.window] = x
+        self._store(fill)
+        return self._forward(self.position + 1)
+
+    def _store(self, fill):
+        """Per-frame work on the newest frame, ``frames[position]``."""
+
+    def _forward(self, start):
+        self.module.eval()
+        window = self.frames[None, start : start + self.window].to(self.device)
+        log_proba, motion, *variance = self.module(window)
+        variance = variance[0][0].cpu().numpy() if variance else None
+        return log_proba[0].exp().cpu().numpy(), motion[0].cpu().numpy(), variance
+
+
+class GMoEStepper(WindowStepper):
+    """The function of :class:`~sklearn_gmoe.network.GMoENetwork` for one window, restated.
+
+    The same function, computed with less work and fewer operations per frame:
+
+    - an expert's LSTM input projection of a frame does not depend on the frame's position in
+      the window, so it is computed once, when the frame arrives, and kept in a ring buffer;
+    - the batch normalizations (their inference statistics) are folded into the dense layers
+      that follow them, and dropout, an identity at inference, is dropped;
+    - the LSTM gates are reordered to (input, forget, output, cell) and the first three scaled
+      by 1/2 (exact in floating point), so that one ``tanh`` gives all the gates:
+      ``sigmoid(x) = (1 + tanh(x / 2)) / 2``;
+    - the outputs go into preallocated buffers;
+    - a residual network adds the last frame's targets, and each linear path (of the experts,
+      of the gate) one product of the window (already contiguous in the ring buffer) with its
+      weights;
+    - with a spread, the experts' log-scales come from the same product as their forecasts (the
+      two heads side by side), and :func:`~sklearn_gmoe.network.spread_variance` and
+      :func:`~sklearn_gmoe.network.mixture_moments` are
+      restated in numpy on preallocated buffers.
+
+    :meth:`build` returns None for a network it does not know, which then runs as it is
+    (:class:`WindowStepper`).
+    """
+
+    @classmethod
+    def build(cls, module, window, n_channels):
+        if type(module) is not GMoENetwork:
+            return None
+        gate = _fold_dense_layers(module.gate)
+        return None if gate is None else cls(module, window, n_channels, gate)
+
+    def __init__(self, module, window, n_channels, gate):
+        super().__init__(module, window, n_channels)
+        lstm = module.expert_lstm
+        self.n_experts, self.hidden = experts, hidden = lstm.n_experts, lstm.hidden_size
+        self.horizon, self.n_classes = module.horizon, module.n_classes
+        self.gate = gate
+        self.gate_out = [torch.empty(1, bias.shape[0]) for _, bias, _ in gate]
+        with torch.no_grad():
+            order = [0, 1, 3, 2]  # i, f, g, o -> i, f, o, g
+            halve = torch.tensor([0.5, 0.5, 0.5, 1.0])[:, None]
+
+            def gates_last(weight):  # (..., experts * 4 * hidden) reordered and scaled
+                blocks = weight.detach().cpu().reshape(*weight.shape[:-1], 4, hidden)
+                return (blocks[..., order, :] * halve).reshape(weight.shape).contiguous()
+
+            self.w_ih = gates_last(lstm.weight_ih.reshape(-1, experts, 4 * hidden)).reshape(
+                -1, experts * 4 * hidden
+            )
+            self.bias = gates_last(lstm.bias).reshape(-1)
+            self.w_hh = gates_last(lstm.weight_hh)
+            # The expert batch norm folded into each expert's dense head.
+            scale, shift = _batch_norm_affine(module.expert_norm.norm)
+            weight = module.expert_head.weight.detach().cpu()
+            self.head_weight = (scale.reshape(experts, hidden, 1) * weight).contiguous()
+            self.head_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
+            self.head_bias += module.expert_head.bias.detach().cpu()[:, None]
+            self.spread = module.spread
+            if module.spread is not None:  # the same folding for the spread head, side by side
+                weight = module.expert_spread.weight.detach().cpu()
+                spread_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
+                spread_bias += module.expert_spread.bias.detach().cpu()[:, None]
+                self.head_weight = torch.cat(
+                    [self.head_weight, scale.reshape(experts, hidden, 1) * weight], dim=-1
+                ).contiguous()
+                self.head_bias = torch.cat([self.head_bias, spread_bias], dim=-1)
+        self.targets = module.target_indices.cpu().numpy() if module.residual else None
+        self.linear, self.linear_gate = (
+            None if layer is None
+            else (layer.weight.detach().cpu().T.contiguous(), layer.bias.detach().cpu().clone())
+            for layer in (module.linear, module.linear_gate)
+        )
+        if self.linear is not None:
+            self.shared = torch.empty(1, self.linear[1].shape[0])
+        if self.linear_gate is not None:
+            self.gate_linear_out = torch.empty(1, self.linear_gate[1].shape[0])
+        self.projections = torch.zeros(self.window, experts, 1, 4 * hidden)
+        self.gates = torch.empty(experts, 1, 4 * hidden)
+        self.state = torch.empty(experts, 1, hidden)  # h
+        self.experts = torch.empty(experts, 1, self.head_weight.shape[-1])  # (and log-scales)
+        shape = (experts, module.horizon, module.n_targets)
+        outputs = self.experts.numpy().reshape(experts, -1)
+        self._experts = outputs[:, : shape[1] * shape[2]].reshape(shape)
+        self._weighted = np.empty(shape, np.float32)
+        if self.spread is not None:
+            self._log_scales = outputs[:, shape[1] * shape[2] :].reshape(shape)
+            self._deviation = np.empty(shape, np.float32)
+        self._gates, self._state = self.gates.numpy(), self.state.numpy()
+        self._cell = np.empty((experts, 1, hidden), np.float32)
+        self._product = np.empty_like(self._cell)
+        # Views of the buffers, made once: indexing a tensor costs more than a list.
+        window = self.window
+        self._newest = [self.frames[k : k + 1] for k in range(window)]
+        self._slots = [self.projections[k] for k in range(window)]
+        self._windows = [self.frames[k : k + window].view(1, -1) for k in range(window + 1)]
+
+    def _store(self, fill):
+        slot = self._slots[self.position]
+        torch.addmm(self.bias, self._newest[self.position], self.w_ih, out=slot.view(1, -1))
+        if fill:
+            self.projections.copy_(slot.expand_as(self.projections))
+
+    def _forward(self, start):
+        # Gate: logits of the experts at each horizon step -> mixture weights and actions.
+        x = self._windows[start]
+        for (weight, bias, relu), out in zip(self.gate, self.gate_out):
+            x = torch.addmm(bias, x, weight, out=out)
+            if relu:
+                x.relu_()
+        if self.linear_gate is not None:
+            x += torch.addmm(self.linear_gate[1], self._windows[start], self.linear_gate[0],
+                             out=self.gate_linear_out)
+        weights = torch.softmax(x.view(self.horizon, self.n_experts), dim=-1).numpy()
+        proba = weights
+        if self.n_experts > self.n_classes:  # an action's probability is that of its experts
+            proba = weights.reshape(self.horizon, self.n_classes, -1).sum(-1)
+        # Experts: LSTMs over the window from a zero state; the last state feeds the heads.
+        hidden, g, c, h, product = self.hidden, self._gates, self._cell, self._state, self._product
+        i, f, o, cell = (g[..., k * hidden : (k + 1) * hidden] for k in range(4))
+        ifo = g[..., : 3 * hidden]
+        for step in range(self.window):
+            projection = self._slots[(start + step) % self.window]
+            if step:
+                torch.baddbmm(projection, self.state, self.w_hh, out=self.gates)
+            else:  # zero initial state: the gates are the input projection
+                self.gates.copy_(projection)
+            np.tanh(g, out=g)
+            ifo *= 0.5
+            ifo += 0.5
+            if step:
+                c *= f
+                c += np.multiply(i, cell, out=product)
+            else:
+                np.multiply(i, cell, out=c)
+            np.multiply(o, np.tanh(c, out=h), out=h)
+        torch.baddbmm(self.head_bias, self.state, self.head_weight, out=self.experts)
+        experts, p = self._experts, weights.T[:, :, None]  # (experts, horizon, 1)
+        motion = np.multiply(experts, p, out=self._weighted).sum(0)
+        variance = None
+        if self.spread is not None:  # mixture_moments, with the mean of the changes
+            spread = np.multiply(self._log_scales, 2.0, out=self._weighted)
+            np.exp(spread, out=spread)  # sigma_i^2, or b_i^2 for Laplace (variance 2 b_i^2)
+            if self.spread == "laplace":
+                spread *= 2.0
+            deviation = np.subtract(experts, motion, out=self._deviation)
+            np.square(deviation, out=deviation)
+            deviation += spread
+            deviation *= p
+            variance = deviation.sum(0)
+        if self.linear is not None:
+            torch.addmm(self.linear[1], self._windows[start], self.linear[0], out=self.shared)
+            motion += self.shared.numpy().reshape(self.horizon, -1)
+        if self.targets is not None:
+            motion += self._frames[start + self.window - 1, self.targets]
+        return proba, motion, variance
+
+
+def _batch_norm_affine(norm):
+    """``(scale, shift)`` of a BatchNorm layer at inference: ``norm(x) = x * scale + shift``."""
+    with torch.no_grad():
+        scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)
+        return scale.cpu(), (norm.bias - norm.running_mean * scale).cpu()
+
+
+def _fold_dense_layers(gate):
+    """The gate as ``[(weight (in, out), bias (out,), relu)]``, batch norms folded in.
+
+    Returns None for a layer it does not know (the predictor then runs the network itself).
+    """
+    layers, pending = [], None
+    for layer in gate:
+        if isinstance(layer, nn.Linear):
+            weight, bias = layer.weight.detach().cpu().T, layer.bias.detach().cpu()
+            if pending is not None:  # (x * scale + shift) @ W + b
+                scale, shift = pending
+                bias, weight, pending = bias + shift @ weight, scale[:, None] * weight, None
+            layers.append([weight.contiguous(), bias.clone(), False])
+        elif isinstance(layer, nn.ReLU) and layers and pending is None:
+            layers[-1][2] = True
+        elif isinstance(layer, nn.BatchNorm1d) and pending is None:
+            pending = _batch_norm_affine(layer)
+        elif not isinstance(layer, (nn.Dropout, nn.Flatten)):
+            return None
+    if pending is not None or not layers:
+        return None
+    return [tuple(layer) for layer in layers]
