@@ -22,7 +22,7 @@ from sklearn.utils.metaestimators import available_if
 from sklearn.utils.validation import check_is_fitted, check_random_state
 
 from .callbacks import EarlyStopping, ExpertsOffEarlyStopping, epoch_scores
-from .metrics import action_codes, add_sums, step_sums, table_i
+from .metrics import INTERVAL_METRICS, action_codes, add_sums, step_sums, table_i
 from .network import GuidedLoss
 from .preprocessing import BodyWeightNormalizer, SlidingWindows, forecast_windows, resolve_channels, resolve_targets
 from .uncertainty import half_width, has_spread
@@ -571,7 +571,10 @@ class ForecastNet(NeuralNet):
             ``total_loss`` (``b1 * action_loss + b2 * motion_loss`` plus the weight penalties,
             as the paper reports it), ``action_loss`` (cross-entropy), ``motion_loss`` (MSE),
             ``accuracy`` (of the actions over the horizon steps) and ``mae`` (over targets and
-            horizon steps), the errors in standardized units.
+            horizon steps), the errors in standardized units; then the scores of the forecast's
+            distribution (NaN for a model without a spread): ``coverage`` (the share of true
+            values inside the 90 % interval of :meth:`predict_interval`), ``interval_score``
+            (its Winkler score) and ``crps`` (:func:`~sklearn_gmoe.metrics.table_i`).
         """
         Xs, _ = self.units_.to_inputs(check_frames(self, X, reset=False))
         labels = check_labels(y, len(Xs))
@@ -589,14 +592,19 @@ class ForecastNet(NeuralNet):
         # Sums per horizon step, chunk by chunk: memory bounded by a chunk, not the recording.
         sums = None
         frames = np.flatnonzero(samples)
-        for part, log_proba, predicted, _ in forward_chunks(self.module_, Xs, past_rows[frames],
-                                                            device=self.device):
+        spread = has_spread(self)
+        for part, log_proba, predicted, variance in forward_chunks(self.module_, Xs, past_rows[frames],
+                                                                   device=self.device):
             actions, motion = self._targets(Xs, codes, future_rows, frames[part])
+            std = np.sqrt(variance, dtype=np.float64) * self.std_scale_[None, :, None] if spread else None
             sums = add_sums(sums, step_sums(actions, log_proba=log_proba, predicted=predicted,
-                                            motion=motion))
+                                            motion=motion, std=std,
+                                            quantiles=self.interval_quantiles_ if spread else None))
         with torch.no_grad():
             penalty = float(self._penalty())
-        return table_i(sums, b1=self.b1, b2=self.b2, penalty=penalty, per_step=per_step)
+        metrics = table_i(sums, b1=self.b1, b2=self.b2, penalty=penalty, per_step=per_step)
+        nan = np.full(self.horizon, np.nan) if per_step else np.nan
+        return {**{name: nan for name in INTERVAL_METRICS}, **metrics}
 
     def score(self, X, y, groups=None, sample_weight=None):
         """Accuracy of the next frame's action (the first horizon step of :meth:`evaluate`).

@@ -24,11 +24,24 @@ from sklearn.utils.metadata_routing import MetadataRequest
 
 from .preprocessing import split_pipeline
 
-__all__ = ["METRICS", "action_codes", "evaluate", "accuracy_scorer", "neg_mae_scorer",
-           "neg_total_loss_scorer", "SCORERS"]
+__all__ = ["METRICS", "INTERVAL_METRICS", "INTERVAL_COVERAGE", "action_codes", "evaluate",
+           "accuracy_scorer", "neg_mae_scorer", "neg_total_loss_scorer", "SCORERS",
+           "neg_coverage_error_scorer", "neg_interval_score_scorer", "neg_crps_scorer",
+           "INTERVAL_SCORERS"]
 
 #: The Table I metrics, in the order ``evaluate`` returns them.
 METRICS = ("total_loss", "action_loss", "motion_loss", "accuracy", "mae")
+
+#: The scores of the forecast's distribution that ``evaluate`` adds for a model with a spread
+#: (``uncertainty=True``; NaN otherwise): the share of true values inside the
+#: :data:`INTERVAL_COVERAGE` interval, its interval (Winkler) score and the CRPS.
+INTERVAL_METRICS = ("coverage", "interval_score", "crps")
+
+#: The probability of the interval that ``coverage`` and ``interval_score`` score.
+INTERVAL_COVERAGE = 0.9
+
+# The quantile levels of the CRPS: the midpoints of 20 equal parts of (0, 1).
+_CRPS_LEVELS = (np.arange(20) + 0.5) / 20
 
 
 def evaluate(model, X, y, groups=None, per_step=False):
@@ -90,7 +103,8 @@ def action_codes(classes, labels):
 
 # The Table I math, written once: sums per horizon step over batches of forecasts, then the
 # metrics from the sums (so that a long recording is scored chunk by chunk).
-def step_sums(actions, *, log_proba=None, labels=None, predicted=None, motion=None):
+def step_sums(actions, *, log_proba=None, labels=None, predicted=None, motion=None, std=None,
+              quantiles=None):
     """Per-horizon-step sums behind the Table I metrics, for one batch of forecasts.
 
     Parameters
@@ -103,6 +117,13 @@ def step_sums(actions, *, log_proba=None, labels=None, predicted=None, motion=No
         Forecast action codes, for a model without probabilities.
     predicted, motion : ndarray of shape (n, horizon, n_targets), default=None
         Forecast and true motion, in the same (standardized) units.
+    std : ndarray of shape (n, horizon, n_targets), default=None
+        The forecast's calibrated standard deviation, in those units (for the interval
+        metrics, with ``quantiles``).
+    quantiles : ndarray of shape (101, horizon), default=None
+        The calibration of the intervals (an estimator's ``interval_quantiles_``): the
+        distribution of ``|error| / std`` at levels 0, 0.01, ... 1. The forecast's quantile at
+        level ``tau`` is ``predicted + sign(tau - 1/2) * q(|2 tau - 1|) * std``.
 
     Returns
     -------
@@ -125,7 +146,32 @@ def step_sums(actions, *, log_proba=None, labels=None, predicted=None, motion=No
         error = predicted.astype(np.float64) - motion
         sums["squared"] = np.square(error).sum(axis=(0, 2))
         sums["absolute"] = np.abs(error).sum(axis=(0, 2))
+    if std is not None:
+        sums.update(_interval_sums(motion - predicted.astype(np.float64), std, quantiles))
     return sums
+
+
+def _interval_sums(error, std, quantiles):
+    """Sums of the interval metrics over forecasts and targets, per horizon step, from the
+    errors ``truth - forecast`` and the calibrated spread."""
+    from .uncertainty import LEVELS
+
+    def ratio(coverage):  # (horizon,): half-width of the coverage interval in units of std
+        return np.array([np.interp(coverage, LEVELS, quantiles[:, k]) for k in range(quantiles.shape[1])])
+
+    alpha = 1.0 - INTERVAL_COVERAGE
+    half = ratio(INTERVAL_COVERAGE)[None, :, None] * std
+    outside = np.maximum(np.abs(error) - half, 0.0)
+    # the Winkler score: width, plus 2 / alpha times the distance to the interval when outside
+    winkler = 2.0 * half + (2.0 / alpha) * outside
+    pinball = 0.0
+    for tau in _CRPS_LEVELS:  # CRPS = 2 * integral over tau of the pinball loss of quantile tau
+        quantile_offset = np.sign(tau - 0.5) * ratio(abs(2.0 * tau - 1.0))[None, :, None] * std
+        residual = error - quantile_offset
+        pinball = pinball + np.maximum(tau * residual, (tau - 1.0) * residual)
+    crps = 2.0 * pinball / len(_CRPS_LEVELS)
+    return {"covered": (outside == 0).sum(axis=(0, 2)), "winkler": winkler.sum(axis=(0, 2)),
+            "crps": crps.sum(axis=(0, 2))}
 
 
 def add_sums(total, sums):
@@ -142,7 +188,12 @@ def table_i(sums, *, b1, b2, penalty=0.0, per_step=False):
     ``total_loss`` is ``b1 * action_loss + b2 * motion_loss + penalty``; ``action_loss`` the
     cross-entropy of the known actions, ``motion_loss`` the MSE and ``mae`` the MAE over the
     targets, ``accuracy`` the share of forecast actions that are right. NaN where the sums lack
-    what a metric needs (a reference without probabilities has no action loss).
+    what a metric needs (a reference without probabilities has no action loss). With the
+    interval sums (``std`` given to :func:`step_sums`), also :data:`INTERVAL_METRICS`:
+    ``coverage``, ``interval_score`` (the Winkler score of the :data:`INTERVAL_COVERAGE`
+    interval, its width plus ``2 / (1 - coverage)`` times any miss) and ``crps`` (the
+    continuous ranked probability score of the forecast distribution, from 20 of its
+    quantiles), averaged over targets.
 
     Returns
     -------
@@ -168,6 +219,10 @@ def table_i(sums, *, b1, b2, penalty=0.0, per_step=False):
         "accuracy": ratio("correct", forecasts),
         "mae": ratio("absolute", forecasts * sums["targets"]),
     }
+    if "covered" in sums:
+        count = forecasts * sums["targets"]
+        metrics.update(coverage=ratio("covered", count), interval_score=ratio("winkler", count),
+                       crps=ratio("crps", count))
     if per_step:
         return {name: np.asarray(value, dtype=np.float64) for name, value in metrics.items()}
     return {name: float(value) for name, value in metrics.items()}
@@ -181,10 +236,11 @@ class _TableIScorer(_BaseScorer):
     scores the windows :func:`evaluate` scores, none straddling two recordings.
     """
 
-    def __init__(self, metric, sign):
+    def __init__(self, metric, sign, target=None):
         # (response_method is never called: the metrics come from evaluate)
         super().__init__(score_func=evaluate, sign=sign, kwargs={}, response_method="predict")
         self._metric = metric
+        self._target = target  # score the distance of the metric to it
 
     def __call__(self, estimator, X, y, groups=None):
         return self._score(None, estimator, X, y, groups=groups)
@@ -192,7 +248,8 @@ class _TableIScorer(_BaseScorer):
     def _score(self, method_caller, estimator, X, y_true, groups=None, **kwargs):
         if kwargs.get("sample_weight") is not None:
             raise ValueError("sample_weight is not supported: every window counts the same.")
-        return self._sign * float(evaluate(estimator, X, y_true, groups=groups)[self._metric])
+        value = float(evaluate(estimator, X, y_true, groups=groups)[self._metric])
+        return self._sign * (value if self._target is None else abs(value - self._target))
 
     def _get_metadata_request(self):
         request = MetadataRequest(owner=self)
@@ -200,7 +257,8 @@ class _TableIScorer(_BaseScorer):
         return request
 
     def __repr__(self):
-        return f"{'' if self._sign > 0 else 'neg_'}{self._metric}_scorer"
+        error = "" if self._target is None else "_error"
+        return f"{'' if self._sign > 0 else 'neg_'}{self._metric}{error}_scorer"
 
 
 #: Action accuracy over all horizon steps (the paper's *accuracy*):
@@ -213,6 +271,24 @@ neg_mae_scorer = _TableIScorer("mae", -1)
 #: Negated total loss ``b1 L1 + b2 L2`` plus penalties (the paper's *total loss*); not
 #: comparable across different ``b1``, ``b2``: prefer accuracy and MAE to choose gains.
 neg_total_loss_scorer = _TableIScorer("total_loss", -1)
+
+
+#: Negated distance of the :data:`INTERVAL_COVERAGE` interval's coverage from its probability:
+#: 0 for an interval that covers as it says (a model with ``uncertainty=True``).
+neg_coverage_error_scorer = _TableIScorer("coverage", -1, target=INTERVAL_COVERAGE)
+
+#: Negated interval (Winkler) score of the :data:`INTERVAL_COVERAGE` interval.
+neg_interval_score_scorer = _TableIScorer("interval_score", -1)
+
+#: Negated CRPS of the forecast distribution.
+neg_crps_scorer = _TableIScorer("crps", -1)
+
+#: The scorers of the forecast's distribution, for models with ``uncertainty=True``.
+INTERVAL_SCORERS = {
+    "neg_coverage_error": neg_coverage_error_scorer,
+    "neg_interval_score": neg_interval_score_scorer,
+    "neg_crps": neg_crps_scorer,
+}
 
 
 #: All scorers by name, for multi-metric search: ``GridSearchCV(scoring=SCORERS, refit=...)``.

@@ -209,3 +209,73 @@ def test_a_multi_metric_search_scores_each_fold_by_evaluate(recording, small):
     assert search.cv_results_["split0_test_neg_mae"][1] == -expected["mae"]
     assert search.cv_results_["split0_test_accuracy"][1] == expected["accuracy"]
     assert search.best_index_ == np.argmax(search.cv_results_["mean_test_neg_mae"])
+
+
+# ---------------------------------------------------------------------------------- intervals
+def _normal_quantiles(horizon):
+    """``interval_quantiles_`` of a calibrated normal forecast: |error| / std is half-normal."""
+    from scipy.stats import norm
+
+    from sklearn_gmoe.uncertainty import LEVELS
+
+    return np.repeat(norm.ppf(0.5 + 0.5 * np.minimum(LEVELS, 1 - 1e-9))[:, None], horizon, axis=1)
+
+
+def test_interval_metrics_by_hand():
+    # one forecast, horizon 1, two targets; uniform calibration: |error| / std uniform on [0, 2]
+    from sklearn_gmoe.uncertainty import LEVELS
+
+    quantiles = 2.0 * LEVELS[:, None]
+    predicted = np.zeros((1, 1, 2))
+    motion = np.array([[[0.5, 3.0]]])  # inside the 90 % interval (+-1.8), and 1.2 outside it
+    std = np.ones((1, 1, 2))
+    sums = step_sums(np.zeros((1, 1), int), predicted=predicted, motion=motion, std=std, quantiles=quantiles)
+    metrics = table_i(sums, b1=1.0, b2=0.2)
+    assert metrics["coverage"] == pytest.approx(0.5)
+    # Winkler: width 3.6 each, plus 2 / 0.1 x 1.2 for the miss
+    assert metrics["interval_score"] == pytest.approx((3.6 + 3.6 + 20 * 1.2) / 2)
+    # CRPS from the 20 quantiles q_tau = sign(tau - 1/2) 2 |2 tau - 1| (a uniform on [-2, 2])
+    taus = (np.arange(20) + 0.5) / 20
+    q = 2 * (2 * taus - 1)
+
+    def crps(y):
+        r = y - q
+        return 2 * np.mean(np.maximum(taus * r, (taus - 1) * r))
+
+    assert metrics["crps"] == pytest.approx((crps(0.5) + crps(3.0)) / 2)
+
+
+def test_a_calibrated_normal_forecast_covers_as_it_says_and_has_the_normals_crps():
+    rng = np.random.default_rng(0)
+    n, horizon, targets = 4000, 2, 3
+    std = rng.uniform(0.5, 2.0, size=(n, horizon, targets))
+    motion = rng.normal(size=std.shape) * std
+    sums = step_sums(np.zeros((n, horizon), int), predicted=np.zeros_like(motion), motion=motion,
+                     std=std, quantiles=_normal_quantiles(horizon))
+    metrics = table_i(sums, b1=1.0, b2=0.2, per_step=True)
+    # 24,000 draws: the standard error of a coverage of 0.9 is 0.002 a step
+    np.testing.assert_allclose(metrics["coverage"], 0.9, atol=0.01)
+    # the CRPS of a normal forecast of its own draws is std / sqrt(pi) on average (the 20
+    # quantiles leave out the tails beyond 2.5 % and 97.5 %: 2 % less)
+    np.testing.assert_allclose(metrics["crps"], std.mean() / np.sqrt(np.pi), rtol=0.04)
+    # a forecast twice too confident covers less and scores worse
+    narrow = table_i(step_sums(np.zeros((n, horizon), int), predicted=np.zeros_like(motion),
+                               motion=motion, std=std / 2, quantiles=_normal_quantiles(horizon)),
+                     b1=1.0, b2=0.2, per_step=True)
+    assert np.all(narrow["coverage"] < 0.65) and np.all(narrow["interval_score"] > metrics["interval_score"])
+    assert np.all(narrow["crps"] > metrics["crps"])
+
+
+def test_evaluate_scores_the_intervals_of_predict_interval(recording, fitted):
+    from sklearn_gmoe.metrics import INTERVAL_METRICS, neg_coverage_error_scorer
+
+    X, y = recording
+    metrics = fitted.evaluate(X, y, per_step=True)
+    lower, upper = fitted.predict_interval(X, coverage=0.9)
+    frames = np.arange(4, len(X) - 5)
+    future = frames[:, None] + np.arange(1, 6)
+    truth = X[fitted.target_names_].to_numpy()[future]
+    inside = (truth >= lower[frames]) & (truth <= upper[frames])
+    np.testing.assert_allclose(metrics["coverage"], inside.mean(axis=(0, 2)), atol=1e-3)
+    assert neg_coverage_error_scorer(fitted, X, y) == pytest.approx(-abs(inside.mean() - 0.9), abs=1e-3)
+    assert set(INTERVAL_METRICS) <= set(metrics)
