@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from .adaptation import AdaptiveIntervals
 from .preprocessing import split_pipeline
 from .steppers import GMoEStepper, WindowStepper
 
@@ -43,6 +44,9 @@ class Forecast(NamedTuple):
     std : ndarray of shape (horizon, n_targets) or None
         The standard deviation of ``motion``, as ``predict(X, return_std=True)`` gives it (None
         for a model without uncertainty).
+    lower, upper : ndarray of shape (horizon, n_targets) or None
+        With ``adapt``: the bounds of the adapted interval of ``motion``
+        (:class:`~sklearn_gmoe.adaptation.AdaptiveIntervals`); None without.
     """
 
     action_proba: np.ndarray
@@ -51,6 +55,8 @@ class Forecast(NamedTuple):
     target_names: np.ndarray
     next_action: object
     std: np.ndarray = None
+    lower: np.ndarray = None
+    upper: np.ndarray = None
 
 
 class OnlinePredictor:
@@ -77,6 +83,13 @@ class OnlinePredictor:
         cost their own time per frame: the body-weight normalization is faster inside the
         estimator, ``body_mass``). The predictor copies the weights it needs: make a new one
         after fitting the estimator again.
+    adapt : bool or AdaptiveIntervals, default=False
+        Adapt the prediction intervals to the misses observed so far: each frame's target
+        channels are the truth of the forecasts made 1 ... ``horizon`` frames before, and
+        ``lower``/``upper`` of the :class:`Forecast` are the adapted intervals. True uses
+        ``AdaptiveIntervals()`` (90 % intervals); an instance gives the parameters (a copy is
+        used). Needs a model with uncertainty. The same numbers for a whole recording:
+        :func:`~sklearn_gmoe.adaptation.backtest`.
 
     Attributes
     ----------
@@ -95,6 +108,8 @@ class OnlinePredictor:
         The forecast channels, the columns of ``motion``.
     n_frames : int
         Frames stepped since the last :meth:`reset`.
+    adapter : AdaptiveIntervals or None
+        The adaptation in use, started on the estimator (its levels: ``adapter.state_``).
 
     See Also
     --------
@@ -123,10 +138,21 @@ class OnlinePredictor:
     >>> forecast.next_action in est.classes_
     True
     >>> online.reset()                    # a new recording starts
+
+    With adapted 90 % intervals (the same as ``backtest`` gives for the recording):
+
+    >>> from sklearn_gmoe.adaptation import AdaptiveIntervals, backtest
+    >>> online = OnlinePredictor(est, adapt=AdaptiveIntervals(coverage=0.9, gamma=0.02))
+    >>> for t in range(10):
+    ...     forecast = online.step(X.iloc[t])
+    >>> result = backtest(est, X.iloc[:10], adapter=online.adapt)
+    >>> np.allclose(forecast.upper, result.upper[-1], atol=1e-4)
+    True
     """
 
-    def __init__(self, estimator):
+    def __init__(self, estimator, adapt=False):
         self.estimator = estimator
+        self.adapt = adapt
         self._transformers, net = split_pipeline(estimator)
         self.net = net
         self._units = net.units_
@@ -141,6 +167,18 @@ class OnlinePredictor:
         n_channels = net.n_features_in_
         self._stepper = (GMoEStepper.build(net.module_, net.window, n_channels)
                          or WindowStepper(net.module_, net.window, n_channels, net.device))
+        self.adapter = None
+        if adapt is True:
+            self.adapter = AdaptiveIntervals()
+        elif isinstance(adapt, AdaptiveIntervals):
+            self.adapter = AdaptiveIntervals(**adapt.get_params())
+        elif adapt not in (False, None):
+            raise ValueError(
+                f"adapt must be True, False or an AdaptiveIntervals, got {adapt!r}."
+            )
+        if self.adapter is not None:
+            self.adapter.start(net)
+            self._targets = np.asarray(net.target_indices_)
         self.reset()
 
     def __repr__(self):
@@ -153,6 +191,8 @@ class OnlinePredictor:
         """Forget the past frames: the next frame starts a new recording."""
         self._stepper.reset()
         self.n_frames = 0
+        if self.adapter is not None:
+            self.adapter.reset()
 
     def step(self, frame):
         """Add the newest frame and forecast the next ``horizon`` frames.
@@ -169,7 +209,9 @@ class OnlinePredictor:
             Named tuple of ``action_proba`` (horizon, n_classes), ``motion`` (horizon,
             n_targets) in the units of the estimator's input (see :class:`Forecast`),
             ``classes``, ``target_names`` and ``next_action``,
-            the most likely action of the next frame.
+            the most likely action of the next frame, ``std`` and, with ``adapt``, the adapted
+            interval ``lower``, ``upper``. The frame's target channels first score the
+            intervals of the earlier forecasts that land on it.
 
         Raises
         ------
@@ -185,13 +227,20 @@ class OnlinePredictor:
             proba, motion, variance = self._stepper.push(inputs[0])
         self.n_frames += 1
         proba = proba.astype(np.float64)
+        motion = self._units.to_units(motion[None], weight)[0]
+        std = None if variance is None else self._units.std_to_units(variance[None], weight)[0]
+        lower = upper = None
+        if self.adapter is not None:
+            lower, upper = self.adapter.step(values[self._targets], motion, std)
         return Forecast(
             action_proba=proba,
-            motion=self._units.to_units(motion[None], weight)[0],
+            motion=motion,
             classes=self.classes,
             target_names=self.target_names,
             next_action=self.classes[proba[0].argmax()],
-            std=None if variance is None else self._units.std_to_units(variance[None], weight)[0],
+            std=std,
+            lower=lower,
+            upper=upper,
         )
 
     # ------------------------------------------------------------------ frame checks

@@ -14,7 +14,7 @@ from .validation import check_labels
 __all__ = ["replay"]
 
 
-def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=3):
+def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=3, adapt=False):
     """Stream a logged recording frame by frame through an :class:`OnlinePredictor`.
 
     As the paper's online pipeline streamed the sensor data to the network, the frames of ``X``
@@ -22,7 +22,8 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
     printed: the time, the most likely next action and its probability, the label measured at
     the next frame (when ``y`` is given) and the time the step took. So that the terminal stays
     readable a line is printed when the predicted action changes (and has held for ``hold``
-    frames), and every ``every`` seconds; a summary of the latencies ends the output.
+    frames), and every ``every`` seconds; a summary of the latencies ends the output, and with
+    ``adapt`` the coverage of the adapted prediction intervals.
 
     Parameters
     ----------
@@ -45,6 +46,9 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
     hold : int, default=3
         Frames a new predicted action must hold before its line is printed, so that a
         prediction flickering between two actions does not flood the output.
+    adapt : bool or AdaptiveIntervals, default=False
+        Adapt the prediction intervals online (``OnlinePredictor(estimator, adapt=adapt)``);
+        a predictor given as ``estimator`` keeps its own ``adapt``.
 
     Returns
     -------
@@ -52,7 +56,11 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
         ``steps`` (frames stepped), ``median_ms``, ``p99_ms`` and ``max_ms`` (latency of a
         step), ``budget_ms`` (``1000 / rate``, None without a rate), ``late`` (steps that took
         longer than the budget) and, with ``y``, ``next_action_accuracy`` (share of frames
-        whose predicted next action is the label measured at the next frame).
+        whose predicted next action is the label measured at the next frame); with an
+        adapting predictor, ``adapted_coverage`` and ``calibrated_coverage``: the share of the
+        true values (all targets and horizon steps of the forecasts whose truth arrived) inside
+        the adapted intervals and inside the calibrated ones of the same coverage, and
+        ``coverage``, the adaptation's target.
 
     See Also
     --------
@@ -70,7 +78,10 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
     >>> summary["steps"]
     500
     """
-    predictor = estimator if isinstance(estimator, OnlinePredictor) else OnlinePredictor(estimator)
+    if isinstance(estimator, OnlinePredictor):
+        predictor = estimator
+    else:
+        predictor = OnlinePredictor(estimator, adapt=adapt)
     predictor.reset()
     frames, times = _replay_frames(predictor, X)
     n_frames = len(frames)
@@ -137,6 +148,12 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
     }
     if labels is not None and n_frames > 1:
         summary["next_action_accuracy"] = hits / (n_frames - 1)
+    adapter = predictor.adapter
+    if adapter is not None and adapter.n_scored_.sum():
+        values = adapter.n_scored_.sum() * adapter.n_targets_
+        summary["coverage"] = adapter.coverage
+        summary["adapted_coverage"] = float(adapter.n_covered_.sum() / values)
+        summary["calibrated_coverage"] = float(adapter.n_covered_static_.sum() / values)
     line = (
         f"{n_frames} steps: median {summary['median_ms']:.2f} ms, p99 {summary['p99_ms']:.2f} ms, "
         f"max {summary['max_ms']:.2f} ms a step"
@@ -151,6 +168,12 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
         out(
             f"The predicted next action was the measured one at "
             f"{100 * summary['next_action_accuracy']:.1f}% of the frames."
+        )
+    if "adapted_coverage" in summary:
+        out(
+            f"The adapted {100 * summary['coverage']:g}% intervals held "
+            f"{100 * summary['adapted_coverage']:.1f}% of the true values (calibrated ones: "
+            f"{100 * summary['calibrated_coverage']:.1f}%)."
         )
     return summary
 
