@@ -177,3 +177,57 @@ def test_the_predictor_describes_its_model_and_counts_frames(models, recording):
     assert predictor.n_frames == 3
     assert repr(predictor) == ("OnlinePredictor(GMoERegressorClassifier, window=5, horizon=5, "
                                "n_frames=3)")
+
+
+# ------------------------------------------------------------------ adapted intervals
+def test_forecast_keeps_its_fields_and_adds_the_adapted_interval(models, recording):
+    assert Forecast._fields == ("action_proba", "motion", "classes", "target_names",
+                                "next_action", "std", "lower", "upper")
+    X = recording[0]
+    plain = OnlinePredictor(models["gmoe"]).step(X.iloc[0])
+    assert plain.lower is None and plain.upper is None and plain.std is not None
+    adapting = OnlinePredictor(models["gmoe"], adapt=True)
+    first = adapting.step(X.iloc[0])
+    # the first interval is the calibrated one of the default coverage, 0.9
+    lower, upper = models["gmoe"].predict_interval(X.iloc[:1], coverage=0.9)
+    np.testing.assert_allclose(first.lower, lower[0], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(first.upper, upper[0], rtol=1e-4, atol=1e-4)
+    np.testing.assert_array_equal(first.motion, plain.motion)
+
+
+def test_adapt_is_stored_as_given_and_copied(models):
+    from sklearn_gmoe.adaptation import AdaptiveIntervals
+
+    adapter = AdaptiveIntervals(coverage=0.5, gamma=0.03)
+    predictor = OnlinePredictor(models["gmoe"], adapt=adapter)
+    assert predictor.adapt is adapter and predictor.adapter is not adapter
+    assert predictor.adapter.get_params() == adapter.get_params()
+    assert OnlinePredictor(models["gmoe"], adapt=True).adapter.get_params() == \
+        AdaptiveIntervals().get_params()
+    assert OnlinePredictor(models["gmoe"]).adapter is None
+    with pytest.raises(ValueError, match="adapt must be True, False or an AdaptiveIntervals"):
+        OnlinePredictor(models["gmoe"], adapt=0.9)
+
+
+def test_reset_and_bad_frames_leave_the_adaptation_as_a_fresh_one(models, recording):
+    from sklearn_gmoe.adaptation import AdaptiveIntervals
+
+    X = recording[0]
+    adapter = AdaptiveIntervals(gamma=0.05)
+    predictor = OnlinePredictor(models["gmoe"], adapt=adapter)
+    _step_all(predictor, X.iloc[100:130])
+    assert not np.allclose(predictor.adapter.state_, predictor.adapter.initial_)
+    predictor.reset()
+    np.testing.assert_array_equal(predictor.adapter.state_, predictor.adapter.initial_)
+    assert predictor.adapter.n_scored_.sum() == 0
+    frames = X.iloc[:20]
+    got = []
+    for t in range(len(frames)):
+        if t == 10:  # a rejected frame scores nothing
+            with pytest.raises(ValueError, match="nan in channel"):
+                predictor.step(_with(frames.iloc[t], l_shoe_fz=np.nan))
+        got.append(predictor.step(frames.iloc[t]))
+    fresh = _step_all(OnlinePredictor(models["gmoe"], adapt=adapter), frames)
+    for a, b in zip(got, fresh):
+        np.testing.assert_array_equal(a.lower, b.lower)
+        np.testing.assert_array_equal(a.upper, b.upper)

@@ -190,3 +190,31 @@ def test_replay_errors_name_the_frame(online_models, online_recording):
         replay(online_models["gmoe"], X.iloc[:6], y=["walking"] * 3, rate=None, file=None)
     with pytest.raises(ValueError, match=r"at least one frame; got shape \(0, 144\)"):
         replay(online_models["gmoe"], X.iloc[:0], rate=None, file=None)
+
+
+def test_replay_reports_the_coverage_of_the_adapted_intervals(online_models, online_recording):
+    from sklearn_gmoe.adaptation import AdaptiveIntervals, backtest
+
+    X = online_recording[0].iloc[:120]
+    estimator = online_models["gmoe"]
+    adapter = AdaptiveIntervals(coverage=0.8, gamma=0.05)
+    out = io.StringIO()
+    summary = replay(estimator, X, rate=None, file=out, adapt=adapter)
+    # every forecast whose truth is in the recording, all targets and steps, as backtest
+    result = backtest(estimator, X, adapter=adapter)
+    inside, static = [], []
+    for k in range(1, estimator.horizon + 1):
+        truth = result.truth[k:]
+        inside.append((truth >= result.lower[:-k, k - 1]) & (truth <= result.upper[:-k, k - 1]))
+        static.append((truth >= result.static_lower[:-k, k - 1])
+                      & (truth <= result.static_upper[:-k, k - 1]))
+    assert summary["coverage"] == 0.8
+    assert summary["adapted_coverage"] == pytest.approx(np.concatenate(inside).mean(), abs=1e-12)
+    assert summary["calibrated_coverage"] == pytest.approx(np.concatenate(static).mean(),
+                                                           abs=1e-12)
+    assert summary["adapted_coverage"] != summary["calibrated_coverage"]
+    assert out.getvalue().splitlines()[-1] == (
+        f"The adapted 80% intervals held {100 * summary['adapted_coverage']:.1f}% of the true "
+        f"values (calibrated ones: {100 * summary['calibrated_coverage']:.1f}%)."
+    )
+    assert "adapted_coverage" not in replay(estimator, X.iloc[:10], rate=None, file=None)
