@@ -7,8 +7,8 @@ trained for one epoch on a short synthetic recording: latency does not depend on
 
 Prints, each beside its reference:
 
-- ``OnlinePredictor.step`` (array frame; dict and Series frames; the body-weight
-  normalization inside, ``body_mass``; the LSTM baseline): median and p99 per step, the share of the 40 ms
+- ``OnlinePredictor.step`` (array frame; with the adapted intervals, ``adapt=True``; dict and
+  Series frames; the body-weight normalization inside, ``body_mass``; the LSTM baseline): median and p99 per step, the share of the 40 ms
   budget of a 25 Hz frame (target: median <= 1 ms; the paper reports 30 ms per step, the same
   network in Keras takes about 65 ms on this machine class);
 - the ways it could be done without the predictor: a plain ``module_`` forward of one window
@@ -112,6 +112,14 @@ def main():
 
     online = OnlinePredictor(gmoe)
     report("OnlinePredictor.step, array frame", *stepping(online, arrays, 5000), REFERENCES)
+    adapting = OnlinePredictor(gmoe, adapt=True)
+    report("OnlinePredictor(adapt=True).step, array", *stepping(adapting, arrays, 5000), REFERENCES)
+    adapter = adapting.adapter
+    forecast = adapting.step(arrays[0])
+    truths = arrays[:, gmoe.target_indices_]
+    adapter.reset()
+    report("  of which AdaptiveIntervals.step",
+           *timed(lambda y: adapter.step(y, forecast.motion, forecast.std), truths, 5000))
     report("OnlinePredictor.step, dict frame", *stepping(online, dicts, 2000))
     report("OnlinePredictor.step, Series frame", *stepping(online, series, 2000))
     plain = GMoERegressorClassifier(targets=targets, uncertainty=False, max_epochs=1, random_state=0)

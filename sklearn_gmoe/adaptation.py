@@ -163,11 +163,23 @@ class AdaptiveIntervals(BaseEstimator):
         h, n = self.horizon_, self.n_targets_
         self.state_ = self.initial_.copy()
         self.n_frames_ = 0
-        # The forecasts issued at the last `horizon` frames, frame s in slot s % horizon.
-        self._motion, self._std, self._half = np.zeros((3, h, h, n))
+        # The bounds (adapted lower, calibrated lower, adapted upper, calibrated upper) of the
+        # pending forecasts, by the frame they land on: [(s + k) % horizon, k - 1] for step k
+        # of frame s.
+        self._pending = np.zeros((h, h, 4, n))
+        self._landing = [(s + self._steps) % h for s in range(h)]
         self.n_scored_ = np.zeros(h, dtype=np.int64)
-        self.n_covered_ = np.zeros(h, dtype=np.int64)
-        self.n_covered_static_ = np.zeros(h, dtype=np.int64)
+        self._missed = np.zeros((h, 2), dtype=np.int64)  # adapted, calibrated
+
+    @property
+    def n_covered_(self):
+        """Values inside the adapted intervals since :meth:`reset`, per step."""
+        return self.n_scored_ * self.n_targets_ - self._missed[:, 0]
+
+    @property
+    def n_covered_static_(self):
+        """Values inside the calibrated intervals since :meth:`reset`, per step."""
+        return self.n_scored_ * self.n_targets_ - self._missed[:, 1]
 
     def quantile_at(self, coverage):
         """The calibration quantile ``q`` of ``|error| / std`` at ``coverage`` (clipped to
@@ -202,16 +214,15 @@ class AdaptiveIntervals(BaseEstimator):
             The target channels of the newest frame, in the units of the forecasts.
         """
         t, h = self.n_frames_, self.horizon_
-        k = self._steps[: min(t, h)]  # the steps whose forecast lands here: made at t - k
-        if not len(k):
+        if t == 0:
             return
-        slots, rows = (t - k) % h, k - 1
-        error = np.abs(truth - self._motion[slots, rows])
-        miss = error > self._half[slots, rows]
+        rows = slice(None) if t >= h else slice(0, t)  # step k's forecast, made at t - k
+        block = self._pending[t % h, rows]
+        miss = (truth < block[:, :2]) | (truth > block[:, 2:])  # (steps, 2, targets)
+        missed = miss.sum(axis=2)
         self.n_scored_[rows] += 1
-        self.n_covered_[rows] += self.n_targets_ - miss.sum(axis=1)
-        self.n_covered_static_[rows] += (error <= self._static[rows] * self._std[slots, rows]).sum(axis=1)
-        err = miss if self.per_target else miss.mean(axis=1)
+        self._missed[rows] += missed
+        err = miss[:, 0] if self.per_target else missed[:, 0] / self.n_targets_
         alpha = 1.0 - self.coverage
         if self.method == "aci":
             self.state_[rows] += self.gamma * (alpha - err)
@@ -231,11 +242,15 @@ class AdaptiveIntervals(BaseEstimator):
         -------
         lower, upper : ndarray of shape (horizon, n_targets)
         """
-        slot = self.n_frames_ % self.horizon_
-        half = np.multiply(self.half_scale(), std, out=self._half[slot])
-        self._motion[slot], self._std[slot] = motion, std
+        bounds = np.empty((self.horizon_, 4, self.n_targets_))
+        half = np.multiply(self.half_scale(), std, out=bounds[:, 2])
+        static = np.multiply(self._static, std, out=bounds[:, 3])
+        np.subtract(motion, half, out=bounds[:, 0])
+        np.subtract(motion, static, out=bounds[:, 1])
+        bounds[:, 2:] += motion[:, None]
+        self._pending[self._landing[self.n_frames_ % self.horizon_], self._steps - 1] = bounds
         self.n_frames_ += 1
-        return motion - half, motion + half
+        return bounds[:, 0], bounds[:, 2]
 
     def step(self, truth, motion, std):
         """:meth:`update` with the newest frame's ``truth`` (skipped when None), then
