@@ -22,11 +22,12 @@ from sklearn.utils.metaestimators import available_if
 from sklearn.utils.validation import check_is_fitted, check_random_state
 
 from .callbacks import EarlyStopping, ExpertsOffEarlyStopping, epoch_scores
+from .channels import CHANNELS, channel_groups
 from .metrics import INTERVAL_METRICS, action_codes, add_sums, step_sums, table_i
 from .network import GuidedLoss
 from .preprocessing import BodyWeightNormalizer, SlidingWindows, forecast_windows, resolve_channels, resolve_targets
 from .uncertainty import half_width, has_spread
-from .units import FrameUnits
+from .units import FrameUnits, floored_scale
 from .validation import check_frames, check_groups, check_labels
 from .windows import NoSingletonBatches, WindowDataset, forward_chunks, horizon_steps
 
@@ -56,6 +57,8 @@ class ForecastNet(NeuralNet):
         "l1": [Interval(numbers.Real, 0, None, closed="left")],
         "l2": [Interval(numbers.Real, 0, None, closed="left")],
         "validation_fraction": [Interval(numbers.Real, 0, 1, closed="left")],
+        "validation": [StrOptions({"auto", "time", "recordings"})],
+        "scale_floor": [Interval(numbers.Real, 0, None, closed="left")],
         "patience": [Interval(numbers.Integral, 1, None, closed="left")],
         "max_epochs": [Interval(numbers.Integral, 1, None, closed="left")],
         "batch_size": [Interval(numbers.Integral, 1, None, closed="left")],
@@ -316,25 +319,25 @@ class ForecastNet(NeuralNet):
         codes = self._codes(labels, warm)
 
         n_frames = len(values)
-        validation = np.arange(n_frames) >= round(n_frames * (1 - self.validation_fraction))
-        # The validation part is a recording of its own: no training window reaches into it.
         recording = pd.factorize(groups)[0] if groups is not None else np.zeros(n_frames, int)
+        validation = self._validation_part(recording)
+        # The validation part is a recording of its own: no training window reaches into it.
         past_rows, future_rows, samples = self._samples(n_frames, 2 * recording + validation, None)
         train, valid = samples & ~validation, samples & validation
-        parts = [(~validation, "training")] + [(validation, "validation")] * (self.validation_fraction > 0)
+        parts = [(~validation, "training")] + [(validation, "validation")] * bool(validation.any())
         for part, name in parts:
             if not (samples & part).any():  # the error, for this part alone
                 self._samples(int(part.sum()), recording[part],
-                              f"The {name} part of X (validation_fraction="
-                              f"{self.validation_fraction}, {int(part.sum())} of {n_frames} frames)")
+                              f"The {name} part of X (validation={self.validation_!r}, "
+                              f"validation_fraction={self.validation_fraction}, "
+                              f"{int(part.sum())} of {n_frames} frames)")
         if not warm:
-            normalized = values if self.normalizer_ is None else self.normalizer_.apply_weight(values.copy())[0]
-            self.scaler_ = StandardScaler().fit(normalized[~validation])
+            self._fit_scaler(values, ~validation)
         Xs, _ = self._units().to_inputs(values)
 
         def dataset(mask):
             actions, motion = self._targets(Xs, codes, future_rows, mask)
-            return WindowDataset(Xs[past_rows[mask]], actions, motion)
+            return WindowDataset(Xs[past_rows[mask]], actions, motion, recordings=recording[mask])
 
         datasets = (dataset(train), dataset(valid) if valid.any() else None)
         seed = None
@@ -359,6 +362,39 @@ class ForecastNet(NeuralNet):
             warnings.warn(f"Training interrupted after {len(self.history_)} complete epoch(s): the "
                           f"network keeps {kept}.", UserWarning, stacklevel=2)
         return self
+
+    def _validation_part(self, recording):
+        """Which frames are held out for early stopping and the closed-form choices: the last
+        ``validation_fraction`` of the frames (``validation_="time"``), or the last recording
+        (``"recordings"``, with ``validation="auto"`` the choice when ``fit`` gets two or more
+        recordings), or none with ``validation_fraction=0``."""
+        n_recordings = len(np.unique(recording))
+        mode = self.validation
+        if mode == "auto":
+            mode = "recordings" if n_recordings >= 2 else "time"
+        if mode == "recordings" and n_recordings < 2:
+            raise ValueError(
+                f"validation='recordings' holds out whole recordings, but fit got "
+                f"{n_recordings} recording: pass the recording of each frame as groups, or "
+                f"validation='time'.")
+        self.validation_ = mode
+        n_frames = len(recording)
+        if self.validation_fraction == 0:
+            return np.zeros(n_frames, dtype=bool)
+        if mode == "recordings":
+            return recording == recording[-1]
+        return np.arange(n_frames) >= round(n_frames * (1 - self.validation_fraction))
+
+    def _fit_scaler(self, values, training):
+        """The standardization of the channels (``scaler_``), on the (body-weight normalized)
+        training frames, each scale at least ``scale_floor`` times the median of its kind."""
+        normalized = values if self.normalizer_ is None else self.normalizer_.apply_weight(values.copy())[0]
+        self.scaler_ = StandardScaler().fit(normalized[training])
+        if self.scale_floor:
+            names = getattr(self, "feature_names_in_", None)
+            if names is None:
+                names = CHANNELS if values.shape[1] == len(CHANNELS) else [""] * values.shape[1]
+            self.scaler_.scale_ = floored_scale(self.scaler_.scale_, channel_groups(names), self.scale_floor)
 
     def fit_loop(self, X, y=None, epochs=None, **fit_params):
         """skorch's training loop, noting an interruption (Ctrl-C, not early stopping)."""

@@ -53,3 +53,33 @@ LEFT_SHOE_VERTICAL_FORCE = "l_shoe_fz"
 
 #: Vertical ground reaction force under the right shoe (N), positive = loaded.
 RIGHT_SHOE_VERTICAL_FORCE = "r_shoe_fz"
+
+
+def channel_groups(names):
+    """Positions of the channels of each kind among ``names``: ``{"angles", "velocities",
+    "forces", "torques", "other"}`` (joint angles ``*_val``, joint velocities ``*_vel``, shoe
+    forces ``*_shoe_f*``, shoe torques ``*_shoe_t*``, everything else), the kinds that are absent
+    left out.
+
+    Examples
+    --------
+    >>> channel_groups(["jL5S1_rotx_val", "l_shoe_fz", "jL5S1_rotx_vel", "l_shoe_tx", "time"])
+    {'angles': [0], 'velocities': [2], 'forces': [1], 'torques': [3], 'other': [4]}
+    """
+    def kind(name):
+        name = str(name)
+        if name.endswith("_val"):
+            return "angles"
+        if name.endswith("_vel"):
+            return "velocities"
+        if "_shoe_f" in name:
+            return "forces"
+        if "_shoe_t" in name:
+            return "torques"
+        return "other"
+
+    groups = {}
+    for i, name in enumerate(names):
+        groups.setdefault(kind(name), []).append(i)
+    order = ("angles", "velocities", "forces", "torques", "other")
+    return {group: groups[group] for group in order if group in groups}

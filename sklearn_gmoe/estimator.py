@@ -16,6 +16,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from .base import ForecastNet
 from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features
 from .network import GMoENetwork, LSTMNetwork
+from .windows import WindowDataset
 from .uncertainty import calibrate, fit_spread, initialize_spread
 
 __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE"]
@@ -249,6 +250,7 @@ class GMoERegressorClassifier(ForecastNet):
         "motion_loss": [StrOptions({"mse", "l1", "huber"})],
         "gate_lr": [Interval(numbers.Real, 0, None, closed="neither"), None],
         "uncertainty": ["boolean"],
+        "refit": ["boolean"],
     }
 
     def __init__(
@@ -273,9 +275,12 @@ class GMoERegressorClassifier(ForecastNet):
         motion_loss="l1",
         gate_lr=1e-3,
         uncertainty=True,
+        scale_floor=0.0,
+        refit=False,
         l1=0.0,
         l2=0.0,
         validation_fraction=0.2,
+        validation="auto",
         patience=5,
         monitor="valid_mae",
         tol=1e-4,
@@ -321,9 +326,12 @@ class GMoERegressorClassifier(ForecastNet):
         self.motion_loss = motion_loss
         self.gate_lr = gate_lr
         self.uncertainty = uncertainty
+        self.scale_floor = scale_floor
+        self.refit = refit
         self.l1 = l1
         self.l2 = l2
         self.validation_fraction = validation_fraction
+        self.validation = validation
         self.patience = patience
         self.monitor = monitor
         self.tol = tol
@@ -389,11 +397,32 @@ class GMoERegressorClassifier(ForecastNet):
         """Fit the linear paths of the experts (a ridge regression of the change, in closed
         form) and of the gate (a logistic regression of the actions), and start the spreads."""
         self.linear_alpha_ = self.gate_C_ = None
+        by_recording = self.validation_ == "recordings" and valid is not None
+        self._fit_linear_paths(train, valid, by_recording)
+        initialize_spread(self.module_, train, self._spread(), self.target_indices_)
+
+    def _fit_linear_paths(self, train, valid, by_recording=False, chosen=False):
+        """The closed forms, their penalties chosen on ``valid``, or with ``by_recording`` by
+        leaving out each recording of ``train`` and ``valid`` in turn (then fitted on the
+        training windows only, so that early stopping still sees new windows); with ``chosen``,
+        refitted on ``train`` with the penalties chosen before."""
+        alphas, Cs, step_C = self.alphas, self.Cs, None
+        if chosen:
+            alphas, step_C = [self.linear_alpha_], self.gate_C_
+        folds = None
+        if by_recording:
+            folds = np.concatenate([train.recordings, valid.recordings])
+            fitted_on = np.arange(len(folds)) < len(train)
         if self.linear_gate is not None:
-            coef, intercept, self.gate_C_ = fit_logistic(
-                *(None if d is None else (d.windows.flatten(1), d.actions) for d in (train, valid)),
-                len(self.classes_), self.Cs,
-            )
+            parts = [None if d is None else (d.windows.flatten(1), d.actions) for d in (train, valid)]
+            if by_recording:  # C leaving out each recording; the fit on the training part
+                both = tuple(torch.cat(pair) for pair in zip(*parts))
+                _, _, C = fit_logistic(both, None, len(self.classes_), Cs, folds=folds)
+                coef, intercept, self.gate_C_ = fit_logistic(parts[0], None, len(self.classes_), Cs,
+                                                             step_C=C)
+            else:
+                coef, intercept, self.gate_C_ = fit_logistic(*parts, len(self.classes_), Cs,
+                                                             step_C=step_C)
             # The experts of an action share its logit: their summed weight is its probability.
             shape = (self.horizon, len(self.classes_), 1, -1)
             self._freeze(self.module_.linear_gate,
@@ -407,23 +436,33 @@ class GMoERegressorClassifier(ForecastNet):
                 change = dataset.motion.numpy() - windows[:, -1:, targets]
                 return ridge_features(windows, targets), change.reshape(len(windows), -1)
 
-            coef, intercept, self.linear_alpha_ = fit_ridge(
-                *samples(train), None if valid is None else samples(valid), self.alphas
-            )
+            if by_recording:
+                features, change = (np.concatenate(pair) for pair in zip(samples(train), samples(valid)))
+                _, _, alpha = fit_ridge(features, change, None, alphas, folds=folds)
+                coef, intercept, self.linear_alpha_ = fit_ridge(
+                    features[fitted_on], change[fitted_on], None, [alpha])
+            else:
+                coef, intercept, self.linear_alpha_ = fit_ridge(
+                    *samples(train), None if valid is None else samples(valid), alphas
+                )
             weight = fold_ridge_features(coef, self.window, self.n_features_in_, targets)
             self._freeze(self.module_.linear, torch.as_tensor(weight), torch.as_tensor(intercept))
-        initialize_spread(self.module_, train, self._spread(), self.target_indices_)
 
     def _after_training(self, train, valid):
-        """With ``uncertainty``, train the spreads, then calibrate them on ``valid``."""
+        """With ``uncertainty``, train the spreads, then calibrate them on ``valid``; with
+        ``refit``, fit the linear paths again on the training and validation windows."""
         self.std_scale_ = self.interval_quantiles_ = self.spread_history_ = None
-        if not self.uncertainty:
-            return
-        self.spread_history_ = fit_spread(
-            self.module_, train, valid, spread=self._spread(), lr=self.gate_lr or self.lr,
-            batch_size=self.batch_size, max_epochs=self.max_epochs, patience=self.patience,
-            device=self.device)
-        self.std_scale_, self.interval_quantiles_ = calibrate(self.module_, valid, self.device)
+        if self.uncertainty:
+            self.spread_history_ = fit_spread(
+                self.module_, train, valid, spread=self._spread(), lr=self.gate_lr or self.lr,
+                batch_size=self.batch_size, max_epochs=self.max_epochs, patience=self.patience,
+                device=self.device)
+            self.std_scale_, self.interval_quantiles_ = calibrate(self.module_, valid, self.device)
+        if self.refit and valid is not None and len(valid):
+            # every frame, with the penalties chosen on validation (the spreads calibrated before)
+            both = WindowDataset(*(torch.cat([getattr(train, name), getattr(valid, name)])
+                                   for name in ("windows", "actions", "motion")))
+            self._fit_linear_paths(both, None, chosen=True)
 
     @staticmethod
     def _freeze(layer, weight, bias):
@@ -515,9 +554,11 @@ class LSTMRegressorClassifier(ForecastNet):
         b2=0.2,
         action_hidden=(512, 256, 128, 16),
         motion_hidden=(512, 256, 128, 64),
+        scale_floor=0.0,
         l1=0.0,
         l2=0.0,
         validation_fraction=0.2,
+        validation="auto",
         patience=5,
         monitor="valid_loss",
         tol=0.01,
@@ -552,9 +593,11 @@ class LSTMRegressorClassifier(ForecastNet):
         self.b2 = b2
         self.action_hidden = action_hidden
         self.motion_hidden = motion_hidden
+        self.scale_floor = scale_floor
         self.l1 = l1
         self.l2 = l2
         self.validation_fraction = validation_fraction
+        self.validation = validation
         self.patience = patience
         self.monitor = monitor
         self.tol = tol

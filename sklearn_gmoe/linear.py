@@ -35,25 +35,43 @@ def fold_ridge_features(coef, window, n_channels, targets):
     return weight.reshape(len(coef), -1)
 
 
-def fit_ridge(features, change, valid, alphas):
-    """Ridge regression for every alpha from one eigendecomposition; the best validation MAE.
-
-    Returns ``(coef (out, in), intercept (out,), alpha)``. Without validation samples, alpha is
-    chosen by generalized cross-validation (:class:`~sklearn.linear_model.RidgeCV`).
-    """
-    alphas = [float(a) for a in alphas]
-    if valid is None:
-        alphas = [RidgeCV(alphas=alphas).fit(features, change).alpha_]
+def _ridge_path(features, change, alphas):
+    """``(alpha, coef (in, out), intercept (out,))`` for every alpha, from one
+    eigendecomposition."""
     feature_mean, change_mean = features.mean(axis=0), change.mean(axis=0)
     centered = features - feature_mean
     # (F'F + alpha I)^-1 F'D for every alpha from F'F = V diag(eigenvalues) V' (an SVD of F
     # costs 50x more here)
     eigenvalues, vectors = np.linalg.eigh(centered.T @ centered)
     projected = vectors.T @ (centered.T @ (change - change_mean))
-    best = None
     for alpha in alphas:
         coef = vectors @ (projected / (np.maximum(eigenvalues, 0.0) + alpha)[:, None])  # (in, out)
-        intercept = change_mean - feature_mean @ coef
+        yield alpha, coef, change_mean - feature_mean @ coef
+
+
+def fit_ridge(features, change, valid, alphas, folds=None):
+    """Ridge regression for every alpha from one eigendecomposition; the best validation MAE.
+
+    Returns ``(coef (out, in), intercept (out,), alpha)``. With ``folds`` (the fold, e.g. the
+    recording, of each sample), alpha is the one of the best MAE on each fold by the fit on the
+    others (leave one fold out), and the regression is fitted on all the samples. Without
+    validation samples or folds, alpha is chosen by generalized cross-validation
+    (:class:`~sklearn.linear_model.RidgeCV`).
+    """
+    alphas = [float(a) for a in alphas]
+    if folds is not None:
+        errors = np.zeros(len(alphas))
+        for fold in np.unique(folds):
+            held = folds == fold
+            for i, (_, coef, intercept) in enumerate(_ridge_path(features[~held], change[~held], alphas)):
+                errors[i] += np.abs(features[held] @ coef + intercept - change[held]).sum()
+        alpha = alphas[int(np.argmin(errors))]
+        _, coef, intercept = next(_ridge_path(features, change, [alpha]))
+        return coef.T, intercept, alpha
+    if valid is None and len(alphas) > 1:
+        alphas = [RidgeCV(alphas=alphas).fit(features, change).alpha_]
+    best = None
+    for alpha, coef, intercept in _ridge_path(features, change, alphas):
         if valid is None:
             return coef.T, intercept, alpha
         mae = np.abs(valid[0] @ coef + intercept - valid[1]).mean()
@@ -62,7 +80,34 @@ def fit_ridge(features, change, valid, alphas):
     return best[1:]
 
 
-def fit_logistic(train, valid, n_classes, Cs, max_iter=40):
+def _logistic_path(features, codes, n_classes, Cs, max_iter):
+    """``(C, weight (in, horizon * classes), bias)`` for every ``C`` from the strongest penalty
+    to the weakest, each fit starting from the last; the tensors are updated in place by the
+    next fit."""
+    horizon = codes.shape[1]
+    weight = torch.zeros(features.shape[1], horizon * n_classes, requires_grad=True)
+    bias = torch.zeros(weight.shape[1], requires_grad=True)
+    for C in Cs:
+        optimizer = torch.optim.LBFGS([weight, bias], max_iter=max_iter, line_search_fn="strong_wolfe")
+
+        def closure():
+            optimizer.zero_grad()
+            ce = _cross_entropy(features, codes, weight, bias, n_classes).sum()
+            loss = (weight.square().sum() / 2 + C * ce) / len(features)
+            loss.backward()
+            return loss
+
+        optimizer.step(closure)
+        yield C, weight, bias
+
+
+def _cross_entropy(x, y, weight, bias, n_classes):
+    """The cross-entropy of the actions ``y (n, horizon)``, summed over the samples, per step."""
+    logits = (x @ weight + bias).reshape(len(x), y.shape[1], n_classes)
+    return torch.nn.functional.cross_entropy(logits.transpose(1, 2), y, reduction="none").sum(0)
+
+
+def fit_logistic(train, valid, n_classes, Cs, max_iter=40, folds=None, step_C=None):
     """Multinomial logistic regressions of the action at each horizon step on the flattened
     window, each step with the ``C`` of the best validation cross-entropy (the middle ``C``
     without validation).
@@ -70,34 +115,39 @@ def fit_logistic(train, valid, n_classes, Cs, max_iter=40):
     ``train`` and ``valid`` are ``(features (n, in), codes (n, horizon))`` tensors. The
     objective of each step is scikit-learn's, ``sum(W ** 2) / 2 + C * sum(cross-entropy)``; the
     steps are fitted together by L-BFGS, from the strongest penalty to the weakest, each fit
-    starting from the last. Returns ``(coef (horizon * classes, in), intercept (horizon *
-    classes,), C (horizon,))``, with the classes of each step together.
+    starting from the last. With ``folds`` (the fold, e.g. the recording, of each training
+    sample), each step's ``C`` is the one of the best cross-entropy on each fold by the fit on
+    the others (leave one fold out), and the regressions are fitted on all of ``train``. With
+    ``step_C`` (a ``C`` per step), each step is fitted with its own, without a choice.
+    Returns ``(coef (horizon * classes, in), intercept (horizon * classes,), C (horizon,))``,
+    with the classes of each step together.
     """
     Cs = sorted(float(c) for c in Cs)
-    if valid is None:
-        Cs = [Cs[len(Cs) // 2]]
     features, codes = train[0].float(), train[1]
     horizon = codes.shape[1]
-    weight = torch.zeros(features.shape[1], horizon * n_classes, requires_grad=True)
-    bias = torch.zeros(weight.shape[1], requires_grad=True)
-
-    def cross_entropy(x, y):  # summed over the samples, per step
-        logits = (x @ weight + bias).reshape(len(x), horizon, n_classes)
-        return torch.nn.functional.cross_entropy(logits.transpose(1, 2), y, reduction="none").sum(0)
-
-    best = [np.inf] * horizon, torch.zeros_like(weight.T), torch.zeros_like(bias), np.zeros(horizon)
-    for C in Cs:
-        optimizer = torch.optim.LBFGS([weight, bias], max_iter=max_iter, line_search_fn="strong_wolfe")
-
-        def closure():
-            optimizer.zero_grad()
-            loss = (weight.square().sum() / 2 + C * cross_entropy(features, codes).sum()) / len(features)
-            loss.backward()
-            return loss
-
-        optimizer.step(closure)
+    if folds is not None:
+        scores = np.zeros((len(Cs), horizon))
+        for fold in np.unique(folds):
+            held = torch.as_tensor(folds == fold)
+            for i, (_, weight, bias) in enumerate(
+                    _logistic_path(features[~held], codes[~held], n_classes, Cs, max_iter)):
+                with torch.no_grad():
+                    scores[i] += _cross_entropy(features[held], codes[held], weight, bias, n_classes).numpy()
+        step_C = np.asarray(Cs)[scores.argmin(axis=0)]
+    if step_C is not None:
+        Cs = sorted(set(float(c) for c in step_C))
+    elif valid is None:
+        Cs = [Cs[len(Cs) // 2]]
+    best = [np.inf] * horizon, torch.zeros(horizon * n_classes, features.shape[1]), \
+        torch.zeros(horizon * n_classes), np.zeros(horizon)
+    for C, weight, bias in _logistic_path(features, codes, n_classes, Cs, max_iter):
         with torch.no_grad():
-            scores = cross_entropy(valid[0].float(), valid[1]) if valid is not None else [0.0] * horizon
+            if step_C is not None:  # the steps of this C
+                scores = np.where(np.asarray(step_C) == C, -np.inf, np.inf)
+            elif valid is not None:
+                scores = _cross_entropy(valid[0].float(), valid[1], weight, bias, n_classes)
+            else:
+                scores = [0.0] * horizon
             for step, score in enumerate(scores):
                 if score < best[0][step]:
                     columns = slice(step * n_classes, (step + 1) * n_classes)

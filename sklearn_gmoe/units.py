@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["FrameUnits", "TorchFrameUnits"]
+__all__ = ["FrameUnits", "TorchFrameUnits", "floored_scale"]
 
 
 class FrameUnits:
@@ -155,3 +155,39 @@ class TorchFrameUnits(nn.Module):
     def std_to_units(self, variance, weight=None):
         """The network's variance as the calibrated standard deviation in the units of X."""
         return self._weighted(variance.sqrt() * self.std_scale * self.target_scale, weight)
+
+
+def floored_scale(scale, groups, floor):
+    """Standardization scales raised to at least ``floor`` times the median scale of their
+    group of channels.
+
+    A channel that hardly moves in the training frames (a ball-of-foot angle with a standard
+    deviation of 1e-5 rad, say) would otherwise be magnified beyond any other: where it moves
+    more, in another session, its standardized values are huge, and so is what a linear map of
+    them forecasts. The floor keeps such a channel on the scale of its kind.
+
+    Parameters
+    ----------
+    scale : ndarray of shape (n_channels,)
+        Standard deviations of the channels (a ``StandardScaler``'s ``scale_``).
+    groups : dict of lists of int
+        Positions of the channels of each kind
+        (:func:`~sklearn_gmoe.channels.channel_groups`).
+    floor : float
+        The share of the group's median scale below which no scale goes; 0 leaves them.
+
+    Returns
+    -------
+    scale : ndarray of shape (n_channels,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_gmoe.units import floored_scale
+    >>> floored_scale(np.array([1e-5, 0.2, 0.3, 10.0]), {"angles": [0, 1, 2], "forces": [3]}, 0.1)
+    array([ 0.02,  0.2 ,  0.3 , 10.  ])
+    """
+    scale = np.array(scale, dtype=np.float64)
+    for positions in groups.values():
+        scale[positions] = np.maximum(scale[positions], floor * np.median(scale[positions]))
+    return scale

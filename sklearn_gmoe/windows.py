@@ -22,6 +22,8 @@ class WindowDataset(torch.utils.data.Dataset):
         Action code at each horizon step.
     motion : array-like of shape (n, horizon, n_targets)
         Standardized targets at each horizon step.
+    recordings : array-like of shape (n,), default=None
+        The recording of each window, for choices made recording by recording.
 
     Examples
     --------
@@ -33,10 +35,11 @@ class WindowDataset(torch.utils.data.Dataset):
     (4, (3, 2), torch.int64, (5, 1))
     """
 
-    def __init__(self, windows, actions, motion):
+    def __init__(self, windows, actions, motion, recordings=None):
         self.windows = torch.as_tensor(windows, dtype=torch.float32)
         self.actions = torch.as_tensor(actions, dtype=torch.int64)
         self.motion = torch.as_tensor(motion, dtype=torch.float32)
+        self.recordings = None if recordings is None else np.asarray(recordings)
 
     def __len__(self):
         return len(self.windows)

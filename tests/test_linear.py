@@ -117,3 +117,57 @@ def test_the_folded_weights_are_the_same_linear_map_of_the_window():
     np.testing.assert_allclose(features[:, :3, targets], windows[:, :, targets] - windows[:, -1:, targets])
     np.testing.assert_array_equal(features[:, :3, [1, 3]], windows[:, :, [1, 3]])
     np.testing.assert_array_equal(features[:, 3], windows[:, -1])
+
+
+def test_penalties_by_leaving_out_each_recording():
+    from sklearn.linear_model import Ridge
+
+    from sklearn_gmoe.linear import fit_logistic, fit_ridge
+
+    rng = np.random.default_rng(2)
+    features = rng.normal(size=(90, 5))
+    # three recordings, each with an offset of its own that a weak penalty fits into the slopes
+    folds = np.repeat([0, 1, 2], 30)
+    targets = features[:, :2] + 3.0 * folds[:, None] * features[:, 1:3] + rng.normal(size=(90, 2))
+    alphas = (0.1, 100.0)
+    coef, intercept, alpha = fit_ridge(features, targets, None, alphas, folds=folds)
+    errors = {a: sum(np.abs(Ridge(alpha=a).fit(features[folds != f], targets[folds != f])
+                            .predict(features[folds == f]) - targets[folds == f]).sum() for f in range(3))
+              for a in alphas}
+    assert alpha == min(errors, key=errors.get)
+    np.testing.assert_allclose(coef, Ridge(alpha=alpha).fit(features, targets).coef_, rtol=1e-8)
+
+    x = torch.as_tensor(features, dtype=torch.float32)
+    codes = torch.stack([(x[:, 0] > 0).long(), torch.as_tensor(folds == 2).long()], 1)  # step 1: the recording
+    _, _, C = fit_logistic((x, codes), None, 2, (1e-4, 10.0), folds=folds)
+    # step 0 generalizes across recordings (weak penalty); step 1's action never appears in two
+    # recordings of a fold's training part, so nothing carries to the held-out one
+    assert C[0] == 10.0
+    given = fit_logistic((x, codes), None, 2, (1e-4, 10.0), step_C=[10.0, 1e-4])
+    np.testing.assert_array_equal(given[2], [10.0, 1e-4])
+    alone = fit_logistic((x, codes[:, :1]), None, 2, (10.0,))
+
+    def proba(coef, intercept):
+        return torch.softmax(x @ coef[:2].T + intercept[:2], dim=1).numpy()
+
+    # step 0 as if fitted alone (both by L-BFGS stopped after 40 iterations: to 1e-3)
+    np.testing.assert_allclose(proba(*given[:2]), proba(*alone[:2]), atol=1e-3)
+
+
+def test_refit_fits_the_linear_path_on_every_frame(recording, small):
+    from sklearn.linear_model import Ridge
+
+    from sklearn_gmoe.linear import ridge_features
+
+    X, y = recording
+    est = small("gmoe", window=3, max_epochs=1, refit=True, uncertainty=False).fit(X, y)
+    Z = est.units_.to_inputs(X.to_numpy())[0].astype(np.float64)
+    targets, cut = est.target_indices_, round(len(X) * 0.8)
+    # the training part's windows and the validation part's, each inside its own part
+    t = np.r_[np.arange(2, cut - 5), np.arange(cut + 2, len(X) - 5)]
+    windows = Z[t[:, None] + np.arange(-2, 1)]
+    change = Z[t[:, None] + np.arange(1, 6)][:, :, targets] - Z[t][:, None, targets]
+    ridge = Ridge(alpha=est.linear_alpha_).fit(ridge_features(windows, targets), change.reshape(len(t), -1))
+    with torch.no_grad():
+        path = est.module_.linear(torch.as_tensor(windows.reshape(len(t), -1), dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(path, ridge.predict(ridge_features(windows, targets)), rtol=1e-3, atol=1e-4)

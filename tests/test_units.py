@@ -118,3 +118,20 @@ def test_the_torch_twin_computes_the_same_units():
     variance = torch.full((4, 2, 2), 0.25)
     np.testing.assert_allclose(twin.std_to_units(variance, weight).numpy(),
                                units.std_to_units(variance.numpy(), expected_weight), rtol=1e-5)
+
+
+def test_a_channel_that_hardly_moves_is_standardized_on_the_scale_of_its_kind(recording, small):
+    X, y = recording
+    X = X.assign(jLeftBallFoot_rotx_val=1e-6 * np.sin(np.arange(len(X))))  # a sensor all but still
+    est = small("gmoe", max_epochs=1, scale_floor=0.1).fit(X, y)
+    angles = [i for i, c in enumerate(X.columns) if c.endswith("_val")]
+    train = X.iloc[: round(0.8 * len(X))]
+    raw = train.std(ddof=0).to_numpy()
+    floor = 0.1 * np.median(raw[angles])
+    i = X.columns.get_loc("jLeftBallFoot_rotx_val")
+    assert raw[i] < floor and est.scaler_.scale_[i] == pytest.approx(floor)
+    others = [j for j in range(X.shape[1]) if raw[j] >= 0.1 * np.median(raw[angles if j in angles else [j]])]
+    np.testing.assert_allclose(est.scaler_.scale_[others], raw[others], rtol=1e-9)
+    # forecasts still come back in the units of X
+    j = list(est.target_names_).index("l_shoe_fz")
+    assert abs(np.median(est.predict(X)[:, 0, j]) - np.median(X["l_shoe_fz"])) < 0.2 * X["l_shoe_fz"].std()

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from skorch.callbacks import Callback
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])
@@ -85,3 +86,37 @@ def test_frames_named_by_position_without_channel_names(fitted, recording):
     with pytest.warns(UserWarning, match="no channel names"), \
             pytest.raises(ValueError, match=rf"NaN in channel '{X.columns[7]}' at row 4;"):
         check_frames(fitted, values, reset=False)
+
+
+# ---------------------------------------------------------------------------------- validation part
+class _Windows(Callback):
+    """Keeps the first input frame of every window of the training and validation datasets."""
+
+    def on_train_begin(self, net, X=None, **kwargs):
+        train, valid = X
+        self.train, self.valid = train.windows[:, 0].clone(), valid.windows[:, 0].clone()
+
+
+def test_with_several_recordings_the_last_one_is_held_out_whole(recording, small):
+    X, y = recording
+    X, y = X.iloc[:900], y.iloc[:900]
+    groups = np.repeat(["a", "b", "c"], 300)
+    windows = _Windows()
+    est = small("gmoe", max_epochs=1, callbacks=[("windows", windows)]).fit(X, y, groups=groups)
+    assert est.validation_ == "recordings"
+    # window 5, horizon 5: 291 windows in each recording; the validation ones are all of "c"
+    assert (len(windows.train), len(windows.valid)) == (2 * 291, 291)
+    first = est.units_.to_inputs(X.to_numpy())[0][:, 0]
+    np.testing.assert_allclose(np.sort(windows.valid[:, 0].numpy()), np.sort(first[600:891]), rtol=1e-6)
+    np.testing.assert_allclose(np.sort(windows.train[:, 0].numpy()),
+                               np.sort(np.r_[first[:291], first[300:591]]), rtol=1e-6)
+    # the standardization knows the training recordings only
+    np.testing.assert_allclose(est.scaler_.mean_, X.iloc[:600].mean().to_numpy(), rtol=1e-9, atol=1e-12)
+
+
+def test_validation_by_recordings_needs_recordings(recording, small):
+    X, y = recording
+    with pytest.raises(ValueError, match="validation='recordings' holds out whole recordings, but fit got 1"):
+        small("gmoe", validation="recordings").fit(X.iloc[:300], y.iloc[:300])
+    est = small("gmoe", max_epochs=1).fit(X.iloc[:300], y.iloc[:300], groups=np.zeros(300))
+    assert est.validation_ == "time"

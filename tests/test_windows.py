@@ -41,9 +41,10 @@ def test_training_windows_stay_inside_recordings_and_before_validation(recording
     X, y = X.iloc[:1000], y.iloc[:1000]
     groups = np.repeat([0, 1], [300, 700])
     sizes = _DatasetSizes()
-    small("gmoe", max_epochs=1, callbacks=[("sizes", sizes)]).fit(X, y, groups=groups)
+    est = small("gmoe", max_epochs=1, validation="time", callbacks=[("sizes", sizes)])
+    est.fit(X, y, groups=groups)
     # validation = last 200 frames; window 5 and horizon 5 need 9 frames beyond each start
-    assert sizes.sizes == ((300 - 9) + (500 - 9), 200 - 9)
+    assert sizes.sizes == ((300 - 9) + (500 - 9), 200 - 9) and est.validation_ == "time"
 
 
 class _FirstBatches(Callback):
