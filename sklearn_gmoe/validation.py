@@ -10,7 +10,8 @@ import numpy as np
 import pandas as pd
 from sklearn.utils.validation import check_array, validate_data
 
-__all__ = ["check_frames", "check_channels", "check_labels", "check_groups"]
+__all__ = ["check_frames", "check_channels", "check_labels", "check_groups", "check_no_time_column",
+           "TIME_COLUMNS"]
 
 
 def check_groups(groups, n_frames):
@@ -45,16 +46,57 @@ def check_labels(y, n_frames):
     return labels
 
 
+#: Column names (compared in lower case) that are a log's time stamps, not a sensor channel.
+TIME_COLUMNS = ("time", "timestamp", "timestamps")
+
+
+def check_no_time_column(names):
+    """Raise if one of the channel ``names`` is a time column (``time``, ``timestamp`` or
+    ``timestamps``, in any case), as ``pandas.read_csv`` of a log gives it.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The column names of X.
+
+    Raises
+    ------
+    ValueError
+        Naming the column and how to take it out of the channels.
+
+    Examples
+    --------
+    >>> from sklearn_gmoe.validation import check_no_time_column
+    >>> check_no_time_column(["l_shoe_fz", "r_shoe_fz"])
+    >>> check_no_time_column(["Time", "l_shoe_fz"])
+    Traceback (most recent call last):
+    ...
+    ValueError: X has a column 'Time', the time of each frame, not a sensor channel: the model would take it as an input. Drop it, X.drop(columns="Time"), or make it the index, X.set_index("Time") (load_recording gives the time as the index).
+    """
+    for name in names:
+        if name.lower() in TIME_COLUMNS:
+            raise ValueError(
+                f"X has a column {name!r}, the time of each frame, not a sensor channel: the "
+                f"model would take it as an input. Drop it, X.drop(columns=\"{name}\"), or make "
+                f"it the index, X.set_index(\"{name}\") (load_recording gives the time as the "
+                f"index)."
+            )
+
+
 def check_frames(estimator, X, reset):
     """Frames as float64 values for ``estimator``, checked: numeric, finite, and the channels
     seen in fit (by name and number).
 
-    In :meth:`fit` (``reset``) this is scikit-learn's ``validate_data``. At prediction the
+    In :meth:`fit` (``reset``) this is scikit-learn's ``validate_data``, and a column named
+    ``time`` or ``timestamp`` (:func:`check_no_time_column`) is an error. At prediction the
     same checks run by hand: ``validate_data`` on a DataFrame of 144 channels costs about
-    3 ms per call (``benchmarks/bench_online.py``), the whole budget of a prediction.
+    3 ms per call (``benchmarks/bench_online.py``), the whole budget of a prediction; a time
+    column there is one not seen in fit, which :func:`check_channels` reports.
     """
     names = None
     if isinstance(X, pd.DataFrame):
+        if reset:  # first: a time column of timestamps is also non-numeric
+            check_no_time_column([name for name in X.columns if isinstance(name, str)])
         dtypes = X.dtypes
         if all(pd.api.types.is_numeric_dtype(dtype) for dtype in set(dtypes)):
             non_numeric = []

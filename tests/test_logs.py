@@ -1,6 +1,7 @@
 """Tests of sklearn_gmoe.datasets._logs: load_recording, the loader of the paper's logs."""
 
 import doctest
+import re
 import warnings
 from pathlib import Path
 
@@ -258,16 +259,46 @@ def test_empty_files(tmp_path, short_log):
 
 def test_missing_label_value(tmp_path, short_log):
     lines = list(short_log)
+    n = len(lines[0].split(" "))
     lines[3] = lines[3].rsplit(" ", 1)[0]  # data row 3 loses its label field
-    with pytest.raises(ValueError, match=r"empty label at data row 3 \(line 4"):
-        load_recording(edited(tmp_path / "label.txt", lines))
+    path = edited(tmp_path / "label.txt", lines)
+    with pytest.raises(ValueError, match=rf"^line 4 of {re.escape(str(path))} has {n - 1} fields, the header has "
+                                         rf"{n}: .*a value missing"):
+        load_recording(path)
 
 
-def test_row_with_too_many_fields(tmp_path, short_log):
+def test_a_line_with_a_field_missing_names_the_line_and_the_counts(tmp_path, short_log):
     lines = list(short_log)
-    lines[7] += " 1.0 2.0"
-    with pytest.raises(ValueError, match="line 8"):
-        load_recording(edited(tmp_path / "long.txt", lines))
+    n = len(lines[0].split(" "))
+    row = lines[16].split(" ")
+    del row[50]  # a channel's value missing in the middle: the label shifts into 'r_shoe_tz'
+    lines[16] = " ".join(row)
+    path = edited(tmp_path / "short_row.txt", lines)
+    with pytest.raises(ValueError, match=rf"^line 17 of {re.escape(str(path))} has {n - 1} fields, the header has {n}:"):
+        load_recording(path)
+    # blank lines count as lines of the file
+    lines.insert(3, "")
+    with pytest.raises(ValueError, match=rf"line 18 of .* has {n - 1} fields"):
+        load_recording(edited(tmp_path / "blank.txt", lines))
+    # a file object has no name: the row of the data, and the counts
+    with open(path) as handle:
+        with pytest.raises(ValueError, match=rf"^data row 16 has {n - 1} fields, the header has {n}:"):
+            load_recording(handle)
+
+
+@pytest.mark.parametrize("row", [1, 7])
+def test_row_with_too_many_fields(tmp_path, short_log, row):
+    lines = list(short_log)
+    n = len(lines[0].split(" "))
+    lines[row] += " 1.0 2.0"  # (data row 1: pandas only warns, without a line number)
+    path = edited(tmp_path / "long.txt", lines)
+    with pytest.raises(ValueError, match=rf"^line {row + 1} of {re.escape(str(path))} has {n + 2} fields, the "
+                                         rf"header has {n}: .*a value too many"):
+        load_recording(path)
+    if row == 7:  # the reader's own line count without a file name
+        with open(path) as handle:
+            with pytest.raises(ValueError, match=rf"^line 8 has {n + 2} fields, the header has {n}"):
+                load_recording(handle)
 
 
 def test_load_recording_bad_rate(tmp_path, short_log):

@@ -120,3 +120,45 @@ def test_validation_by_recordings_needs_recordings(recording, small):
         small("gmoe", validation="recordings").fit(X.iloc[:300], y.iloc[:300])
     est = small("gmoe", max_epochs=1).fit(X.iloc[:300], y.iloc[:300], groups=np.zeros(300))
     assert est.validation_ == "time"
+
+
+# ---------------------------------------------------------------------------------- time columns
+@pytest.mark.parametrize("name", ["time", "Time", "TIME", "timestamp", "Timestamps"])
+def test_a_time_column_in_fit_is_named_with_how_to_drop_it(recording, small, name):
+    X, y = recording
+    # as pandas.read_csv of a log gives it: the time a column among the channels
+    frames = X.iloc[:200].reset_index().rename(columns={"time": name})
+    with pytest.raises(ValueError, match=rf"X has a column '{name}', the time of each frame.*"
+                                         rf'X.drop\(columns="{name}"\).*X.set_index\("{name}"\)'):
+        small("gmoe").fit(frames, y.iloc[:200])
+
+
+def test_a_time_column_of_timestamps_is_named_as_a_time_column(recording, small):
+    import pandas as pd
+
+    X, y = recording
+    frames = X.iloc[:200].copy()
+    frames.insert(0, "timestamp", pd.Timestamp("2022-05-11") + pd.to_timedelta(X.index[:200], "s"))
+    # not "non-numeric channels ... encode the action labels in y"
+    with pytest.raises(ValueError, match="X has a column 'timestamp', the time of each frame"):
+        small("gmoe").fit(frames, y.iloc[:200])
+
+
+def test_only_time_names_are_time_columns():
+    from sklearn_gmoe.validation import check_no_time_column
+
+    # neither a short name nor one that only contains "time" is taken for the time
+    check_no_time_column(["t", "lifetime", "time_s", "jLeftKnee_roty_val", "l_shoe_fz"])
+    with pytest.raises(ValueError, match="'TimeStamp'"):
+        check_no_time_column(["l_shoe_fz", "TimeStamp"])
+
+
+def test_a_time_column_at_prediction_is_a_channel_not_seen_in_fit(recording, fitted):
+    from sklearn_gmoe.validation import check_frames
+
+    X, _ = recording
+    frames = X.iloc[:20].reset_index()
+    with pytest.raises(ValueError, match=r"not seen in fit \['time'\]"):
+        check_frames(fitted, frames, reset=False)
+    with pytest.raises(ValueError, match=r"not seen in fit \['time'\]"):
+        fitted.predict(frames)

@@ -9,6 +9,7 @@ logged whole turns off back to one turn and reports gaps in time.
 """
 
 import os
+import re
 import warnings
 
 import numpy as np
@@ -79,9 +80,10 @@ def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
     ------
     ValueError
         If the file is empty or has no data rows, misses required columns (they are named), holds a
-        value that is not a finite number (column, row and line are named), an empty label, a row
-        with more fields than the header, a column name given twice, or times that do not strictly
-        increase; or if ``fs`` is not a positive number.
+        value that is not a finite number (column, row and line are named), an empty label, a line
+        with fewer or more fields than the header (the line and both counts are named), a column
+        name given twice, or times that do not strictly increase; or if ``fs`` is not a positive
+        number.
 
     Warns
     -----
@@ -118,9 +120,10 @@ def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
     name = os.fspath(path) if isinstance(path, (str, os.PathLike)) else None
     where = f"{name}: " if name is not None else ""
 
-    frame = _read_table(path, where)
+    frame = _read_table(path, name, where)
     if frame.shape[1] == 0:
         raise ValueError(f"{where}the file is empty (no header row)")
+    _check_short_rows(frame, name, where)
 
     required = ("time",) + CHANNELS
     present = set(frame.columns)
@@ -191,7 +194,7 @@ def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
     return X, y
 
 
-def _read_table(path, where):
+def _read_table(path, name, where):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", pd.errors.ParserWarning)
@@ -200,8 +203,74 @@ def _read_table(path, where):
     except pd.errors.EmptyDataError:
         raise ValueError(f"{where}the file is empty (no header row)") from None
     except (pd.errors.ParserError, pd.errors.ParserWarning) as error:
+        # pandas's own count, when it gives one: "Expected 146 fields in line 9, saw 148"
+        found = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(error))
+        expected = int(found.group(1)) if found else None
+        mismatch = _first_mismatched_line(name, expected)
+        if mismatch is None and found:
+            mismatch = int(found.group(2)), int(found.group(3)), expected
+        if mismatch is not None:
+            raise ValueError(_fields_message(*mismatch, name, where)) from None
         raise ValueError(f"{where}cannot parse the file as a space-separated log with a header "
                          f"row (a row with more fields than the header?): {error}") from None
+
+
+def _fields_message(line, count, expected, name, where):
+    place = f"line {line} of {name}" if name is not None else f"{where}line {line}"
+    return f"{place} has {count} fields, the header has {expected}: {_fields_hint(count, expected)}"
+
+
+def _fields_hint(count, expected):
+    why = ("a value missing?" if count < expected
+           else "a value too many, or a label with a space in it?")
+    return f"each row needs one value per column ({why})"
+
+
+def _check_short_rows(frame, name, where):
+    """Raise if a data row has fewer fields than the header.
+
+    The reader fills the fields missing at the end of a short row with empty strings (with
+    ``keep_default_na=False``), which a whitespace-separated field can never be; a value missing
+    in the middle of a row shifts the values after it, so the last column is the one to look at.
+    """
+    last = frame.iloc[:, -1]
+    if pd.api.types.is_numeric_dtype(last.dtype):
+        return
+    short = np.flatnonzero(last.to_numpy(dtype=object) == "")
+    if not short.size:
+        return
+    mismatch = _first_mismatched_line(name, frame.shape[1])
+    if mismatch is None:  # not a file this function can read again: the row of the frame
+        i = int(short[0])
+        count = int(np.sum(frame.iloc[i].to_numpy(dtype=object) != ""))
+        raise ValueError(f"{where}data row {i + 1} has {count} fields, the header has "
+                         f"{frame.shape[1]}: {_fields_hint(count, frame.shape[1])}")
+    raise ValueError(_fields_message(*mismatch, name, where))
+
+
+def _first_mismatched_line(name, expected=None):
+    """``(line, fields, header fields)`` of the first non-blank line of the file ``name`` whose
+    number of whitespace-separated fields is not that of the header (1-based line), or None:
+    no such line, no file name, a file that cannot be read, or a header of other than
+    ``expected`` fields (not the text the reader parsed, e.g. a compressed file)."""
+    if name is None:
+        return None
+    try:
+        with open(name, encoding="utf-8", errors="replace") as handle:
+            header = None
+            for number, line in enumerate(handle, start=1):
+                count = len(line.split())
+                if not count:
+                    continue
+                if header is None:
+                    header = count
+                    if expected is not None and header != expected:
+                        return None
+                elif count != header:
+                    return number, count, header
+    except OSError:
+        return None
+    return None
 
 
 def _numeric_column(column, label, name, where):
