@@ -4,14 +4,18 @@
 Pipeline of scikit-learn's and this package's transformers ending in one, and :func:`load`
 reads it back. The network's weights (and, if asked, the optimizer's state) are tensors; the
 parameters, the fitted attributes (classes, scaler, channel names, ...) and the training history
-are JSON in the file's header. Loading only builds objects of the classes the file names from
-scikit-learn, skorch, PyTorch and this package, and never unpickles anything, unlike
-``joblib.load``, which runs whatever code a file holds (use joblib only for files you trust).
+are JSON in the file's header. Loading never unpickles anything, unlike ``joblib.load``, which
+runs whatever code a file holds (use joblib only for files you trust), and builds only the
+classes on an explicit list, ``TRUSTED`` (the estimators of this package, their networks and
+loss, the transformers, optimizers, data loader and dataset they save), each named where it is
+defined; any other class or function a file names is refused unless given to ``trusted=``.
 """
 
+import functools
 import importlib
 import json
 import os
+import types
 
 import numpy as np
 import torch
@@ -28,8 +32,44 @@ __all__ = ["save", "load"]
 FORMAT = "sklearn-gmoe"
 FORMAT_VERSION = "1"
 
-# Classes a file may name, by the package they come from.
+# The packages of the classes save writes as parameter values (module + qualified name).
 _PACKAGES = ("sklearn.", "sklearn_gmoe.", "skorch.", "torch.optim.", "torch.nn.", "torch.utils.data.")
+
+#: The classes a model file may name without ``trusted=``: ``{name in files: public name}``. The
+#: names in files are those :func:`save` writes (the class's module and qualified name; files of
+#: every earlier version hold the same); the class is imported from its public name, and a file
+#: may also give that, or where the class is defined in this installation. Derived from the
+#: headers of the estimators, Pipelines and optimizers that save writes. Read-only: pass more
+#: to ``load(path, trusted=[...])``.
+TRUSTED = types.MappingProxyType({
+    # the estimators of this package, their networks and loss
+    "sklearn_gmoe.estimator.GMoERegressorClassifier": "sklearn_gmoe.GMoERegressorClassifier",
+    "sklearn_gmoe.estimator.LSTMRegressorClassifier": "sklearn_gmoe.LSTMRegressorClassifier",
+    "sklearn_gmoe.network.GMoENetwork": "sklearn_gmoe.network.GMoENetwork",
+    "sklearn_gmoe.network.LSTMNetwork": "sklearn_gmoe.network.LSTMNetwork",
+    "sklearn_gmoe.network.GuidedLoss": "sklearn_gmoe.network.GuidedLoss",
+    # transformers: the estimators' scaler_ and normalizer_, and Pipeline steps before them
+    "sklearn_gmoe.preprocessing.BodyWeightNormalizer":
+        "sklearn_gmoe.preprocessing.BodyWeightNormalizer",
+    "sklearn_gmoe.preprocessing.SlidingWindows": "sklearn_gmoe.preprocessing.SlidingWindows",
+    "sklearn.preprocessing._data.StandardScaler": "sklearn.preprocessing.StandardScaler",
+    "sklearn.preprocessing._data.MinMaxScaler": "sklearn.preprocessing.MinMaxScaler",
+    "sklearn.preprocessing._data.MaxAbsScaler": "sklearn.preprocessing.MaxAbsScaler",
+    "sklearn.preprocessing._data.RobustScaler": "sklearn.preprocessing.RobustScaler",
+    # optimizers (the parameter optimizer=)
+    "torch.optim.adam.Adam": "torch.optim.Adam",
+    "torch.optim.adamw.AdamW": "torch.optim.AdamW",
+    "torch.optim.sgd.SGD": "torch.optim.SGD",
+    "torch.optim.rmsprop.RMSprop": "torch.optim.RMSprop",
+    "torch.optim.adagrad.Adagrad": "torch.optim.Adagrad",
+    "torch.optim.adadelta.Adadelta": "torch.optim.Adadelta",
+    "torch.optim.adamax.Adamax": "torch.optim.Adamax",
+    "torch.optim.nadam.NAdam": "torch.optim.NAdam",
+    "torch.optim.radam.RAdam": "torch.optim.RAdam",
+    # skorch's data loader and dataset (iterator_train=, iterator_valid=, dataset=)
+    "torch.utils.data.dataloader.DataLoader": "torch.utils.data.DataLoader",
+    "skorch.dataset.Dataset": "skorch.dataset.Dataset",
+})
 
 
 def _is_network_estimator(obj):
@@ -42,17 +82,93 @@ def _class_name(cls):
     return f"{cls.__module__}.{cls.__qualname__}"
 
 
-def _named_class(name, path):
-    module, _, qualname = name.rpartition(".")
-    if not module.startswith(_PACKAGES) and f"{module}." not in _PACKAGES:
-        raise ValueError(f"{path}: names the class {name!r}, which a model file may not hold "
-                         f"(only classes of {', '.join(p.rstrip('.') for p in _PACKAGES)}).")
-    try:
-        return getattr(importlib.import_module(module), qualname)
-    except (ImportError, AttributeError):
-        raise ValueError(f"{path}: names the class {name!r}, which this installation does not "
-                         f"have (a file from another version of sklearn-gmoe or scikit-learn?)."
-                         ) from None
+def _import(name):
+    """The object at the dotted ``name`` (a module, then attributes), or None."""
+    parts = name.split(".")
+    for cut in range(len(parts) - 1, 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        try:
+            for attribute in parts[cut:]:
+                obj = getattr(obj, attribute)
+        except AttributeError:
+            return None
+        return obj
+    return None
+
+
+@functools.lru_cache(maxsize=1)
+def _builtin_trusted():
+    """``{name: class}`` of :data:`TRUSTED`: the names in files, the public ones, where defined."""
+    names = {}
+    for written, public in TRUSTED.items():
+        cls = _import(public)
+        if isinstance(cls, type):  # an optimizer this PyTorch lacks is simply not there
+            names[written] = names[public] = names[_class_name(cls)] = cls
+    return names
+
+
+def _trusted_names(trusted):
+    """``{name: object}`` a file may name: :data:`TRUSTED` and ``trusted`` (None: to import)."""
+    names = dict(_builtin_trusted())
+    if trusted is None:
+        return names
+    if isinstance(trusted, (str, type)) or callable(trusted) or not hasattr(trusted, "__iter__"):
+        raise TypeError(f"trusted= takes a list of classes, functions or dotted names, not a "
+                        f"{type(trusted).__name__}: trusted=[{trusted!r}]")
+    for item in trusted:
+        if isinstance(item, str):
+            names.setdefault(item, None)  # imported if the file names it
+        elif (callable(item) and isinstance(getattr(item, "__module__", None), str)
+              and isinstance(getattr(item, "__qualname__", None), str)):
+            names[_class_name(item)] = item  # the name where it is defined, and only that
+        else:
+            raise TypeError(f"trusted= takes classes, functions or dotted names; {item!r} is a "
+                            f"{type(item).__name__} (give its dotted name as a string).")
+    return names
+
+
+def _named(name, path, names):
+    """The class or function ``name`` in the file at ``path``, if ``names`` holds it."""
+    if not isinstance(name, str):
+        raise ValueError(f"{path}: unreadable class name {name!r} in the file's header")
+    if name not in names:
+        raise ValueError(
+            f"{path}: names {name!r}, which a model file may not hold unless you trust it: load "
+            f"builds only the classes of sklearn-gmoe's estimators and what they save "
+            f"(sklearn_gmoe.persistence.TRUSTED), each named where it is defined. If you trust "
+            f"this file, load it with trusted=[{name!r}] (or the class or function itself, "
+            f"if it is defined there).")
+    obj = names[name]
+    if obj is None:  # a dotted name given to trusted=
+        obj = _import(name)
+        if obj is None:
+            raise ValueError(f"{path}: names {name!r}, given to trusted=, which this "
+                             f"installation does not have.")
+        if not callable(obj):
+            raise ValueError(f"{path}: names {name!r}, given to trusted=, which is a "
+                             f"{type(obj).__name__}, neither a class nor a function.")
+        names[name] = obj
+    return obj
+
+
+def _named_class(name, path, names, kind):
+    """The class ``name`` for a step of ``kind`` ("transformer" or "estimator"), before it is
+    built: a trusted class of that kind, or a clear error."""
+    from .base import ForecastNet
+
+    cls = _named(name, path, names)
+    if not isinstance(cls, type):
+        raise ValueError(f"{path}: names {name!r} as a class, but it is a "
+                         f"{type(cls).__name__}, not a class.")
+    if kind == "estimator" and not issubclass(cls, ForecastNet):
+        raise ValueError(f"{path}: {name!r} is not an estimator of sklearn-gmoe")
+    if kind == "transformer" and not (issubclass(cls, BaseEstimator) and hasattr(cls, "transform")
+                                      and not issubclass(cls, ForecastNet)):
+        raise ValueError(f"{path}: {name!r} is not a transformer")
+    return cls
 
 
 # ------------------------------------------------------------------------------ JSON values
@@ -83,22 +199,22 @@ def _encode(value, what, tensors, key):
                      f"(set it to a plain value, or use joblib for files you trust).")
 
 
-def _decode(value, tensors, path):
+def _decode(value, tensors, path, names):
     if isinstance(value, list):
-        return [_decode(v, tensors, path) for v in value]
+        return [_decode(v, tensors, path, names) for v in value]
     if not isinstance(value, dict):
         return value
     if "__tuple__" in value:
-        return tuple(_decode(v, tensors, path) for v in value["__tuple__"])
+        return tuple(_decode(v, tensors, path, names) for v in value["__tuple__"])
     if "__dict__" in value:
-        return {k: _decode(v, tensors, path) for k, v in value["__dict__"].items()}
+        return {k: _decode(v, tensors, path, names) for k, v in value["__dict__"].items()}
     if "__array__" in value:
         return tensors[value["__array__"]].numpy().copy()
     if "__objects__" in value:
         dtype = object if value["dtype"] == "O" else np.dtype(value["dtype"])
         return np.array(value["__objects__"], dtype=dtype).reshape(value["shape"])
-    if "__class__" in value:
-        return _named_class(value["__class__"], path)
+    if "__class__" in value:  # a class (optimizer=, module=, ...) or a trusted function
+        return _named(value["__class__"], path, names)
     raise ValueError(f"{path}: unreadable value in the file's header")
 
 
@@ -177,25 +293,29 @@ def _json_default(value):
     raise TypeError(type(value).__name__)
 
 
-def _decode_transformer(header, tensors, path):
-    cls = _named_class(header["class"], path)
-    if not (isinstance(cls, type) and issubclass(cls, BaseEstimator)):
-        raise ValueError(f"{path}: {header['class']!r} is not an estimator")
-    step = cls(**{k: _decode(v, tensors, path) for k, v in header["params"].items()})
-    for key, value in header["fitted"].items():
-        setattr(step, key, _decode(value, tensors, path))
+def _decode_transformer(header, tensors, path, names, kind="transformer"):
+    cls = _named_class(header["class"], path, names, kind)
+    params = {k: _decode(v, tensors, path, names) for k, v in header["params"].items()}
+    fitted = {k: _decode(v, tensors, path, names) for k, v in header["fitted"].items()}
+    for key in fitted:  # save writes only fitted attributes (name_), and these of an estimator
+        if not (key in _FITTED if kind == "estimator"
+                else key.endswith("_") and not key.startswith("_")):
+            raise ValueError(f"{path}: sets the attribute {key!r} of a {cls.__name__}, which is "
+                             f"not a fitted attribute save writes")
+    step = cls(**params)
+    for key, value in fitted.items():
+        setattr(step, key, value)
     if header.get("output") is not None:
         step.set_output(transform=header["output"])
     return step
 
 
-def _decode_estimator(header, name, tensors, path):
-    est = _decode_transformer(header, tensors, path)
-    if not _is_network_estimator(est):
-        raise ValueError(f"{path}: {header['class']!r} is not an estimator of sklearn-gmoe")
-    est.scaler_ = _decode_transformer(header["scaler"], tensors, path)
+def _decode_estimator(header, name, tensors, path, names):
+    est = _decode_transformer(header, tensors, path, names, kind="estimator")
+    est.scaler_ = _decode_transformer(header["scaler"], tensors, path, names)
     normalizer = header.get("normalizer")  # files written before body_mass have none
-    est.normalizer_ = None if normalizer is None else _decode_transformer(normalizer, tensors, path)
+    est.normalizer_ = (None if normalizer is None
+                       else _decode_transformer(normalizer, tensors, path, names))
     est.initialize()
     prefix = f"{name}/module/"
     state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
@@ -214,6 +334,16 @@ def _decode_estimator(header, name, tensors, path):
                  for i, keys in saved["state"].items()}
         est.optimizer_.load_state_dict({"state": state, "param_groups": saved["param_groups"]})
     return est
+
+
+def _decode_model(header, tensors, path, names):
+    if "estimator" in header:
+        return _decode_estimator(header["estimator"], "estimator", tensors, path, names)
+    steps = []
+    for name, kind, step in header["pipeline"]["steps"]:
+        steps.append((name, _decode_estimator(step, name, tensors, path, names)
+                      if kind == "estimator" else _decode_transformer(step, tensors, path, names)))
+    return Pipeline(steps, verbose=header["pipeline"]["params"]["verbose"])
 
 
 # ------------------------------------------------------------------------------ public API
@@ -237,6 +367,13 @@ def save(model, path, *, optimizer=False):
     ValueError
         For a model that is not fitted, holds callbacks, or has a step or parameter with no safe
         file format (it is named).
+
+    Notes
+    -----
+    Classes are written by their module and qualified name (where they are defined). A model
+    whose steps or parameters use classes outside ``sklearn_gmoe.persistence.TRUSTED`` (a
+    ``FunctionTransformer`` step, ``optimizer=torch.optim.LBFGS``, ...) is written too, but
+    :func:`load` reads it only with those classes in ``trusted=``.
 
     See Also
     --------
@@ -276,13 +413,28 @@ def save(model, path, *, optimizer=False):
     save_file(tensors, os.fspath(path), metadata=metadata)
 
 
-def load(path):
+def load(path, *, trusted=None):
     """Read a model written by :func:`save`; no code from the file runs.
+
+    Loading builds only the classes on the list ``sklearn_gmoe.persistence.TRUSTED`` (the
+    estimators of this package, their networks and loss, scikit-learn's scalers and this
+    package's transformers, PyTorch's usual optimizers, the data loader and skorch's
+    dataset), each named in the file where it is defined, as :func:`save` writes it (or by
+    its public name). Any other class or function the file names, as a Pipeline step or as a
+    parameter value (a ``FunctionTransformer`` and its ``func=``, another optimizer, a
+    re-exported name such as ``sklearn.datasets.dump_svmlight_file``, an attribute that is
+    not a class), is refused before anything is imported or built, unless it is in
+    ``trusted``.
 
     Parameters
     ----------
     path : str or path-like
         A file written by :func:`save` (or ``gmoe train``).
+    trusted : list of class, function or str, default=None
+        More classes and functions the file may name, for a file you trust (as in
+        ``skops.io.load``): the objects themselves, which the file must name where they are
+        defined (``module.qualname``), or dotted names, accepted as the file writes them
+        (a re-exported name too) and imported only if the file names them.
 
     Returns
     -------
@@ -293,13 +445,45 @@ def load(path):
     ------
     ValueError
         Naming the file, when it is not a model file of this package, comes from an incompatible
-        version, or names a class this installation lacks.
+        version, names a class this installation lacks, or names a class or function that is
+        neither on ``sklearn_gmoe.persistence.TRUSTED`` nor in ``trusted`` (it is named, with
+        the ``trusted=`` that would accept it).
+    TypeError
+        When ``trusted`` is not a list of classes, functions or dotted names.
 
     See Also
     --------
     save : Write a model file.
+
+    Examples
+    --------
+    A step that is not on the list (here a ``FunctionTransformer``, which could run any
+    function) loads only when trusted:
+
+    >>> import os, tempfile
+    >>> from sklearn.pipeline import make_pipeline
+    >>> from sklearn.preprocessing import FunctionTransformer
+    >>> from sklearn_gmoe import GMoERegressorClassifier, load, save
+    >>> from sklearn_gmoe.datasets import make_recording
+    >>> X, y = make_recording(duration=20.0, random_state=0)
+    >>> model = make_pipeline(FunctionTransformer(), GMoERegressorClassifier(
+    ...     horizon=5, targets=["l_shoe_fz"], gate_hidden=(16,), expert_hidden=8, max_epochs=1,
+    ...     random_state=0)).fit(X, y)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = os.path.join(tmp, "model.safetensors")
+    ...     save(model, path)
+    ...     try:
+    ...         load(path)
+    ...     except ValueError as error:
+    ...         print("trusted=['sklearn.preprocessing._function_transformer.FunctionTransformer']"
+    ...               in str(error))
+    ...     again = load(path, trusted=[FunctionTransformer])
+    True
+    >>> bool((again.predict(X) == model.predict(X)).all())
+    True
     """
     path = os.fspath(path)
+    names = _trusted_names(trusted)
     try:
         tensors = load_file(path)
         from safetensors import safe_open
@@ -320,11 +504,12 @@ def load(path):
             f"sklearn-gmoe {metadata.get('sklearn_gmoe_version')}; this sklearn-gmoe "
             f"({__version__}) reads format {FORMAT_VERSION!r}."
         )
-    header = json.loads(metadata["model"])
-    if "estimator" in header:
-        return _decode_estimator(header["estimator"], "estimator", tensors, path)
-    steps = []
-    for name, kind, step in header["pipeline"]["steps"]:
-        steps.append((name, _decode_estimator(step, name, tensors, path) if kind == "estimator"
-                      else _decode_transformer(step, tensors, path)))
-    return Pipeline(steps, verbose=header["pipeline"]["params"]["verbose"])
+    try:
+        return _decode_model(json.loads(metadata["model"]), tensors, path, names)
+    except ValueError as error:
+        if str(error).startswith(f"{path}: "):
+            raise
+        raise ValueError(f"{path}: {error}") from None  # e.g. a parameter the class rejects
+    except (KeyError, TypeError, IndexError, AttributeError) as error:
+        raise ValueError(f"{path}: a damaged or incompatible model file header "
+                         f"({type(error).__name__}: {error})") from None

@@ -11,6 +11,7 @@ from sklearn.preprocessing import StandardScaler
 
 from sklearn_gmoe import GMoERegressorClassifier, LSTMRegressorClassifier, load, save
 from sklearn_gmoe.datasets import make_recording
+from sklearn_gmoe.persistence import TRUSTED
 from sklearn_gmoe.preprocessing import BodyWeightNormalizer
 
 TARGETS = ["jRightKnee_roty_val", "l_shoe_fz"]
@@ -41,6 +42,7 @@ def test_a_loaded_model_predicts_identically(recording, tmp_path, make):
     model = make().fit(X, y)
     path = tmp_path / "model.safetensors"
     save(model, path)
+    assert set(named_classes(header_of(path))) <= set(TRUSTED)  # as written, on the list
     again = load(path)
     assert type(again) is type(model)
     for method in ("predict", "predict_proba"):
@@ -74,25 +76,249 @@ def test_the_optimizer_state_is_saved_only_when_asked(recording, tmp_path):
     np.testing.assert_array_equal(loaded.predict(X), est.predict(X))
 
 
-def saved_contents(recording, path):
-    """The tensors and metadata of a freshly saved small model, to tamper with."""
+def header_of(path):
+    with safe_open(path, framework="pt") as handle:
+        return json.loads(handle.metadata()["model"])
+
+
+def named_classes(value):
+    """The names of classes (and functions) in a model file's header."""
+    if isinstance(value, list):
+        return [name for v in value for name in named_classes(v)]
+    if not isinstance(value, dict):
+        return []
+    own = [value[key] for key in ("class", "__class__") if isinstance(value.get(key), str)]
+    return own + [name for k, v in value.items() if k not in ("class", "__class__")
+                  for name in named_classes(v)]
+
+
+@pytest.fixture(scope="module")
+def small_file(recording, tmp_path_factory):
+    """A small saved model (its path), to read and to tamper with."""
     X, y = recording
+    path = tmp_path_factory.mktemp("saved") / "model.safetensors"
     save(gmoe(max_epochs=1).fit(X, y), path)
+    return path
+
+
+def saved_contents(path):
+    """The tensors and metadata of a saved model file."""
     with safe_open(path, framework="pt") as handle:
         return {k: handle.get_tensor(k) for k in handle.keys()}, handle.metadata()
 
 
-def test_loading_runs_no_class_the_file_names_outside_the_libraries(recording, tmp_path):
-    tensors, metadata = saved_contents(recording, tmp_path / "model.safetensors")
-    header = json.loads(metadata["model"])
-    header["estimator"]["class"] = "os.system"
-    evil = tmp_path / "evil.safetensors"
-    save_file(tensors, evil, metadata={**metadata, "model": json.dumps(header)})
-    with pytest.raises(ValueError, match=r"evil.safetensors: names the class 'os.system', which a model file may not hold"):
+def tampered(small_file, path, edit, tensors=None):
+    """A copy of the small model file at ``path`` whose header ``edit(header)`` changed (in
+    place, or returning the new header)."""
+    saved, metadata = saved_contents(small_file)
+    header = header_of(small_file)
+    header = edit(header) or header
+    save_file({**saved, **(tensors or {})}, path, metadata={**metadata, "model": json.dumps(header)})
+    return path
+
+
+def in_pipeline(*steps):
+    """An edit making the small model the last step of a Pipeline after ``steps``."""
+    def edit(header):
+        return {"pipeline": {"params": {"memory": None, "verbose": False},
+                             "steps": [*steps, ["estimator", "estimator", header["estimator"]]]}}
+    return edit
+
+
+def set_param(key, value):
+    def edit(header):
+        header["estimator"]["params"][key] = value
+    return edit
+
+
+FUNCTION = "sklearn.datasets._svmlight_format_io.dump_svmlight_file"  # where it is defined
+REEXPORTED_FUNCTION = "sklearn.datasets.dump_svmlight_file"
+FUNCTION_TRANSFORMER = "sklearn.preprocessing._function_transformer.FunctionTransformer"
+#: torch.load, reachable as an attribute of scikit-learn: a name that is not where it is defined
+REEXPORTED = "sklearn.externals.array_api_compat.torch.load"
+
+
+def function_step(marker, name=FUNCTION):
+    """The issue's step: a FunctionTransformer writing a file at ``marker`` when it transforms."""
+    return ["run", "transformer", {
+        "class": FUNCTION_TRANSFORMER,
+        "params": {"func": {"__class__": name},
+                   "kw_args": {"__dict__": {"f": str(marker), "y": [0, 0, 0]}}},
+        "fitted": {}, "output": None}]
+
+
+def test_loading_runs_no_class_the_file_names_outside_the_libraries(small_file, tmp_path):
+    evil = tampered(small_file, tmp_path / "evil.safetensors",
+                    lambda header: header["estimator"].update({"class": "os.system"}))
+    with pytest.raises(ValueError, match=r"evil.safetensors: names 'os.system', which a model "
+                                         r"file may not hold unless you trust it.*trusted=\['os.system'\]"):
         load(evil)
 
 
-def test_files_that_are_not_models_are_clear_errors(recording, tmp_path):
+def test_a_function_transformer_step_is_refused_unless_trusted(recording, small_file, tmp_path):
+    import sklearn.datasets
+    from sklearn.preprocessing import FunctionTransformer
+
+    X, _ = recording
+    marker = tmp_path / "written-by-the-file.txt"
+    crafted = tampered(small_file, tmp_path / "crafted.safetensors", in_pipeline(function_step(marker)))
+    with pytest.raises(ValueError, match=rf"crafted.safetensors: names '{FUNCTION_TRANSFORMER}'.*"
+                                         rf"trusted=\['{FUNCTION_TRANSFORMER}'\]"):
+        load(crafted)
+    # Trusting the class is not enough: its func= is a function, refused unless trusted too.
+    with pytest.raises(ValueError, match=rf"crafted.safetensors: names '{FUNCTION}'"):
+        load(crafted, trusted=[FunctionTransformer])
+    assert not marker.exists()
+    # Both trusted (the objects, or their names): it loads, and the step does what it says.
+    for trusted in ([FunctionTransformer, sklearn.datasets.dump_svmlight_file],
+                    [FUNCTION_TRANSFORMER, FUNCTION]):
+        model = load(crafted, trusted=trusted)
+        assert type(model[0]) is FunctionTransformer
+        assert model[0].func is sklearn.datasets.dump_svmlight_file
+        assert not marker.exists()
+    model[0].transform(X.iloc[:3])
+    assert marker.exists()
+
+
+def test_a_function_as_a_parameter_is_refused_unless_trusted(recording, small_file, tmp_path):
+    import sklearn.datasets
+
+    crafted = tampered(small_file, tmp_path / "function.safetensors",
+                       set_param("iterator_train__collate_fn", {"__class__": FUNCTION}))
+    with pytest.raises(ValueError, match=rf"function.safetensors: names '{FUNCTION}', which a "
+                                         rf"model file may not hold.*trusted=\['{FUNCTION}'\]"):
+        load(crafted)
+    loaded = load(crafted, trusted=[sklearn.datasets.dump_svmlight_file])
+    assert loaded.iterator_train__collate_fn is sklearn.datasets.dump_svmlight_file
+    # A class as a parameter value must be on the list too (as optimizer=torch.optim.Adam is).
+    for name in (FUNCTION, "sklearn.linear_model._base.LinearRegression", "torch.optim.lbfgs.LBFGS"):
+        crafted = tampered(small_file, tmp_path / "optimizer.safetensors",
+                           set_param("optimizer", {"__class__": name}))
+        with pytest.raises(ValueError, match=rf"optimizer.safetensors: names '{name}'"):
+            load(crafted)
+
+
+def test_a_reexported_name_is_refused_even_for_a_trusted_object(small_file, tmp_path):
+    import sklearn.datasets
+    import torch
+
+    assert _resolves(REEXPORTED) is torch.load  # a real route to torch.load on this installation
+    for edit in (set_param("optimizer", {"__class__": REEXPORTED}),
+                 lambda header: header["estimator"].update({"class": REEXPORTED}),
+                 in_pipeline(["load", "transformer", {"class": REEXPORTED, "params": {},
+                                                      "fitted": {}, "output": None}])):
+        crafted = tampered(small_file, tmp_path / "reexport.safetensors", edit)
+        with pytest.raises(ValueError, match=rf"reexport.safetensors: names '{REEXPORTED}'.*"
+                                             rf"where it is defined"):
+            load(crafted)
+        with pytest.raises(ValueError, match=rf"reexport.safetensors: names '{REEXPORTED}'"):
+            load(crafted, trusted=[torch.load])  # trusted where it is defined, not there
+    # A trusted function named where it is not defined: refused; accepted by that very name.
+    marker = tmp_path / "marker.txt"
+    crafted = tampered(small_file, tmp_path / "reexport.safetensors",
+                       in_pipeline(function_step(marker, name=REEXPORTED_FUNCTION)))
+    with pytest.raises(ValueError, match=rf"names '{REEXPORTED_FUNCTION}'"):
+        load(crafted, trusted=[FUNCTION_TRANSFORMER, sklearn.datasets.dump_svmlight_file])
+    model = load(crafted, trusted=[FUNCTION_TRANSFORMER, REEXPORTED_FUNCTION])
+    assert model[0].func is sklearn.datasets.dump_svmlight_file
+
+
+def _resolves(name):
+    import importlib
+
+    module, _, attribute = name.rpartition(".")
+    return getattr(importlib.import_module(module), attribute)
+
+
+def test_what_is_not_a_class_of_its_kind_is_refused(small_file, tmp_path):
+    attribute = "sklearn_gmoe.persistence.FORMAT"  # a string, not a class
+    crafted = tampered(small_file, tmp_path / "attribute.safetensors",
+                       set_param("optimizer", {"__class__": attribute}))
+    with pytest.raises(ValueError, match=rf"attribute.safetensors: names '{attribute}', which a "
+                                         r"model file may not hold"):
+        load(crafted)
+    with pytest.raises(ValueError, match=rf"attribute.safetensors: names '{attribute}', given to "
+                                         r"trusted=, which is a str, neither a class nor a function"):
+        load(crafted, trusted=[attribute])
+    # Classes of the list in the wrong place are refused before they are built.
+    crafted = tampered(small_file, tmp_path / "kind.safetensors",
+                       lambda header: header["estimator"].update({"class": "torch.optim.adam.Adam"}))
+    with pytest.raises(ValueError, match=r"kind.safetensors: 'torch.optim.adam.Adam' is not an "
+                                         r"estimator of sklearn-gmoe"):
+        load(crafted)
+    crafted = tampered(small_file, tmp_path / "kind.safetensors", in_pipeline(
+        ["step", "transformer", {"class": "torch.optim.adam.Adam", "params": {}, "fitted": {}}]))
+    with pytest.raises(ValueError, match=r"kind.safetensors: 'torch.optim.adam.Adam' is not a "
+                                         r"transformer"):
+        load(crafted)
+    with pytest.raises(ValueError, match=rf"kind.safetensors: names '{FUNCTION}' as a class, but "
+                                         r"it is a function"):
+        load(tampered(small_file, tmp_path / "kind.safetensors", in_pipeline(
+            ["step", "transformer", {"class": FUNCTION, "params": {}, "fitted": {}}])),
+             trusted=[FUNCTION])
+    # Any scikit-learn estimator is not a step; an attribute save never writes is not set.
+    crafted = tampered(small_file, tmp_path / "step.safetensors", in_pipeline(
+        ["lr", "transformer", {"class": "sklearn.linear_model._base.LinearRegression",
+                               "params": {}, "fitted": {}}]))
+    with pytest.raises(ValueError, match=r"step.safetensors: names 'sklearn.linear_model._base."
+                                         r"LinearRegression', which a model file may not hold"):
+        load(crafted)
+    crafted = tampered(small_file, tmp_path / "attr.safetensors",
+                       lambda header: header["estimator"]["scaler"]["fitted"].update(
+                           {"transform": {"__class__": "torch.optim.adam.Adam"}}))
+    with pytest.raises(ValueError, match=r"attr.safetensors: sets the attribute 'transform' of a "
+                                         r"StandardScaler"):
+        load(crafted)
+
+
+def test_damaged_headers_and_bad_trusted_lists_are_clear_errors(small_file, tmp_path):
+    crafted = tampered(small_file, tmp_path / "damaged.safetensors",
+                       lambda header: header["estimator"].pop("params") and None)
+    with pytest.raises(ValueError, match=r"damaged.safetensors: a damaged or incompatible model "
+                                         r"file header \(KeyError: 'params'\)"):
+        load(crafted)
+    crafted = tampered(small_file, tmp_path / "unknown.safetensors", set_param("no_such", 1))
+    with pytest.raises(ValueError, match=r"unknown.safetensors: .*no_such"):
+        load(crafted)
+    with pytest.raises(TypeError, match="trusted= takes a list"):
+        load(small_file, trusted="os.system")
+    with pytest.raises(TypeError, match="trusted= takes classes, functions or dotted names"):
+        load(small_file, trusted=[3])
+
+
+def test_files_written_before_still_load(recording, small_file, tmp_path):
+    """Files of earlier versions name their classes as today's save does; they load as before,
+    also when the classes' modules are spelled out (in case a later library moves them)."""
+    X, _ = recording
+    expected = load(small_file).predict(X)
+    names = named_classes(header_of(small_file))
+    assert {"sklearn_gmoe.estimator.GMoERegressorClassifier", "sklearn_gmoe.network.GMoENetwork",
+            "sklearn_gmoe.network.GuidedLoss", "torch.optim.adam.Adam",
+            "torch.utils.data.dataloader.DataLoader", "skorch.dataset.Dataset",
+            "sklearn.preprocessing._data.StandardScaler"} == set(names)
+
+    def old_names(header):  # the names as sklearn-gmoe 0.x wrote them, literally
+        est = header["estimator"]
+        est["class"] = "sklearn_gmoe.estimator.GMoERegressorClassifier"
+        est["scaler"]["class"] = "sklearn.preprocessing._data.StandardScaler"
+        for key, name in (("module", "sklearn_gmoe.network.GMoENetwork"),
+                          ("criterion", "sklearn_gmoe.network.GuidedLoss"),
+                          ("optimizer", "torch.optim.adam.Adam"),
+                          ("iterator_train", "torch.utils.data.dataloader.DataLoader"),
+                          ("iterator_valid", "torch.utils.data.dataloader.DataLoader"),
+                          ("dataset", "skorch.dataset.Dataset")):
+            est["params"][key] = {"__class__": name}
+        est["normalizer"] = None
+
+    old = tampered(small_file, tmp_path / "old.safetensors", old_names)
+    np.testing.assert_array_equal(load(old).predict(X), expected)
+    # Public names of the listed classes are on the list too.
+    public = tampered(small_file, tmp_path / "public.safetensors",
+                      set_param("optimizer", {"__class__": "torch.optim.Adam"}))
+    np.testing.assert_array_equal(load(public).predict(X), expected)
+
+
+def test_files_that_are_not_models_are_clear_errors(small_file, tmp_path):
     text = tmp_path / "notes.safetensors"
     text.write_text("not a model\n")
     with pytest.raises(ValueError, match=r"notes.safetensors: not a sklearn-gmoe model file"):
@@ -101,7 +327,7 @@ def test_files_that_are_not_models_are_clear_errors(recording, tmp_path):
     save_file({}, bare)
     with pytest.raises(ValueError, match=r"bare.safetensors: not a sklearn-gmoe model file"):
         load(bare)
-    tensors, metadata = saved_contents(recording, tmp_path / "model.safetensors")
+    tensors, metadata = saved_contents(small_file)
     future = tmp_path / "future.safetensors"
     save_file(tensors, future, metadata={**metadata, "format_version": "99"})
     with pytest.raises(ValueError, match=r"future.safetensors: written in model file format '99'"):
