@@ -47,6 +47,14 @@ _COMMON_PARAMETERS = """
         Gain of the action loss ``L1`` (cross-entropy) in ``L = b1 L1 + b2 L2``.
     b2 : float, default=0.2
         Gain of the motion loss ``L2`` (mean squared error, standardized units).
+    scale_floor : float, default={scale_floor}
+        Each channel is standardized by its standard deviation in the training frames, but by
+        no less than ``scale_floor`` times the median of the channels of its kind (joint
+        angles, joint velocities, shoe forces, shoe torques;
+        :func:`~sklearn_gmoe.units.floored_scale`). A channel that hardly moves in training (a
+        ball-of-foot angle) is otherwise magnified beyond all others, and where it moves more,
+        in another session, so is its weight in the forecast. 0: plain standardization (the
+        paper's).
 """
 
 _TRAINING_PARAMETERS = """
@@ -56,7 +64,15 @@ _TRAINING_PARAMETERS = """
         and loss"; benchmarks/penalties.py).
     validation_fraction : float, default=0.2
         Last part of the training frames held out, in time order, for early stopping (best
-        weights kept). 0 trains for ``max_epochs`` without it.
+        weights kept), with ``validation="time"``. 0 trains for ``max_epochs`` without any
+        validation part.
+    validation : {{"auto", "time", "recordings"}}, default="auto"
+        What the validation part is. "time": the last ``validation_fraction`` of the frames.
+        "recordings": the last recording of ``groups``, held out whole, and the closed-form
+        choices (the linear paths' penalties) made by leaving out each recording in turn: a
+        validation that measures how the model does on a recording it never saw, the next
+        session or the next person. "auto": "recordings" when ``fit`` gets two or more
+        recordings, "time" otherwise (``validation_`` says which).
     patience : int, default=5
         Epochs without an improvement of at least ``tol`` of ``monitor`` before training stops.
     monitor : {{"valid_loss", "valid_motion_loss", "valid_mae"}}, default="{monitor}"
@@ -115,6 +131,8 @@ _ATTRIBUTES = """
     interrupted_ : bool
         Whether the last :meth:`fit` was interrupted (Ctrl-C): it then returns normally, with a
         warning, and the network keeps the best weights so far.
+    validation_ : {"time", "recordings"}
+        What the validation part of the last :meth:`fit` was (``validation``).
 """
 
 
@@ -137,7 +155,7 @@ class GMoERegressorClassifier(ForecastNet):
     144 channels, 4 actions and 78 targets (the default ``targets=None``).
 
     Parameters
-    ----------{_COMMON_PARAMETERS.format(window=3)}    experts_per_action : int, default=1
+    ----------{_COMMON_PARAMETERS.format(window=3, scale_floor=0.0)}    experts_per_action : int, default=1
         Experts per action; the gate splits each action's probability among its experts.
     gate_hidden : tuple of int, default=(1024, 512)
         Units of the gate's dense layers (each ReLU, BatchNorm, Dropout).
@@ -189,7 +207,13 @@ class GMoERegressorClassifier(ForecastNet):
         ``uncertainty=False``), with early stopping on the validation likelihood, then
         calibrated on the validation part. ``predict(X, return_std=True)`` and
         :meth:`predict_interval` give them (user guide, "Forecast uncertainty"). False: the
-        paper's network.{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
+        paper's network.
+    refit : bool, default=False
+        After training, fit the linear paths again on the training and the validation
+        windows, with the penalties chosen on validation (as
+        :class:`~sklearn.linear_model.RidgeCV` refits on all its data): the closed forms then
+        use every frame ``fit`` is given. The network keeps the epoch early stopping chose,
+        and the spreads their calibration (made before, on windows the paths had not seen).{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
@@ -515,7 +539,7 @@ class LSTMRegressorClassifier(ForecastNet):
     horizon 25.
 
     Parameters
-    ----------{_COMMON_PARAMETERS.format(window=5)}    action_hidden : tuple of int, default=(512, 256, 128, 16)
+    ----------{_COMMON_PARAMETERS.format(window=5, scale_floor=0.0)}    action_hidden : tuple of int, default=(512, 256, 128, 16)
         LSTM units of the action stack, each followed by BatchNorm.
     motion_hidden : tuple of int, default=(512, 256, 128, 64)
         LSTM units of the motion stack, each followed by BatchNorm.{_TRAINING_PARAMETERS.format(
