@@ -5,7 +5,7 @@
     gmoe demo [LOG ...] [--trials N] [--max-epochs N] [--paper] [--quick] [--out DIR]
     gmoe train LOG [LOG ...] [--mass KG] [--window 5] [--horizon 25] [--out model.safetensors]
     gmoe evaluate MODEL LOG [LOG ...]
-    gmoe predict MODEL LOG [--out predictions.csv]
+    gmoe predict MODEL LOG [--out predictions.csv] [--steps 1,5,10,15,20,25|all] [--std]
     gmoe replay MODEL LOG [--rate 25]
 
 Logs are the paper's format (see :func:`sklearn_gmoe.datasets.load_recording`). Errors in the
@@ -397,38 +397,134 @@ def _evaluate(args):
 
 # ---------------------------------------------------------------------------------- predict
 PREDICT_COLUMNS = """\
-The CSV has one row per frame and horizon step:
-  time         time of the frame the forecast is made at (s from the start of the log);
-               the window ends there (the first window-1 frames use a window padded
-               with the first frame)
-  step         1 .. horizon: the forecast is for the frame `step` frames later
-  action       the most likely action at that step
-  probability  its probability
-  <channel>    the forecast of each channel, in the units of the log (rad, N, N m)
-  <channel>_std  with --std: its standard deviation, in the same units"""
+The table has one row per frame of the log and horizon step written:
+  time           the log's own time of the frame the forecast is made at (its time
+                 column: epoch seconds for the pipeline's logs); the window ends
+                 there (the first window-1 frames use a window padded with the first
+                 frame)
+  elapsed_s      the same instant in seconds from the first frame of the log (the
+                 index of sklearn_gmoe.datasets.load_recording)
+  step           the forecast is for the frame `step` frames later (1: the next one)
+  action         the most likely action at that step
+  probability    its probability
+  <channel>      the forecast of each channel, in the units of the log (rad, N, N m)
+  <channel>_std  with --std: its standard deviation, in the same units
+Steps written: by default step 1, every 5th step and the last (1,5,10,15,20,25 for
+a horizon of 25: a quarter of the rows of every step); --steps 1,25 those; --steps
+all every step of the horizon. A CSV (6 significant digits) unless the output ends
+in .parquet (the forecasts and probabilities as float32, the times as float64)."""
+
+
+def _predict_steps(text):
+    """``--steps``: ``all``, or whole numbers separated by commas."""
+    return "all" if text.strip().lower() == "all" else _int_list(text)
+
+
+def _default_predict_steps(horizon):
+    """The horizon steps ``gmoe predict`` writes by default: 1, every 5th and the last
+    (``[1, 5, 10, 15, 20, 25]`` for 25, ``[1, 5, 10, 12]`` for 12, ``[1, 3]`` for 3)."""
+    return sorted({1, *range(5, horizon + 1, 5), horizon})
+
+
+class _Stages:
+    """Progress over the stages of a command, on stderr: on a terminal with tqdm installed, a
+    bar naming the stage (``[2/4] reading the log LOG (00:01)``), cleared at the end;
+    otherwise one line as each stage starts; nothing with --quiet."""
+
+    def __init__(self, args, total):
+        self.total, self.done, self.bar, self.tqdm = total, 0, None, None
+        self.quiet = args.quiet
+        if self.quiet or not sys.stderr.isatty():
+            return
+        try:
+            from tqdm.auto import tqdm
+        except ImportError:
+            return
+        self.tqdm = tqdm
+
+    def stage(self, text):
+        if self.quiet:
+            return
+        self.done += 1
+        if self.tqdm is None:
+            print(f"gmoe: {text} ...", file=sys.stderr, flush=True)
+            return
+        shown = f"[{self.done}/{self.total}] {text}".replace("{", "{{").replace("}", "}}")
+        if self.bar is None:
+            self.bar = self.tqdm(file=sys.stderr, dynamic_ncols=True, leave=False,
+                                 bar_format=shown + " ({elapsed})")
+        else:
+            self.bar.bar_format = shown + " ({elapsed})"
+            self.bar.refresh()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _size(path):
+    size = os.path.getsize(path)
+    return f"{size / 1e6:.1f} MB" if size >= 1e5 else f"{size / 1e3:.1f} kB"
 
 
 def _predict(args):
+    import importlib.util
+
+    import numpy as np
+
+    from .preprocessing import split_pipeline
     from .reporting import forecast_table
+    from .windows import horizon_steps
 
     _check_out(args.out)
-    model = _load_model(args.model)
-    X, _, groups = _load_logs([args.log], labels=False)
+    parquet = args.out.lower().endswith(".parquet")
+    no_parquet = UsageError(f"{args.out}: writing Parquet needs pyarrow (python -m pip install "
+                            f"'sklearn-gmoe[parquet]'), or give a .csv file")
+    if parquet and not any(importlib.util.find_spec(engine) for engine in ("pyarrow",
+                                                                          "fastparquet")):
+        raise no_parquet  # before any work
+    stages = _Stages(args, total=4)
     try:
-        table = forecast_table(model, X, groups=groups, steps=args.steps, std=args.std)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
-    if args.out.lower().endswith(".parquet"):
+        stages.stage(f"loading the model {args.model}")
+        model = _load_model(args.model)
+        estimator = split_pipeline(model, fitted=False)[1]
+        steps = (None if args.steps == "all" else _default_predict_steps(estimator.horizon)
+                 if args.steps is None else list(args.steps))
         try:
-            table.to_parquet(args.out, index=False)
-        except ImportError:
-            raise UsageError(f"{args.out}: writing Parquet needs pyarrow (python -m pip install "
-                             f"pyarrow), or give a .csv file") from None
-    else:
-        table.to_csv(args.out, index=False, float_format="%.6g")
-    _say(args, f"Wrote {len(table)} rows ({len(X)} frames x {table['step'].nunique()} steps, "
-               f"{(table.shape[1] - 4) // (2 if args.std else 1)} channels"
-               f"{', with their std' if args.std else ''}) to {args.out}")
+            n_steps = len(horizon_steps(steps, estimator.horizon))  # before the work
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        stages.stage(f"reading the log {args.log}")
+        X, _, groups = _load_logs([args.log], labels=False)
+        stages.stage(f"forecasting {len(X)} frames x {n_steps} steps")
+        try:
+            table = forecast_table(model, X, groups=groups, steps=steps, std=args.std,
+                                   start_time=X.attrs.get("start_time"))
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        stages.stage(f"writing {len(table)} rows to {args.out}")
+        if parquet:
+            # the forecasts in float32, the network's precision (half the size); times in full
+            narrow = {c: np.float32 for c in table.columns[table.dtypes == np.float64]
+                      if c not in ("time", "elapsed_s")}
+            table = table.astype(narrow)
+            try:
+                _write_atomically(args.out, lambda path: table.to_parquet(path, index=False))
+            except ImportError:
+                raise no_parquet from None
+        else:
+            for column in ("time", "elapsed_s"):  # seconds to the microsecond, as in the logs
+                if column in table:
+                    table[column] = np.char.mod("%.6f", table[column].to_numpy(dtype=np.float64))
+            _write_atomically(args.out, lambda path: table.to_csv(path, index=False,
+                                                                  float_format="%.6g"))
+    finally:
+        stages.close()
+    shown = "all" if steps is None else ",".join(map(str, steps))
+    n_channels = len(estimator.target_names_)
+    _say(args, f"Wrote {len(table)} rows ({len(X)} frames x {n_steps} steps: {shown}; "
+               f"{n_channels} channels{', with their std' if args.std else ''}) to {args.out} "
+               f"({_size(args.out)})")
     return 0
 
 
@@ -529,18 +625,20 @@ def _parser():
     evaluate.set_defaults(run=_evaluate)
 
     predict = commands.add_parser(
-        "predict", parents=[common], help="forecast every frame of a log to a CSV",
+        "predict", parents=[common], help="forecast every frame of a log to a CSV or Parquet",
         description="Forecast the actions and channels of the next horizon frames after every "
-                    "frame of a log.", epilog=PREDICT_COLUMNS,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+                    "frame of a log, at a few horizon steps by default (--steps).",
+        epilog=PREDICT_COLUMNS, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     predict.add_argument("model", metavar="MODEL")
     predict.add_argument("log", metavar="LOG")
     predict.add_argument("--out", default="predictions.csv",
                          help="CSV file (default predictions.csv); a name ending in .parquet "
                               "writes Parquet (needs pyarrow: the extra sklearn-gmoe[parquet])")
-    predict.add_argument("--steps", type=_int_list, default=None, metavar="K,K",
-                         help="only these horizon steps, 1 = the next frame (default: all)")
+    predict.add_argument("--steps", type=_predict_steps, default=None, metavar="K,K|all",
+                         help="the horizon steps to write, 1 = the next frame (default: 1, "
+                              "every 5th and the last, 1,5,10,15,20,25 for a horizon of 25; "
+                              "all: every step)")
     predict.add_argument("--std", action="store_true",
                          help="also the standard deviation of each forecast, <channel>_std")
     predict.set_defaults(run=_predict)

@@ -152,16 +152,84 @@ def plot_history(history, *, title=None):
 
 
 # ---------------------------------------------------------------------------------- look-ahead
-def plot_horizon(per_step, *, title=None):
+def _per_step_frame(per_step, fs):
+    """``plot_horizon``'s input as the ``per_step`` table of ``run_experiment``."""
+    if isinstance(fs, bool) or not isinstance(fs, (int, float, np.number)) or not 0 < fs < np.inf:
+        raise ValueError(f"fs must be the frame rate in Hz, a positive number; got {fs!r}")
+    if isinstance(per_step, pd.DataFrame):
+        frame = per_step
+        if "lookahead_s" not in frame and "step" in frame:
+            frame = frame.assign(lookahead_s=frame["step"] / fs)
+        frame = frame if "trial" in frame else frame.assign(trial=0)
+        missing = [c for c in ("model", "lookahead_s", "accuracy", "mae") if c not in frame]
+        if missing:
+            raise ValueError(f"per_step has no column(s) {missing}: expected the per_step table of "
+                             f"run_experiment (model, trial, lookahead_s or step, accuracy, mae)")
+        return frame
+    if not isinstance(per_step, dict) or not per_step:
+        raise TypeError(
+            f"per_step must be the per_step DataFrame of run_experiment, what "
+            f"evaluate(per_step=True) returns (a dict of per-step arrays), or a dict of those "
+            f"by model name; got {type(per_step).__name__}"
+        )
+    if any(isinstance(v, dict) or (isinstance(v, (list, tuple)) and v
+                                   and all(isinstance(trial, dict) for trial in v))
+           for v in per_step.values()):
+        models = per_step  # {model name: metrics, or a list of them (trials)}
+    else:
+        models = {"": per_step}  # one model's metrics
+    frames = []
+    for name, trials in models.items():
+        trials = [trials] if isinstance(trials, dict) else trials
+        if not (isinstance(trials, (list, tuple)) and trials
+                and all(isinstance(metrics, dict) for metrics in trials)):
+            raise TypeError(f"per_step[{name!r}] must be what evaluate(per_step=True) returns, "
+                            f"a dict of per-step arrays, or a list of them (trials); got "
+                            f"{type(trials).__name__}")
+        for trial, metrics in enumerate(trials):
+            frames.append(_metrics_frame(name, trial, metrics, fs))
+    return pd.concat(frames, ignore_index=True)
+
+
+def _metrics_frame(name, trial, metrics, fs):
+    present = [m for m in ("accuracy", "mae") if m in metrics]
+    if not present:
+        raise ValueError(f"the per-step metrics{f' of {name!r}' if name else ''} have neither "
+                         f"'accuracy' nor 'mae' (keys {sorted(metrics)[:8]}): pass what "
+                         f"evaluate(per_step=True) returns")
+    columns = {m: np.asarray(metrics[m], dtype=float) for m in present}
+    shapes = {m: v.shape for m, v in columns.items()}
+    if any(len(shape) != 1 for shape in shapes.values()) or len(set(shapes.values())) > 1:
+        raise ValueError(f"the per-step metrics{f' of {name!r}' if name else ''} must be arrays "
+                         f"of shape (horizon,), one value per step (evaluate(per_step=True)); "
+                         f"got shapes {shapes}")
+    horizon = next(iter(shapes.values()))[0]
+    steps = np.arange(1, horizon + 1)
+    return pd.DataFrame({"model": name, "kind": "network", "trial": trial, "step": steps,
+                         "lookahead_s": steps / fs, "accuracy": columns.get("accuracy", np.nan),
+                         "mae": columns.get("mae", np.nan)})
+
+
+def plot_horizon(per_step, *, fs=25.0, title=None):
     """Action accuracy and motion MAE against the look-ahead, one line per model.
 
     Parameters
     ----------
-    per_step : DataFrame
-        The ``per_step`` table of :func:`~sklearn_gmoe.experiment.run_experiment` (columns
-        ``model``, ``trial``, ``lookahead_s``, ``accuracy``, ``mae``, optionally ``kind``).
-        Networks are drawn solid, with a ± std band over trials; rows of ``kind`` "reference"
-        dashed.
+    per_step : DataFrame or dict
+        One of:
+
+        - the ``per_step`` table of :func:`~sklearn_gmoe.experiment.run_experiment` (columns
+          ``model``, ``trial``, ``lookahead_s``, ``accuracy``, ``mae``, optionally ``kind``;
+          ``step`` instead of ``lookahead_s`` is read at ``fs``). Networks are drawn solid,
+          with a ± std band over trials; rows of ``kind`` "reference" dashed;
+        - what :meth:`~sklearn_gmoe.GMoERegressorClassifier.evaluate` (or
+          :func:`~sklearn_gmoe.metrics.evaluate`) returns with ``per_step=True``: a dict of
+          arrays of shape (horizon,), ``accuracy`` and ``mae`` among them; one line, no legend;
+        - a dict of those by model name, ``{"GMoE": metrics, "LSTM": metrics}``, or by model
+          name a list of them (trials: mean and ± std band).
+    fs : float, default=25.0
+        The frame rate in Hz, turning horizon step ``k`` into the look-ahead ``k / fs`` s, for
+        the dicts of ``evaluate`` and a table with ``step`` only.
     title : str, default=None
         Title of the figure.
 
@@ -171,8 +239,17 @@ def plot_horizon(per_step, *, title=None):
         Two axes: accuracy, then MAE. A model without a metric (e.g. the accuracy of a
         motion-only reference) has no line there.
 
+    Raises
+    ------
+    TypeError
+        If ``per_step`` is none of the above.
+    ValueError
+        If a table misses columns, or the metrics have neither ``accuracy`` nor ``mae`` or are
+        not arrays of one value per step.
+
     Examples
     --------
+    >>> import numpy as np
     >>> import pandas as pd
     >>> from sklearn_gmoe.plotting import plot_horizon
     >>> per_step = pd.DataFrame({"model": "GMoE", "trial": 0, "lookahead_s": [0.04, 0.08],
@@ -180,8 +257,13 @@ def plot_horizon(per_step, *, title=None):
     >>> fig = plot_horizon(per_step)
     >>> [ax.get_ylabel() for ax in fig.axes]
     ['action accuracy', 'motion MAE (standardized)']
+    >>> metrics = {"accuracy": np.array([0.9, 0.8]), "mae": np.array([0.3, 0.4])}
+    >>> fig = plot_horizon(metrics)  # as est.evaluate(X, y, per_step=True) returns them
+    >>> fig.axes[1].get_lines()[0].get_xdata().tolist()
+    [0.04, 0.08]
     """
     plt = _pyplot()
+    per_step = _per_step_frame(per_step, fs)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
     models = list(dict.fromkeys(per_step["model"]))
     for m, model in enumerate(models):
@@ -201,8 +283,10 @@ def plot_horizon(per_step, *, title=None):
             line.set_markersize(3)
     axes[0].set_title("Action accuracy at each step of the horizon")
     axes[1].set_title("Motion MAE at each step of the horizon")
-    handles = {line.get_label(): line for ax in axes for line in ax.get_lines()}
-    fig.legend(handles.values(), handles.keys(), loc="outside right center", fontsize="small")
+    handles = {line.get_label(): line for ax in axes for line in ax.get_lines()
+               if not line.get_label().startswith("_")}  # an unnamed model: "_child0"
+    if handles:
+        fig.legend(handles.values(), handles.keys(), loc="outside right center", fontsize="small")
     if title:
         fig.suptitle(title)
     return fig

@@ -86,7 +86,7 @@ def forecast(model, X, groups=None, steps=None, coverage=0.9):
     )
 
 
-def forecast_table(model, X, groups=None, steps=None, std=False):
+def forecast_table(model, X, groups=None, steps=None, std=False, start_time=None):
     """The forecast of every frame as a tidy table, one row per frame and horizon step.
 
     Parameters
@@ -103,12 +103,18 @@ def forecast_table(model, X, groups=None, steps=None, std=False):
     std : bool, default=False
         Also a column ``<channel>_std`` per forecast channel: the forecast's standard deviation
         (a model with ``uncertainty``).
+    start_time : float or None, default=None
+        The time of the first frame in the clock of the log, e.g. ``X.attrs["start_time"]`` of
+        :func:`~sklearn_gmoe.datasets.load_recording` (epoch seconds). Given, ``time`` is in
+        that clock (the index plus ``start_time``) and a column ``elapsed_s`` after it keeps
+        the index, the seconds from the first frame. None: ``time`` is the index.
 
     Returns
     -------
     table : DataFrame of n_frames * horizon rows (n_frames * len(steps))
         ``time``: the frame the forecast is made at (the window ends there; the first
         ``window - 1`` frames of a recording have a window padded with its first frame);
+        with ``start_time``, ``elapsed_s``: the same in seconds from the first frame;
         ``step``: 1 to ``horizon``, the forecast frame is ``step`` frames later;
         ``action``: the most likely action at that step; ``probability``: its probability;
         then one column per forecast channel, in the units of ``X`` (rad, N, N m), and with
@@ -127,6 +133,8 @@ def forecast_table(model, X, groups=None, steps=None, std=False):
     (2500, 5)
     >>> list(table.columns)
     ['time', 'step', 'action', 'probability', 'l_shoe_fz']
+    >>> list(forecast_table(model, X, steps=[1], start_time=1652278714.4).columns[:3])
+    ['time', 'elapsed_s', 'step']
     """
     result = forecast(model, X, groups=groups, steps=steps)
     if std and result.std is None:
@@ -135,9 +143,12 @@ def forecast_table(model, X, groups=None, steps=None, std=False):
     n_frames, horizon, n_targets = result.motion.shape
     time_index = X.index.to_numpy() if isinstance(X, pd.DataFrame) else np.arange(n_frames)
     best = result.proba.argmax(-1)
+    times = {"time": np.repeat(time_index, horizon)}
+    if start_time is not None:
+        times = {"time": times["time"] + float(start_time), "elapsed_s": times["time"]}
     table = pd.DataFrame(
         {
-            "time": np.repeat(time_index, horizon),
+            **times,
             "step": np.tile(result.steps, n_frames),
             "action": result.classes[best].ravel(),
             "probability": np.take_along_axis(result.proba, best[..., None], -1).ravel(),

@@ -3,6 +3,7 @@
 import io
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -110,19 +111,100 @@ def test_train_saves_an_estimator_that_evaluate_scores(model_file, logs, capsys)
     assert any(line.startswith("zero velocity") for line in printed.splitlines())
 
 
+FIXED_COLUMNS = ["time", "elapsed_s", "step", "action", "probability"]
+
+
+def logged_times(path):
+    """The time column of a log, as written (epoch seconds)."""
+    return pd.read_csv(path, sep=" ", usecols=["time"], dtype={"time": str})["time"].to_numpy()
+
+
 def test_predict_writes_the_forecast_in_log_units(model_file, logs, tmp_path):
     out = tmp_path / "predictions.csv"
-    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--quiet"]) == 0
-    table = pd.read_csv(out)
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--steps", "all",
+                 "--quiet"]) == 0
+    table = pd.read_csv(out, dtype={"time": str})
     X, _ = load_recording(logs[0])
     assert len(table) == len(X) * 5
-    assert list(table.columns[:4]) == ["time", "step", "action", "probability"]
+    assert list(table.columns[:5]) == FIXED_COLUMNS
     expected = forecast(load(model_file), X)
     at = table[(table["step"] == 2)]
-    np.testing.assert_allclose(at["time"], X.index, atol=1e-6)
+    # the log's own time (epoch seconds, to the microsecond), and the time from its start
+    logged = logged_times(logs[0]).astype(float)
+    np.testing.assert_allclose(at["time"].astype(float), logged, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(at["elapsed_s"], X.index, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(at["elapsed_s"], logged - logged[0], rtol=0, atol=1e-6)
     k = list(expected.targets).index("l_shoe_fz")
     np.testing.assert_allclose(at["l_shoe_fz"], expected.motion[:, 1, k], rtol=1e-5)
     assert at["l_shoe_fz"].mean() > 100  # newtons, not body weights
+
+
+def test_predict_writes_a_few_steps_by_default(model_file, logs, tmp_path):
+    X, _ = load_recording(logs[0])
+    horizon = load(model_file).horizon
+    paths = {}
+    for name, extra in (("default", []), ("all", ["--steps", "all"]), ("ALL", ["--steps", "ALL"])):
+        paths[name] = tmp_path / f"{name}.csv"
+        assert main(["predict", str(model_file), str(logs[0]), "--out", str(paths[name]), *extra,
+                     "--quiet"]) == 0
+    table, full = pd.read_csv(paths["default"]), pd.read_csv(paths["all"])
+    # the documented default: step 1, every 5th step and the last
+    steps = sorted({1, *range(5, horizon + 1, 5), horizon})
+    assert len(steps) < horizon
+    assert list(table["step"][: len(steps)]) == steps and len(table) == len(X) * len(steps)
+    pd.testing.assert_frame_equal(table, full[full["step"].isin(steps)].reset_index(drop=True))
+    assert list(full["step"][:horizon]) == list(range(1, horizon + 1))
+    assert paths["ALL"].read_bytes() == paths["all"].read_bytes()
+    assert os.path.getsize(paths["default"]) < os.path.getsize(paths["all"]) * len(steps) / horizon * 1.1
+
+
+def test_predict_help_describes_every_column_it_writes(model_file, logs, tmp_path, capsys):
+    from sklearn_gmoe.cli import PREDICT_COLUMNS
+
+    out = tmp_path / "p.csv"
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--steps", "1",
+                 "--std", "--quiet"]) == 0
+    columns = list(pd.read_csv(out, nrows=1).columns)
+    described = [line.split()[0] for line in PREDICT_COLUMNS.splitlines() if line.startswith("  ")
+                 and not line.startswith("   ")]
+    channels = list(load(model_file).target_names_)
+    assert columns == [*described[:5], *channels, *[f"{c}_std" for c in channels]]
+    assert described[5:] == ["<channel>", "<channel>_std"]
+    with pytest.raises(SystemExit):
+        main(["predict", "--help"])
+    assert "elapsed_s" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("bar", [True, False])
+def test_predict_reports_each_stage_and_the_size_written(model_file, logs, tmp_path, capsys,
+                                                         monkeypatch, bar):
+    if bar:  # a terminal, where tqdm draws its bar
+        pytest.importorskip("tqdm")
+        monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    out = tmp_path / "p.csv"
+    capsys.readouterr()
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == ""  # progress on stderr only
+    stages = ["loading the model", "reading the log", "forecasting 600 frames x 2 steps",
+              "writing 1200 rows"]
+    positions = [captured.err.find(stage) for stage in stages]
+    assert -1 not in positions and positions == sorted(positions)
+    if bar:
+        assert "[3/4] forecasting" in captured.err and "[4/4] writing" in captured.err
+    else:  # a line as each stage starts
+        lines = captured.err.splitlines()
+        assert [line.split(" ...")[0] for line in lines[:4]] == [
+            f"gmoe: loading the model {model_file}", f"gmoe: reading the log {logs[0]}",
+            "gmoe: forecasting 600 frames x 2 steps", f"gmoe: writing 1200 rows to {out}"]
+    last = captured.err.strip().splitlines()[-1]
+    X, _ = load_recording(logs[0])
+    assert last.startswith(f"Wrote {2 * len(X)} rows ({len(X)} frames x 2 steps: 1,5;")
+    written = re.fullmatch(rf".* to {re.escape(str(out))} \(([0-9.]+) (kB|MB)\)", last)
+    factor = {"kB": 1e3, "MB": 1e6}[written.group(2)]
+    assert abs(float(written.group(1)) * factor - os.path.getsize(out)) <= 0.05 * factor
+    assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
 
 
 def test_the_trained_model_forecasts_newtons_on_every_path(model_file, logs, tmp_path):
@@ -208,7 +290,7 @@ def test_bad_model_files_are_one_line_errors(logs, capsys, tmp_path):
     fake.write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00{}      ")
     for path, message in ((text, "not a model file"), (other, "holds a dict"),
                           (fake, "not a sklearn-gmoe model file")):
-        status, lines = run_error(["predict", str(path), str(logs[0])], capsys)
+        status, lines = run_error(["predict", str(path), str(logs[0]), "--quiet"], capsys)
         assert status == 2 and len(lines) == 1 and message in lines[0]
 
 
@@ -287,12 +369,12 @@ def test_predict_writes_the_std_when_asked(model_file, logs, tmp_path):
     model = load(model_file)
     _, std = model.predict(X, steps=[2], targets=["l_shoe_fz"], return_std=True)
     np.testing.assert_allclose(table["l_shoe_fz_std"], std[:, 0, 0], rtol=1e-5)
-    assert table.shape[1] == 4 + 2 * len(model.target_names_)
+    assert table.shape[1] == 5 + 2 * len(model.target_names_)
 
 
 def test_predict_steps_beyond_the_horizon_are_a_one_line_error(model_file, logs, tmp_path, capsys):
     status, lines = run_error(["predict", str(model_file), str(logs[0]), "--out", str(tmp_path / "p.csv"),
-                               "--steps", "6"], capsys)
+                               "--steps", "6", "--quiet"], capsys)
     assert status == 2 and len(lines) == 1 and "steps must be horizon steps from 1 to 5" in lines[0]
 
 
@@ -302,4 +384,27 @@ def test_predict_writes_parquet(model_file, logs, tmp_path):
     assert main(["predict", str(model_file), str(logs[0]), "--out", str(out), "--steps", "1", "--quiet"]) == 0
     table = pd.read_parquet(out)
     X, _ = load_recording(logs[0])
-    assert len(table) == len(X) and list(table.columns[:4]) == ["time", "step", "action", "probability"]
+    assert len(table) == len(X) and list(table.columns[:5]) == FIXED_COLUMNS
+    # the times in full precision, as floats
+    np.testing.assert_allclose(table["time"], logged_times(logs[0]).astype(float), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(table["elapsed_s"], X.index, rtol=0, atol=1e-9)
+    # the forecasts in float32, the network's precision
+    assert table["l_shoe_fz"].dtype == np.float32 and table["time"].dtype == np.float64
+    expected = forecast(load(model_file), X, steps=[1])
+    k = list(expected.targets).index("l_shoe_fz")
+    np.testing.assert_allclose(table["l_shoe_fz"], expected.motion[:, 0, k], rtol=1e-6)
+    np.testing.assert_allclose(table["probability"], expected.proba[:, 0].max(-1), rtol=1e-6)
+
+
+def test_predict_to_parquet_without_pyarrow_fails_before_any_work(model_file, logs, tmp_path,
+                                                                   capsys, monkeypatch):
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *args: None if name in (
+        "pyarrow", "fastparquet") else find_spec(name, *args))
+    out = tmp_path / "p.parquet"
+    status, lines = run_error(["predict", str(model_file), str(logs[0]), "--out", str(out)], capsys)
+    # one line: no stage started
+    assert status == 2 and len(lines) == 1 and "writing Parquet needs pyarrow" in lines[0]
+    assert not out.exists()

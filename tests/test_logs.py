@@ -87,6 +87,21 @@ def test_round_trip(tmp_path, short, short_log):
     np.testing.assert_array_equal(X3.to_numpy(), X.to_numpy())
 
 
+def test_the_logs_own_time_is_kept_as_the_start_time(tmp_path, short_log):
+    lines = list(short_log)
+    path = edited(tmp_path / "session.txt", lines)
+    logged = np.array([float(line.split(" ", 1)[0]) for line in lines[1:]])
+    for fs in (None, 10.0):
+        X, _ = load_recording(path, fs=fs)
+        assert X.attrs["start_time"] == logged[0]
+        # the index from the first frame, the log's time by adding the start
+        if fs is None:
+            np.testing.assert_allclose(X.index + X.attrs["start_time"], logged, rtol=0, atol=1e-6)
+        else:
+            np.testing.assert_allclose(np.diff(X.index), 0.1, atol=1e-9)
+            assert X.index[0] == 0.0
+
+
 def test_none_label_is_a_class(tmp_path, short_log):
     lines = [line.rsplit(" ", 1)[0] + " None" if 0 < k <= 10 else line
              for k, line in enumerate(short_log)]

@@ -91,6 +91,58 @@ def test_horizon_draws_a_line_per_model_and_metric():
     np.testing.assert_allclose(mae.get_lines()[1].get_xdata(), steps)
 
 
+def test_horizon_draws_what_evaluate_per_step_returns(fitted):
+    model, X, y = fitted
+    metrics = model.evaluate(X, y, per_step=True)
+    fig = plot_horizon(metrics)
+    accuracy, mae = fig.axes
+    steps = np.arange(1, model.horizon + 1)
+    for ax, metric in ((accuracy, "accuracy"), (mae, "mae")):
+        (line,) = ax.get_lines()
+        np.testing.assert_allclose(line.get_ydata(), metrics[metric])
+        np.testing.assert_allclose(line.get_xdata(), steps / 25.0)  # look-ahead at 25 Hz
+    assert fig.legends == []  # one unnamed model: nothing to tell apart
+    # another frame rate: the same values at other look-aheads
+    np.testing.assert_allclose(plot_horizon(metrics, fs=10.0).axes[1].get_lines()[0].get_xdata(),
+                               steps / 10.0)
+
+
+def test_horizon_draws_per_step_metrics_by_model_and_trial():
+    gmoe = [{"accuracy": np.array([0.9, 0.7]), "mae": np.array([0.2, 0.4])},
+            {"accuracy": np.array([0.7, 0.5]), "mae": np.array([0.4, 0.6])}]
+    lstm = {"accuracy": [0.6, 0.5], "mae": [0.5, 0.7], "coverage": [np.nan, np.nan]}
+    fig = plot_horizon({"GMoE": gmoe, "LSTM": lstm})
+    accuracy, mae = fig.axes
+    assert [line.get_label() for line in mae.get_lines()] == ["GMoE", "LSTM"]
+    np.testing.assert_allclose(accuracy.get_lines()[0].get_ydata(), [0.8, 0.6])  # mean of trials
+    np.testing.assert_allclose(mae.get_lines()[1].get_ydata(), [0.5, 0.7])
+    bands = [c for c in mae.collections if isinstance(c, PolyCollection)]
+    assert len(bands) == 1  # the two trials of GMoE
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels == ["GMoE", "LSTM"]
+    # a table with steps and no look-ahead reads them at fs
+    table = pd.DataFrame({"model": "GMoE", "step": [1, 2, 3], "accuracy": 0.5, "mae": 0.3})
+    np.testing.assert_allclose(plot_horizon(table, fs=5.0).axes[0].get_lines()[0].get_xdata(),
+                               [0.2, 0.4, 0.6])
+
+
+def test_horizon_rejects_what_it_cannot_draw():
+    with pytest.raises(TypeError, match=r"evaluate\(per_step=True\).*got str"):
+        plot_horizon("per step")
+    with pytest.raises(TypeError, match="got list"):
+        plot_horizon([0.9, 0.8])
+    with pytest.raises(TypeError, match=r"per_step\['LSTM'\] must be .* got str"):
+        plot_horizon({"GMoE": {"accuracy": np.ones(3), "mae": np.ones(3)}, "LSTM": "metrics"})
+    with pytest.raises(ValueError, match=r"neither 'accuracy' nor 'mae' \(keys \['loss'\]"):
+        plot_horizon({"loss": np.ones(3)})
+    with pytest.raises(ValueError, match=r"of 'GMoE' must be arrays of shape \(horizon,\)"):
+        plot_horizon({"GMoE": {"accuracy": np.ones(3), "mae": np.ones(4)}})
+    with pytest.raises(ValueError, match=r"no column\(s\) \['mae'\]"):
+        plot_horizon(pd.DataFrame({"model": "GMoE", "lookahead_s": [0.04], "accuracy": [0.9]}))
+    with pytest.raises(ValueError, match="fs must be the frame rate"):
+        plot_horizon({"accuracy": np.ones(3), "mae": np.ones(3)}, fs=0)
+
+
 def test_snapshot_draws_probabilities_and_channels_in_units(fitted):
     model, X, y = fitted
     instants = [X.index[300], X.index[600]]

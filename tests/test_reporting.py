@@ -111,6 +111,22 @@ def test_forecast_table_with_std(result, recording):
         forecast_table(result.models["LSTM"], frames, std=True)
 
 
+def test_forecast_table_in_the_clock_of_the_log(result, recording):
+    X, _ = recording
+    frames = X.iloc[30:45]
+    model = result.models["GMoE"]
+    start = 1652278714.386596  # epoch seconds, as the logs carry
+    table = forecast_table(model, frames, steps=[3, 1], start_time=start)
+    plain = forecast_table(model, frames, steps=[3, 1])
+    assert list(table.columns[:3]) == ["time", "elapsed_s", "step"]
+    # time in the log's clock, elapsed_s the index; the rest as without start_time
+    np.testing.assert_allclose(table["time"], np.repeat(frames.index.to_numpy(), 2) + start,
+                               rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(table["elapsed_s"], plain["time"])
+    pd.testing.assert_frame_equal(table.drop(columns=["time", "elapsed_s"]),
+                                  plain.drop(columns=["time"]))
+
+
 # ---------------------------------------------------------------------------------- histories
 def test_history_frame_of_fits_by_model_and_trial():
     one = [{"epoch": 1, "train_loss": 2.0, "valid_loss": 3.0, "other": 9},

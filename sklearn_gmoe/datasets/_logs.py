@@ -68,7 +68,9 @@ def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
     -------
     X : pandas.DataFrame of shape (n_frames, 144)
         The channels of :data:`~sklearn_gmoe.channels.CHANNELS`, in that order, as float64. The index,
-        named ``"time"``, is the time in seconds from the first frame.
+        named ``"time"``, is the time in seconds from the first frame; ``X.attrs["start_time"]`` is
+        the time of the first frame in the log's own clock (its ``time`` column, e.g. epoch
+        seconds), so that ``X.index + X.attrs["start_time"]`` is the log's time of each frame.
     y : pandas.Series of str, or None
         The label of each frame (name ``"label"``, same index as ``X``); ``None`` when the file has
         no ``label`` column.
@@ -114,6 +116,8 @@ def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
     (250, 144)
     >>> X25.index.name, y25.name
     ('time', 'label')
+    >>> X25.attrs["start_time"]
+    1650358555.0
     """
     if fs is not None:
         fs = check_positive(fs, "fs")
@@ -168,7 +172,8 @@ def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
         i = bad[0] + 1
         raise ValueError(f"{where}time does not strictly increase: {time[i]!r} "
                          f"{_where_row(i, name)} follows {time[i - 1]!r}")
-    time = time - time[0]
+    start = float(time[0])
+    time = time - start
 
     if step.size:
         nominal = float(np.median(step))
@@ -188,6 +193,7 @@ def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
 
     index = pd.Index(time, dtype=np.float64, name="time")
     X = pd.DataFrame(channels, columns=list(CHANNELS), index=index)
+    X.attrs["start_time"] = start
     y = None if labels is None else label_series(labels, index)
     if return_segments:
         return X, y, pd.Series(segments, index=index, name="segment", dtype=np.int64)
