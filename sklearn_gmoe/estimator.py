@@ -146,16 +146,20 @@ class GMoERegressorClassifier(ForecastNet):
     motion term.
 
     The defaults keep the paper's structure and change what measurably forecasts better on real
-    recordings (``benchmarks/quality.py``): the experts forecast the change from the last frame
-    (``residual``) on top of a shared linear path fitted in closed form (``linear_path``), with a
-    window of 3 frames, the absolute error as motion loss, a learning rate of 1e-4 for the
-    experts (1e-3 for the gate) and early stopping on the validation MAE.
+    recordings, within one (``benchmarks/quality.py``) and on a session the model never saw
+    (``benchmarks/generalization.py``): the experts forecast the change from the last frame
+    (``residual``) on top of a shared linear path fitted in closed form (``linear_path``, strongly
+    penalized and refitted on every frame), with a window of 3 frames, a floor under each
+    channel's standardization scale (``scale_floor``), the absolute error as motion loss, a
+    learning rate of 1e-4 for the experts (1e-3 for the gate) and early stopping on the
+    validation MAE; with several recordings, the validation holds out a whole one
+    (``validation``).
     :data:`PAPER_GMOE` holds the paper's network and training exactly:
     ``GMoERegressorClassifier(**PAPER_GMOE)`` has 2.21 M trainable parameters with the paper's
     144 channels, 4 actions and 78 targets (the default ``targets=None``).
 
     Parameters
-    ----------{_COMMON_PARAMETERS.format(window=3, scale_floor=0.0)}    experts_per_action : int, default=1
+    ----------{_COMMON_PARAMETERS.format(window=3, scale_floor=0.1)}    experts_per_action : int, default=1
         Experts per action; the gate splits each action's probability among its experts.
     gate_hidden : tuple of int, default=(1024, 512)
         Units of the gate's dense layers (each ReLU, BatchNorm, Dropout).
@@ -176,8 +180,10 @@ class GMoERegressorClassifier(ForecastNet):
         from ``alphas`` chosen by the MAE on the validation part (by generalized
         cross-validation without one); then kept fixed. Needs ``residual``. None: no linear
         path (the paper).
-    alphas : tuple of float, default=(1, 10, 100, 1e3, 1e4, 1e5)
-        Ridge penalties tried for the linear path.
+    alphas : tuple of float, default=(3e3, 1e4, 3e4, 1e5)
+        Ridge penalties tried for the linear path, in the standardized units of the window.
+        Weaker penalties (down to 1) won within a recording but lost on a new session, as did
+        any choice made on one recording's time tail (``benchmarks/generalization.py``).
     linear_gate : {{"logistic"}} or None, default="logistic"
         A linear map of the window inside the gate, to which its dense layers add corrections
         (their last layer starts at zero). "logistic": fitted before the networks train, as a
@@ -208,7 +214,7 @@ class GMoERegressorClassifier(ForecastNet):
         calibrated on the validation part. ``predict(X, return_std=True)`` and
         :meth:`predict_interval` give them (user guide, "Forecast uncertainty"). False: the
         paper's network.
-    refit : bool, default=False
+    refit : bool, default=True
         After training, fit the linear paths again on the training and the validation
         windows, with the penalties chosen on validation (as
         :class:`~sklearn.linear_model.RidgeCV` refits on all its data): the closed forms then
@@ -292,15 +298,15 @@ class GMoERegressorClassifier(ForecastNet):
         dropout=0.4,
         residual=True,
         linear_path="ridge",
-        alphas=(1.0, 10.0, 100.0, 1e3, 1e4, 1e5),
+        alphas=(3e3, 1e4, 3e4, 1e5),
         linear_gate="logistic",
         Cs=(0.01, 0.1, 1.0),
         mixture="cooperative",
         motion_loss="l1",
         gate_lr=1e-3,
         uncertainty=True,
-        scale_floor=0.0,
-        refit=False,
+        scale_floor=0.1,
+        refit=True,
         l1=0.0,
         l2=0.0,
         validation_fraction=0.2,
@@ -520,6 +526,8 @@ PAPER_GMOE = {
     "motion_loss": "mse",
     "gate_lr": None,
     "uncertainty": False,
+    "scale_floor": 0.0,
+    "refit": False,
     "validation_fraction": 0.2,
     "patience": 5,
     "monitor": "valid_loss",

@@ -11,7 +11,7 @@ def test_early_stopping_keeps_the_best_validation_weights(recording, small):
     X, y = recording
     # the paper's training (one rate, MSE, total loss watched): evaluate's total loss is its loss
     est = small("gmoe", max_epochs=8, patience=2, lr=0.05, gate_lr=None, monitor="valid_loss",
-                tol=0.01, motion_loss="mse").fit(X, y)
+                tol=0.01, motion_loss="mse", refit=False).fit(X, y)  # the network's weights alone
     cut = round(len(X) * 0.8)
     # "best" as Keras and skorch mean it: the last epoch that improved by at least 0.01
     best = dict(est.callbacks_)["early_stopping"].best_epoch_

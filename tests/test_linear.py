@@ -10,7 +10,7 @@ def test_the_linear_path_is_a_ridge_regression_of_the_change(recording, small):
     from sklearn_gmoe.linear import ridge_features
 
     X, y = recording
-    est = small("gmoe", window=3, max_epochs=1).fit(X, y)
+    est = small("gmoe", window=3, max_epochs=1, refit=False).fit(X, y)  # the path training starts from
     assert est.linear_alpha_ in est.alphas
     Z = est.units_.to_inputs(X.to_numpy())[0].astype(np.float64)
     targets = est.target_indices_
