@@ -9,6 +9,7 @@ import torch
 
 from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier, LSTMRegressorClassifier, load, save
 from sklearn_gmoe.datasets import make_recording
+from sklearn_gmoe.metrics import INTERVAL_METRICS, METRICS
 from sklearn_gmoe.network import GMoENetwork, GuidedLoss, mixture_moments, spread_variance
 from sklearn_gmoe.reporting import forecast
 
@@ -68,7 +69,10 @@ def test_uncertainty_leaves_the_forecast_as_it_is():
     without = GMoERegressorClassifier(**SMALL, uncertainty=False).fit(X, y)
     np.testing.assert_array_equal(with_spread.predict(X), without.predict(X))
     np.testing.assert_array_equal(with_spread.predict_proba(X), without.predict_proba(X))
-    assert with_spread.evaluate(X, y) == without.evaluate(X, y)
+    scores, plain = with_spread.evaluate(X, y), without.evaluate(X, y)
+    assert {m: scores[m] for m in METRICS} == {m: plain[m] for m in METRICS}
+    # the scores of the forecast's distribution: for the model with one only
+    assert all(np.isnan(plain[m]) and np.isfinite(scores[m]) for m in INTERVAL_METRICS)
     assert without.std_scale_ is None
 
 
