@@ -7,12 +7,16 @@ on the held-out end of the recording, compare its forecasts with the measurement
 knee flexion angle, the vertical ground reaction force under the left shoe, and the
 probabilities of the next action (the quantities of the paper's Fig. 5).
 
+The estimator is the package's default GMoE, which is not the paper's network: its experts
+forecast the change from the last frame on top of a ridge regression, from a window of 3 frames
+(0.12 s, the paper's is 5), trained on the absolute error and stopped early on the validation
+MAE. ``GMoERegressorClassifier(**PAPER_GMOE)`` is the paper's network and training.
+
 The example is **scaled down** to run in seconds: two minutes of training data instead of
 eight, a gate of 128 - 64 units instead of 1024 - 512, experts of 32 LSTM units instead of 78,
-and at most 8 epochs (instead of 40; early stopping stays on) with a larger learning rate and
-batches (3e-3 and 64 instead of 1e-3 and 32). Window (5 frames, 0.2 s), horizon (25 frames,
-1 s), inputs (144 channels) and targets (66 angles and 12 wrenches) are the paper's. The
-estimator's defaults are the paper's full configuration.
+and at most 8 epochs (instead of 40; early stopping stays on) with a larger learning rate of
+the experts and larger batches (3e-3 and 64 instead of the default 1e-4 and 32). Horizon (25
+frames, 1 s), inputs (144 channels) and targets (66 angles and 12 wrenches) are the paper's.
 """
 
 # %%
@@ -39,7 +43,10 @@ print(X_train.shape, y_train.value_counts().to_dict())
 # Fit
 # ---
 # The motion targets are the paper's 78 channels: joint angles and shoe wrenches. The last 20 %
-# of the training frames are held out for early stopping.
+# of the training frames are held out for early stopping. ``history_`` records the losses the
+# network trains on: ``valid_loss`` is ``b1`` x cross-entropy + ``b2`` x the absolute error
+# (the default ``motion_loss="l1"``), while ``evaluate`` below reports the paper's total loss,
+# with the MSE.
 est = GMoERegressorClassifier(
     gate_hidden=(128, 64),
     expert_hidden=32,

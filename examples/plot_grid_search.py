@@ -2,8 +2,9 @@
 Grid search over the loss gains b1 and b2
 =========================================
 
-The GMoE loss is ``b1 L1 + b2 L2``: ``L1`` the cross-entropy of the actions, ``L2`` the mean
-squared error of the motion. This example searches the two gains with scikit-learn's
+The GMoE loss is ``b1 L1 + b2 L2``: ``L1`` the cross-entropy of the actions, ``L2`` the error
+of the motion (the absolute error for the default GMoE, ``motion_loss="l1"``; the paper's mean
+squared error with ``motion_loss="mse"``, as in ``PAPER_GMOE``). This example searches the two gains with scikit-learn's
 :class:`~sklearn.model_selection.GridSearchCV` on an estimator that normalizes the shoe
 wrenches by the body weight inside, as the paper does, and scores every setting with the paper's
 metrics (:data:`sklearn_gmoe.metrics.SCORERS`).
@@ -13,9 +14,12 @@ With a single recording, the folds must respect time: a
 tests on the block that follows.
 
 The example is **scaled down** to run in seconds: a 100 s recording, a 2 x 2 grid, 2 splits,
-and a small network (gate 64 - 32, experts of 16 LSTM units) trained for 3 epochs. The paper's
-network (gate 1024 - 512, experts of 78 units, up to 40 epochs) is the estimator's default; with
-it, each fit on 8 minutes of data takes minutes.
+and a small network (gate 64 - 32, experts of 16 LSTM units) trained for 3 epochs. The
+estimator's defaults (gate 1024 - 512, experts of 78 units, up to 40 epochs) have the paper's
+sizes, but the default GMoE is not the paper's network (its experts correct a ridge regression,
+from a window of 3 frames, trained on the absolute error): that is
+``GMoERegressorClassifier(**PAPER_GMOE)``. At full size, each fit on 8 minutes of data takes
+minutes.
 """
 
 # %%
@@ -48,7 +52,8 @@ est
 # ------
 # ``SCORERS`` holds the three columns of the paper's Table I: ``accuracy`` (of the actions over
 # the horizon), ``neg_mae`` and ``neg_total_loss`` (negated: greater is better). ``refit``
-# names the metric that chooses ``best_estimator_``. The total loss depends on ``b1`` and
+# names the metric that chooses ``best_estimator_``. The total loss (the paper's: ``b1`` x
+# cross-entropy + ``b2`` x MSE, whatever error the network trained on) depends on ``b1`` and
 # ``b2`` themselves, so it does not compare settings of the gains: choose on accuracy and MAE.
 #
 # Every action should appear in every training part of the split (``evaluate`` counts actions

@@ -11,7 +11,9 @@ passes them on.
 
 The example is **scaled down** to run in seconds: four synthetic recordings of 40 s (the paper
 has under 8 minutes of one subject), a small network (gate 64 - 32, experts of 16 LSTM units)
-and 4 epochs. The estimator's defaults are the paper's network and training.
+and 4 epochs. The estimator is otherwise the package's default GMoE, which is not the paper's
+network (its experts correct a ridge regression, from a window of 3 frames, trained on the
+absolute error); ``GMoERegressorClassifier(**PAPER_GMOE)`` is the paper's network and training.
 """
 
 # %%
@@ -72,7 +74,8 @@ scores = cross_validate(
 # Results per held-out recording
 # ------------------------------
 # ``test_score`` is the estimator's ``score``: the accuracy of the next frame's action. For the
-# paper's metrics (Table I), evaluate each fold's model on its held-out recording.
+# paper's metrics (Table I), evaluate each fold's model on its held-out recording (its
+# ``motion_loss`` and ``total_loss`` use the MSE, whatever error the network trained on).
 rows = []
 for fold, (model, test) in enumerate(zip(scores["estimator"], scores["indices"]["test"])):
     (recording,) = np.unique(groups[test])  # one recording per fold here

@@ -12,7 +12,9 @@ says so and writes two synthetic recordings in the same format instead, so that 
 still runs.
 
 The model is **scaled down** to run in seconds (gate 64 - 32, experts of 16 LSTM units,
-5 epochs); the estimator's defaults are the paper's network and training.
+5 epochs); otherwise it is the package's default GMoE, which is not the paper's network (its
+experts correct a ridge regression, from a window of 3 frames, trained on the absolute error):
+``GMoERegressorClassifier(**PAPER_GMOE)`` is the paper's network and training.
 """
 
 # %%

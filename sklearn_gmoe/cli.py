@@ -3,7 +3,7 @@
 ::
 
     gmoe demo [LOG ...] [--trials N] [--max-epochs N] [--paper] [--quick] [--out DIR]
-    gmoe train LOG [LOG ...] [--mass KG] [--window 5] [--horizon 25] [--out model.safetensors]
+    gmoe train LOG [LOG ...] [--mass KG] [--window N] [--horizon N] [--out model.safetensors]
     gmoe evaluate MODEL LOG [LOG ...]
     gmoe predict MODEL LOG [--out predictions.csv] [--steps 1,5,10,15,20,25|all] [--std]
     gmoe replay MODEL LOG [--rate 25]
@@ -34,6 +34,18 @@ QUICK = {
     "max_epochs": 2,
     "GMoE": {"gate_hidden": (32,), "expert_hidden": 8},
     "LSTM": {"action_hidden": (16, 8), "motion_hidden": (16, 8)},
+}
+
+
+#: ``GMoERegressorClassifier``'s defaults of the parameters ``gmoe train`` has an option for,
+#: as its help shows them (the estimator's module imports torch, which ``--help`` does not wait
+#: for; the tests check them against the estimator). An option not given is not passed.
+TRAIN_DEFAULTS = {
+    "window": 3,
+    "horizon": 25,
+    "gate_hidden": (1024, 512),
+    "expert_hidden": 78,
+    "max_epochs": 40,
 }
 
 
@@ -234,8 +246,9 @@ def _demo(args):
         "",
         format_table(result.table),
         "",
-        "Notes: total loss = b1 x cross-entropy + b2 x MSE; '—': the model does not predict "
-        "that; epochs: mean epochs run / cap; fit time: wall seconds per fit.",
+        "Notes: total loss = b1 x cross-entropy + b2 x MSE, whatever error each network trains "
+        "on; '—': the model does not predict that; epochs: mean epochs run / cap; fit time: "
+        "wall seconds per fit.",
         "  GMoE: the package's default (residual experts on a ridge linear path, window 3); "
         "GMoE (paper): sklearn_gmoe.PAPER_GMOE, the paper's network and training.",
         "  ridge + logistic regression: linear models on the flattened window (ridge for the "
@@ -294,7 +307,7 @@ def _demo_figures(args, result, X, y, groups):
         plt.close(fig)
         written.append(name)
 
-    save(plot_history(result.histories), "fig4_training.png")
+    save(plot_history(result.histories, motion_loss=result.models), "fig4_training.png")
     save(plot_horizon(result.per_step, title="Test set, per horizon step (look-ahead)"),
          "horizon.png")
     test = result.splits[2]
@@ -310,18 +323,24 @@ def _demo_figures(args, result, X, y, groups):
 
 
 # ---------------------------------------------------------------------------------- train
+def _train_params(args):
+    """The estimator's parameters ``gmoe train`` sets: ``body_mass``, ``random_state`` and the
+    options given; every other parameter is ``GMoERegressorClassifier``'s default."""
+    given = {name: getattr(args, name) for name in TRAIN_DEFAULTS
+             if getattr(args, name, None) is not None}
+    return {"body_mass": args.mass, "random_state": args.seed, **given}
+
+
 def _train(args):
     from .estimator import GMoERegressorClassifier
+    from .plotting import motion_loss_name
     from .progress import EpochProgress
 
     _threads(args)
     _check_out(args.out)
     X, y, groups = _load_logs(args.logs, labels=True)
     callbacks = None if args.quiet else [("progress", EpochProgress("training", leave=True))]
-    model = estimator = GMoERegressorClassifier(
-        body_mass=args.mass, window=args.window, horizon=args.horizon,
-        gate_hidden=args.gate_hidden, expert_hidden=args.expert_hidden,
-        max_epochs=args.max_epochs, random_state=args.seed, callbacks=callbacks)
+    model = estimator = GMoERegressorClassifier(**_train_params(args), callbacks=callbacks)
     start = time.perf_counter()
     try:
         with warnings.catch_warnings():
@@ -345,17 +364,28 @@ def _train(args):
         from .persistence import save
 
         _write_atomically(args.out, lambda path: save(model, path))
-    best = (estimator.best_epoch() or len(history)) - 1
-    row = history[best]
     print(f"Trained GMoE on {len(X)} frames of {len(args.logs)} log(s), "
           f"{len(estimator.classes_)} actions ({', '.join(map(str, estimator.classes_))}), "
-          f"{len(estimator.target_indices_)} forecast channels, window {args.window}, "
-          f"horizon {args.horizon}: "
+          f"{len(estimator.target_indices_)} forecast channels, window {estimator.window}, "
+          f"horizon {estimator.horizon}: "
           f"{estimator.n_parameters_:,} parameters, {len(history)} epochs in {fit_time:.0f} s.")
-    if "valid_loss" in row:
-        print(f"Best epoch {best + 1} on the validation part (last 20 % of the frames): total loss "
-              f"{row['valid_loss']:.3f}, accuracy {row['valid_accuracy']:.3f}, "
-              f"MAE {row['valid_mae']:.3f} (standardized).")
+    best = estimator.best_epoch()
+    monitor = estimator.monitor
+    if best is not None and monitor in history[best - 1]:
+        row = history[best - 1]
+        part = ("the last recording, held out whole" if estimator.validation_ == "recordings"
+                else f"the last {100 * estimator.validation_fraction:g} % of the frames")
+        loss = motion_loss_name(estimator)
+        scores = {"valid_mae": f"MAE {row.get('valid_mae', float('nan')):.3f} (standardized)",
+                  "valid_accuracy": f"accuracy {row.get('valid_accuracy', float('nan')):.3f}",
+                  "valid_loss": f"total loss {row.get('valid_loss', float('nan')):.3f} (the "
+                                f"loss it trains on, b1 x cross-entropy + b2 x {loss}; gmoe "
+                                f"evaluate's has the MSE)"}
+        watched = {"valid_loss": "total loss", "valid_motion_loss": f"motion loss ({loss})",
+                   "valid_mae": "MAE"}.get(monitor, monitor)
+        print(f"Kept epoch {best}, the best {watched} on the validation part ({part}): "
+              + ", ".join(scores[key] for key in ("valid_mae", "valid_accuracy", "valid_loss")
+                          if key in row) + ".")
     print(f"Saved to {args.out}")
     return 0
 
@@ -558,67 +588,92 @@ def _parser():
 
     demo = commands.add_parser(
         "demo", parents=[common], help="the paper's experiment (Table I, Figs. 4-5)",
-        description="Train GMoE and the LSTM baseline on 70 % of a recording, stop early on "
-                    "20 %, score them on the last 10 % next to non-neural references, over "
-                    "several seeds; print the table and write CSV/JSON and figures. Without LOG, "
-                    "on the embedded 480 s recording of the paper's 4 actions.",
+        description="Train three networks, the package's default GMoE, the paper's GMoE "
+                    "(PAPER_GMOE) and the paper's LSTM baseline, on the first 70 % of a "
+                    "recording, stop early on the next 20 %, score them on the last 10 % next "
+                    "to non-neural references, over --trials seeds; print the table and write "
+                    "CSV/JSON and figures. Without LOG, on the embedded 480 s recording of the "
+                    "paper's 4 actions.",
     )
     demo.add_argument("logs", nargs="*", metavar="LOG", help="your labelled logs instead")
-    demo.add_argument("--mass", type=_positive_float, default=79.0,
+    demo.add_argument("--mass", type=_positive_float, default=79.0, metavar="KG",
                       help="body mass of the subject of the logs, kg (default 79)")
-    demo.add_argument("--trials", type=_positive_int,
-                      help=f"fits of each network with its own seed (default {DEMO_TRIALS}; "
-                           f"the paper: {PAPER_TRIALS})")
-    demo.add_argument("--max-epochs", type=_positive_int,
-                      help=f"epoch cap, the same for both networks (default {DEMO_MAX_EPOCHS}, "
-                           f"to finish in about 10 minutes on 2 cores; the paper: "
-                           f"{PAPER_MAX_EPOCHS} with early stopping)")
+    demo.add_argument("--trials", type=_positive_int, metavar="N",
+                      help=f"fits of each network with its own seed (default {DEMO_TRIALS}, "
+                           f"{QUICK['trials']} with --quick; the paper: {PAPER_TRIALS})")
+    demo.add_argument("--max-epochs", type=_positive_int, metavar="N",
+                      help=f"epoch cap, the same for every network (default {DEMO_MAX_EPOCHS}, "
+                           f"to finish in about 10 minutes on 2 cores, {QUICK['max_epochs']} "
+                           f"with --quick; the paper: {PAPER_MAX_EPOCHS} with early stopping)")
     demo.add_argument("--paper", action="store_true",
                       help=f"the paper's protocol: {PAPER_TRIALS} trials, up to "
                            f"{PAPER_MAX_EPOCHS} epochs (hours on a laptop)")
     demo.add_argument("--quick", action="store_true",
-                      help="smoke test: a short recording and tiny networks (seconds)")
+                      help=f"smoke test, not results: tiny networks, {QUICK['trials']} trials "
+                           f"of {QUICK['max_epochs']} epochs and, without LOG, a "
+                           f"{QUICK['duration']:g} s recording (seconds)")
     demo.add_argument("--out", default="gmoe-demo", metavar="DIR",
-                      help="output folder (default gmoe-demo)")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the first trial (default 0)")
-    demo.add_argument("--threads", type=_positive_int, help="torch threads")
+                      help="output folder, created if needed (default gmoe-demo)")
+    demo.add_argument("--seed", type=int, default=0,
+                      help="seed of the first trial, and of the embedded recording (default 0)")
+    demo.add_argument("--threads", type=_positive_int, help="torch threads (default: torch's)")
     demo.set_defaults(run=_demo)
 
     train = commands.add_parser(
         "train", parents=[common], help="train GMoE on labelled logs",
-        description="Train the default GMoE (forecasting the 66 joint angles and 12 shoe "
-                    "wrenches) on one or more labelled logs; several logs are several "
-                    "recordings. The last 20 % of the frames stop training early. Saves "
-                    "GMoERegressorClassifier(body_mass=MASS), which forecasts in the units of "
-                    "the logs (N, N m), as a safetensors model file (no code runs on load); an "
-                    "--out ending in .joblib writes a pickle instead (load only pickles you "
-                    "trust).",
+        description="Train GMoERegressorClassifier(body_mass=MASS, random_state=SEED), the "
+                    "package's default GMoE with every other parameter the estimator's default "
+                    "(not the paper's network: that is PAPER_GMOE), forecasting the 66 joint "
+                    "angles and 12 shoe wrenches, on one or more labelled logs. The options "
+                    "below override those defaults; an option not given is not passed. Each "
+                    "log, and each gap-free segment of a log, is a recording (groups): with two "
+                    "or more, the last one is held out whole to stop training early, with one "
+                    "the last 20 % of its frames (the estimator's validation='auto'). Saves the "
+                    "model, which forecasts in the units of the logs (rad, N, N m), with "
+                    "sklearn_gmoe.save as a safetensors model file (no code runs on load; "
+                    "sklearn_gmoe.load reads it); an --out ending in .joblib writes a pickle "
+                    "instead (load only pickles you trust). An existing --out is replaced only "
+                    "once training has finished.",
     )
     train.add_argument("logs", nargs="+", metavar="LOG")
-    train.add_argument("--mass", type=_positive_float, default=79.0,
-                       help="body mass of the subject, kg (default 79): the shoe wrenches are "
-                            "divided by the body weight inside the model, which forecasts them "
-                            "in N and N m all the same")
-    train.add_argument("--window", type=_positive_int, default=5, help="past frames (default 5)")
-    train.add_argument("--horizon", type=_positive_int, default=25,
-                       help="future frames to forecast (default 25)")
-    train.add_argument("--gate-hidden", type=_int_list, default=(1024, 512), metavar="N,N",
-                       help="units of the gate's dense layers (default 1024,512)")
-    train.add_argument("--expert-hidden", type=_positive_int, default=78, metavar="N",
-                       help="LSTM units of each expert (default 78)")
-    train.add_argument("--max-epochs", type=_positive_int, default=PAPER_MAX_EPOCHS,
-                       help=f"most epochs (default {PAPER_MAX_EPOCHS}, early stopping)")
-    train.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    train.add_argument("--threads", type=_positive_int, help="torch threads")
-    train.add_argument("--out", default="model.safetensors",
+    train.add_argument("--mass", type=_positive_float, default=79.0, metavar="KG",
+                       help="body mass of the subject, kg, the estimator's body_mass (default "
+                            "79): the shoe wrenches are divided by the body weight inside the "
+                            "model, which forecasts them in N and N m all the same")
+    defaults = TRAIN_DEFAULTS
+    train.add_argument("--window", type=_positive_int, metavar="N",
+                       help=f"past frames (default: the estimator's, {defaults['window']})")
+    train.add_argument("--horizon", type=_positive_int, metavar="N",
+                       help=f"future frames to forecast (default: the estimator's, "
+                            f"{defaults['horizon']})")
+    train.add_argument("--gate-hidden", type=_int_list, metavar="N,N",
+                       help="units of the gate's dense layers (default: the estimator's, "
+                            + ",".join(map(str, defaults["gate_hidden"])) + ")")
+    train.add_argument("--expert-hidden", type=_positive_int, metavar="N",
+                       help=f"LSTM units of each expert (default: the estimator's, "
+                            f"{defaults['expert_hidden']})")
+    train.add_argument("--max-epochs", type=_positive_int, metavar="N",
+                       help=f"most epochs; early stopping on the validation MAE ends training "
+                            f"sooner (default: the estimator's, {defaults['max_epochs']})")
+    train.add_argument("--seed", type=int, default=0,
+                       help="the estimator's random_state (default 0, where the estimator's "
+                            "default is None: the same logs give the same model)")
+    train.add_argument("--threads", type=_positive_int, help="torch threads (default: torch's)")
+    train.add_argument("--out", default="model.safetensors", metavar="FILE",
                        help="model file (default model.safetensors; .joblib: a pickle)")
     train.set_defaults(run=_train)
 
     evaluate = commands.add_parser(
         "evaluate", parents=[common], help="Table I metrics of a model on labelled logs",
-        description="Total loss, accuracy and MAE (standardized units) of a model on labelled "
-                    "logs, next to the zero-velocity and current-action references. Only load "
-                    "model files you trust (they are pickles).",
+        description="Total loss, accuracy and MAE (standardized units, on the frames with a "
+                    "full window and horizon) of a model on labelled logs, next to the "
+                    "zero-velocity and current-action references. The total loss is b1 x "
+                    "cross-entropy + b2 x MSE whatever error the model trained on (the default "
+                    "GMoE trains on the absolute error: its training loss, which 'gmoe train' "
+                    "prints, is another number). MODEL is a file written by 'gmoe train': "
+                    "safetensors (sklearn_gmoe.save), which runs no code when loaded; a file "
+                    "ending in .joblib, .pkl or .pickle is a pickle, which runs the code it "
+                    "holds: only load those you trust.",
     )
     evaluate.add_argument("model", metavar="MODEL")
     evaluate.add_argument("logs", nargs="+", metavar="LOG")
@@ -645,12 +700,18 @@ def _parser():
 
     replay = commands.add_parser(
         "replay", parents=[common], help="stream a log frame by frame through a model",
-        description="Replay a log at the sensors' rate, printing the live action forecast.",
+        description="Replay a log through a model one frame at a time (OnlinePredictor), at "
+                    "the sensors' rate, printing the live next-action forecast (a line when "
+                    "it changes and every 5 s of the log, beside the label measured at the "
+                    "next frame when the log has one), then the latency of a step and, with "
+                    "labels, how often the next action was right (sklearn_gmoe.replay.replay). "
+                    "MODEL as for 'gmoe evaluate'.",
     )
     replay.add_argument("model", metavar="MODEL")
     replay.add_argument("log", metavar="LOG")
     replay.add_argument("--rate", type=float, default=25.0,
-                        help="frames per second (default 25; 0: as fast as possible)")
+                        help="frames per second (default 25, the logs' rate; 0: as fast as "
+                             "possible)")
     replay.set_defaults(run=_replay)
     return parser
 

@@ -11,6 +11,12 @@ __all__ = ["EpochProgress", "FitsProgress"]
 class EpochProgress(Callback):
     """A skorch callback drawing a tqdm progress bar over the epochs of a fit (on stderr).
 
+    The bar shows the last epoch's training loss and the score early stopping watches (the
+    net's ``monitor``, ``valid_mae`` for the default GMoE), and the best epoch so far on it,
+    the one whose weights the network keeps (``best 3``). When training stops early its count
+    and total are the epochs that ran (``7/7``, ``stopped early``); interrupted (Ctrl-C), the
+    total stays ``max_epochs``.
+
     Does nothing when tqdm is not installed.
 
     Parameters
@@ -37,22 +43,68 @@ class EpochProgress(Callback):
         except ImportError:
             self.bar_ = None
             return
+        self.start_ = len(net.history)  # a warm start continues the history
         self.bar_ = tqdm(total=net.max_epochs, desc=self.desc, unit="epoch", leave=self.leave,
                          file=sys.stderr, dynamic_ncols=True)
 
+    def _epochs(self, net):
+        """The epochs of this fit that ran to their end (an interrupted one has no loss)."""
+        return [row for row in list(net.history)[self.start_:] if "train_loss" in row]
+
+    def _show(self, net, epochs, note=None):
+        bar = self.bar_
+        monitor = getattr(net, "monitor", "valid_loss") or "valid_loss"
+        shown = []
+        if epochs:
+            row = epochs[-1]
+            shown = [f"{key}={row[key]:.3f}" for key in dict.fromkeys(("train_loss", monitor))
+                     if key in row]
+            best = _best_epoch(net, monitor)
+            if best is not None:
+                shown.append(f"best {best}")
+        if note:
+            shown.append(note)
+        bar.set_postfix_str(", ".join(shown), refresh=False)
+        bar.update(len(epochs) - bar.n)
+
     def on_epoch_end(self, net, **kwargs):
-        bar = getattr(self, "bar_", None)
-        if bar is not None:
-            row = net.history[-1]
-            shown = {key: f"{row[key]:.3f}" for key in ("train_loss", "valid_loss") if key in row}
-            bar.set_postfix(shown, refresh=False)
-            bar.update()
+        if getattr(self, "bar_", None) is not None:
+            self._show(net, self._epochs(net))
 
     def on_train_end(self, net, **kwargs):
         bar = getattr(self, "bar_", None)
         if bar is not None:
+            # Early stopping stops in its own on_epoch_end, which runs before this callback's:
+            # the last epoch is counted here.
+            epochs = self._epochs(net)
+            note = None
+            if len(epochs) < bar.total:
+                if getattr(net, "interrupted_", False):
+                    note = "interrupted"
+                else:
+                    bar.total = len(epochs)
+                    note = "stopped early"
+            self._show(net, epochs, note)
             bar.close()
         self.bar_ = None  # a fitted model pickles without the bar
+
+
+def _best_epoch(net, monitor):
+    """The epoch (its number in the history) best on ``monitor`` so far: the last marked
+    ``<monitor>_best`` (skorch's scoring marks each new best), or, with no marks, the lowest
+    ``monitor``; None without any value of it."""
+    rows = [row for row in net.history if monitor in row]
+    if not rows:
+        return None
+    key = f"{monitor}_best"
+    if any(key in row for row in rows):
+        marked = [row for row in rows if row.get(key)]
+        row = marked[-1] if marked else None
+    else:
+        row = min(rows, key=lambda r: r[monitor])
+    if row is None:
+        return None
+    return row.get("epoch", list(net.history).index(row) + 1)
 
 
 class FitsProgress:

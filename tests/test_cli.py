@@ -1,5 +1,6 @@
 """The gmoe command: demo outputs, train/evaluate/predict round trip, one-line errors."""
 
+import contextlib
 import io
 import json
 import os
@@ -44,7 +45,10 @@ def logs(tmp_path_factory):
 @pytest.fixture(scope="module")
 def model_file(logs, tmp_path_factory):
     path = tmp_path_factory.mktemp("model") / "model.safetensors"
-    assert main(["train", str(logs[0]), str(logs[1]), "--mass", "70", "--out", str(path), *TINY]) == 0
+    with contextlib.redirect_stdout(io.StringIO()) as printed:
+        assert main(["train", str(logs[0]), str(logs[1]), "--mass", "70", "--out", str(path),
+                     *TINY]) == 0
+    (path.parent / "train.out").write_text(printed.getvalue())  # what gmoe train printed
     return path
 
 
@@ -109,6 +113,81 @@ def test_train_saves_an_estimator_that_evaluate_scores(model_file, logs, capsys)
     row = next(line for line in printed.splitlines() if line.startswith("GMoE"))
     assert row.split()[1:4] == [f"{metrics[m]:.3f}" for m in ("total_loss", "accuracy", "mae")]
     assert any(line.startswith("zero velocity") for line in printed.splitlines())
+
+
+# The parameters TINY gives, as the estimator's parameters.
+TINY_PARAMS = {"gate_hidden": (8,), "expert_hidden": 4, "horizon": 5, "max_epochs": 1}
+
+
+def test_train_saves_the_estimators_defaults_but_the_options_given(model_file):
+    saved = load(model_file).get_params(deep=False)
+    expected = GMoERegressorClassifier(body_mass=70.0).get_params(deep=False)
+    # the options given, and the seed (--seed, 0 by default); the progress bar is not kept
+    overridden = {**TINY_PARAMS, "random_state": 0, "callbacks": None}
+    for name, value in overridden.items():
+        assert saved.pop(name) == value, name
+        expected.pop(name)
+    assert saved.keys() == expected.keys()
+    different = {name: (saved[name], expected[name]) for name in saved
+                 if saved[name] != expected[name]}
+    assert different == {}
+
+
+def test_train_passes_only_the_options_given():
+    from sklearn_gmoe.cli import _parser, _train_params
+
+    parser = _parser()
+    params = _train_params(parser.parse_args(["train", "log.txt"]))
+    assert params == {"body_mass": 79.0, "random_state": 0}
+    model = GMoERegressorClassifier(**params)
+    assert model.get_params(deep=False) == GMoERegressorClassifier(
+        body_mass=79.0, random_state=0).get_params(deep=False)
+    params = _train_params(parser.parse_args(["train", "log.txt", "--window", "4", "--seed", "3",
+                                              "--gate-hidden", "16,8", "--mass", "60"]))
+    assert params == {"body_mass": 60.0, "random_state": 3, "window": 4, "gate_hidden": (16, 8)}
+
+
+def test_train_help_shows_the_estimators_defaults(capsys):
+    from sklearn_gmoe.cli import TRAIN_DEFAULTS
+
+    defaults = GMoERegressorClassifier().get_params()
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for name in TRAIN_DEFAULTS:
+        value = defaults[name]
+        shown = ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
+        option = "--" + name.replace("_", "-")
+        help_text = text.split(f"{option} N")[-1].split(" --")[0]  # its line, not the usage
+        assert f"(default: the estimator's, {shown})" in help_text, option
+    assert "random_state" in text.split("--seed SEED")[-1].split(" --")[0]
+
+
+def test_train_prints_what_it_trained_and_the_epoch_kept(model_file):
+    printed = (model_file.parent / "train.out").read_text()
+    model = load(model_file)
+    assert f"window {model.window}, horizon {model.horizon}:" in printed
+    best = model.best_epoch()
+    row = model.history_[best - 1]
+    kept = next(line for line in printed.splitlines() if line.startswith("Kept epoch"))
+    # two logs: the second one is held out (validation="auto"), not the last 20 % of the frames
+    assert kept.startswith(f"Kept epoch {best}, the best MAE on the validation part "
+                           f"(the last recording, held out whole)")
+    assert f"MAE {row['valid_mae']:.3f}" in kept and f"total loss {row['valid_loss']:.3f}" in kept
+    assert "absolute error (L1)" in kept  # the loss the default trains on, not evaluate's MSE
+
+
+def test_evaluate_help_says_what_model_files_are(capsys):
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "safetensors" in text and "runs no code" in text
+    # pickles are only the files ending in a pickle's extension, as _load_model reads them
+    from sklearn_gmoe.cli import _PICKLES
+
+    sentence = next(part for part in text.split(". ") if "pickle" in part)
+    assert all(ext in sentence for ext in _PICKLES)
+    assert "b2 x MSE" in text  # evaluate's total loss, whatever the training loss
 
 
 FIXED_COLUMNS = ["time", "elapsed_s", "step", "action", "probability"]

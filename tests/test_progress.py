@@ -9,9 +9,10 @@ import pytest
 from sklearn_gmoe.progress import EpochProgress, FitsProgress
 
 
-def fake_net(max_epochs):
-    """What the callback reads of a skorch net: max_epochs and the history, row per epoch."""
-    return SimpleNamespace(max_epochs=max_epochs, history=[])
+def fake_net(max_epochs, monitor="valid_mae"):
+    """What the callback reads of a skorch net: max_epochs, monitor and the history, a row per
+    epoch."""
+    return SimpleNamespace(max_epochs=max_epochs, monitor=monitor, history=[])
 
 
 def run_epochs(progress, net, rows):
@@ -26,29 +27,95 @@ def last_frame(err):
     return err.split("\r")[-1].strip()
 
 
-def test_epoch_bar_counts_the_epochs_and_shows_the_losses(capsys):
+def scored(values, key="valid_mae"):
+    """History rows with ``key`` per epoch and skorch's ``<key>_best`` marks (a new lowest)."""
+    rows = []
+    for epoch, value in enumerate(values, start=1):
+        best = value < min(values[: epoch - 1], default=float("inf"))
+        rows.append({"epoch": epoch, "train_loss": 1.0 / epoch, "valid_loss": 1.5 / epoch,
+                     key: value, f"{key}_best": best, "dur": 0.1})
+    return rows
+
+
+def test_epoch_bar_counts_the_epochs_and_shows_the_monitored_score(capsys):
     net = fake_net(max_epochs=4)
     progress = EpochProgress("GMoE", leave=True)
-    rows = [{"train_loss": 1.0 / e, "valid_loss": 1.5 / e, "dur": 0.1} for e in (1, 2, 3)]
+    rows = scored([0.5, 0.3, 0.4])
     run_epochs(progress, net, rows)
     bar = progress.bar_
     assert (bar.n, bar.total, bar.desc, bar.unit) == (3, 4, "GMoE", "epoch")
-    assert bar.postfix == "train_loss=0.333, valid_loss=0.500"  # the last epoch's, 3 decimals
-    progress.on_train_end(net)
+    # the last epoch's training loss and the score early stopping watches, 3 decimals, and the
+    # best epoch on it so far (whose weights are kept), not the latest
+    assert bar.postfix == "train_loss=0.333, valid_mae=0.400, best 2"
+    assert "valid_loss" not in bar.postfix
+    progress.on_train_end(net)  # four epochs allowed, three ran: it stopped early
     assert progress.bar_ is None and bar.disable  # closed, and not kept
     final = last_frame(capsys.readouterr().err)
-    assert final.startswith("GMoE:  75%")
-    assert "3/4" in final and final.endswith("train_loss=0.333, valid_loss=0.500]")
+    assert final.startswith("GMoE: 100%") and "3/3" in final
+    assert final.endswith("train_loss=0.333, valid_mae=0.400, best 2, stopped early]")
+
+
+def test_epoch_bar_shows_the_score_its_net_monitors():
+    net = fake_net(max_epochs=3, monitor="valid_loss")
+    progress = EpochProgress()
+    rows = scored([0.5, 0.6, 0.7], key="valid_loss")
+    run_epochs(progress, net, rows)
+    assert progress.bar_.postfix == "train_loss=0.333, valid_loss=0.700, best 1"
+    progress.on_train_end(net)
+    # a history without skorch's marks: the lowest score so far
+    net = fake_net(max_epochs=3, monitor="valid_motion_loss")
+    rows = [{"train_loss": 1.0, "valid_motion_loss": v} for v in (0.9, 0.2, 0.4)]
+    run_epochs(progress, net, rows)
+    assert progress.bar_.postfix == "train_loss=1.000, valid_motion_loss=0.400, best 2"
+    progress.on_train_end(net)
+
+
+def test_epoch_bar_counts_the_epoch_early_stopping_ends_on(capsys):
+    # skorch's early stopping stops in its on_epoch_end, before this callback's: the epoch it
+    # stops on never reaches on_epoch_end, yet it ran, and its row is in the history
+    net = fake_net(max_epochs=40)
+    progress = EpochProgress("training", leave=True)
+    rows = scored([0.5, 0.4, 0.3, 0.35, 0.36, 0.37, 0.38])
+    run_epochs(progress, net, rows[:-1])
+    assert progress.bar_.n == 6
+    net.history.append(rows[-1])
+    bar = progress.bar_
+    progress.on_train_end(net)
+    assert (bar.n, bar.total) == (7, 7)
+    final = last_frame(capsys.readouterr().err)
+    assert "7/7" in final and final.endswith("valid_mae=0.380, best 3, stopped early]")
+
+
+def test_an_interrupted_fit_keeps_its_total_and_counts_complete_epochs(capsys):
+    net = fake_net(max_epochs=10)
+    net.interrupted_ = True  # Ctrl-C, as ForecastNet.fit_loop notes it
+    progress = EpochProgress("x", leave=True)
+    run_epochs(progress, net, scored([0.5, 0.4]))
+    net.history.append({"epoch": 3})  # the epoch Ctrl-C cut short: no loss
+    bar = progress.bar_
+    progress.on_train_end(net)
+    assert (bar.n, bar.total) == (2, 10)
+    assert last_frame(capsys.readouterr().err).endswith("best 2, interrupted]")
+
+
+def test_epoch_bar_counts_only_this_fits_epochs():
+    # a warm start continues the history of the first fit
+    net = fake_net(max_epochs=2)
+    net.history.extend(scored([0.3, 0.2]))
+    progress = EpochProgress()
+    run_epochs(progress, net, scored([0.25]))
+    assert progress.bar_.n == 1 and progress.bar_.total == 2
+    progress.on_train_end(net)
 
 
 def test_epoch_bar_shows_only_the_losses_it_has(capsys):
     net = fake_net(max_epochs=2)
     progress = EpochProgress(leave=True)
     run_epochs(progress, net, [{"train_loss": 0.25}, {"train_loss": 0.125}])
-    assert progress.bar_.postfix == "train_loss=0.125"
+    assert progress.bar_.postfix == "train_loss=0.125"  # no validation: no score, no best
     progress.on_train_end(net)
     final = last_frame(capsys.readouterr().err)
-    assert final.startswith("epochs: 100%") and "2/2" in final
+    assert final.startswith("epochs: 100%") and "2/2" in final and "stopped" not in final
 
 
 def test_epoch_bar_that_does_not_stay_is_cleared_at_the_end():
@@ -84,9 +151,29 @@ def test_epoch_bar_in_a_fit_ends_with_the_fit_and_is_not_kept(capsys):
     final = last_frame(capsys.readouterr().err)
     assert final.startswith("tiny: 100%") and "2/2" in final
     assert f"train_loss={est.history_[-1, 'train_loss']:.3f}" in final
-    assert f"valid_loss={est.history_[-1, 'valid_loss']:.3f}" in final
+    assert f"{est.monitor}={est.history_[-1, est.monitor]:.3f}" in final
+    assert f"best {est.best_epoch()}" in final
     assert progress.bar_ is None
     pickle.dumps(est)  # no bar (and its stream) inside the fitted model
+
+
+def test_epoch_bar_of_a_fit_that_stops_early_ends_on_the_epochs_run(capsys):
+    from sklearn_gmoe import GMoERegressorClassifier
+    from sklearn_gmoe.datasets import make_recording
+
+    X, y = make_recording(duration=8.0, random_state=0)
+    progress = EpochProgress("tiny", leave=True)
+    # no improvement can reach tol: early stopping ends the fit after its second epoch
+    est = GMoERegressorClassifier(horizon=2, targets=["l_shoe_fz"], gate_hidden=(4,),
+                                  expert_hidden=2, max_epochs=5, patience=1, tol=1e3,
+                                  random_state=0, linear_path=None, uncertainty=False,
+                                  callbacks=[("progress", progress)]).fit(X, y)
+    ran = len(est.history_)
+    assert ran < est.max_epochs
+    final = last_frame(capsys.readouterr().err)
+    assert final.startswith("tiny: 100%") and f"{ran}/{ran}" in final
+    assert f"{est.monitor}={est.history_[-1, est.monitor]:.3f}" in final
+    assert final.endswith(f"best {est.best_epoch()}, stopped early]")
 
 
 def test_the_fits_bar_counts_fits_and_says_what_runs(capsys):
