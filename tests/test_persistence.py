@@ -56,6 +56,7 @@ def test_a_loaded_model_predicts_identically(recording, tmp_path, make):
     np.testing.assert_array_equal(loaded.feature_names_in_, est.feature_names_in_)
     assert loaded.get_params(deep=False).keys() == est.get_params(deep=False).keys()
     assert loaded.window == est.window and loaded.targets == est.targets
+    assert loaded.validation_ == est.validation_ == "time"
     assert [row["valid_mae"] for row in loaded.history_] == [row["valid_mae"] for row in est.history_]
     Xt = model[:-1].transform(X) if hasattr(model, "steps") else X
     assert loaded.evaluate(Xt, y) == est.evaluate(Xt, y)
