@@ -28,7 +28,7 @@ from .network import GuidedLoss
 from .preprocessing import BodyWeightNormalizer, SlidingWindows, forecast_windows, resolve_channels, resolve_targets
 from .uncertainty import half_width, has_spread
 from .units import FrameUnits, floored_scale
-from .validation import check_frames, check_groups, check_labels
+from .validation import check_frames, check_groups, check_labels, recordings_frame_rate
 from .windows import NoSingletonBatches, WindowDataset, forward_chunks, horizon_steps
 
 __all__ = ["ForecastNet"]
@@ -66,7 +66,13 @@ class ForecastNet(NeuralNet):
         "monitor": [StrOptions({"valid_loss", "valid_motion_loss", "valid_mae"})],
         "tol": [Interval(numbers.Real, 0, None, closed="left")],
         "random_state": ["random_state"],
+        "frame_rate": [Interval(numbers.Real, 0, None, closed="neither"), None],
     }
+
+    #: The frame rate (Hz) of a model without ``frame_rate_`` (one saved before it): the paper's.
+    DEFAULT_FRAME_RATE = 25.0
+    #: How far (relative) the rate of X at prediction may be from ``frame_rate_`` unwarned.
+    FRAME_RATE_TOLERANCE = 0.05
 
     def __init__(self, *, optimizer, lr, max_epochs, batch_size, callbacks, verbose, device, **kwargs):
         # skorch parameters that the subclasses' signatures do not show: the loss, no skorch
@@ -301,6 +307,9 @@ class ForecastNet(NeuralNet):
         # warm_start continues the network it has: same channels, actions and standardization
         warm = self.warm_start and self.initialized_ and hasattr(self, "scaler_")
         values = check_frames(self, X, reset=not warm)
+        if not warm or not hasattr(self, "frame_rate_"):  # warm_start keeps the first fit's
+            self.frame_rate_ = float(self.frame_rate if self.frame_rate is not None
+                                     else recordings_frame_rate(X, default=self.DEFAULT_FRAME_RATE))
         labels = check_labels(y, len(values))
         groups = check_groups(groups, len(values))
         if not warm:
@@ -438,10 +447,27 @@ class ForecastNet(NeuralNet):
         """The network's inputs, their units (:attr:`units_`), the body weight of each frame
         (or None) and the rows of each frame's window."""
         units = self.units_
+        self._check_frame_rate(X)
         Xs, weight = units.to_inputs(check_frames(self, X, reset=False))
         groups = check_groups(groups, len(Xs))
         rows, _ = SlidingWindows(self.window).window_indices(len(Xs), groups)
         return Xs, units, weight, rows
+
+    def _check_frame_rate(self, X):
+        """Warn where X's time index gives a rate other than the one the model was trained at
+        (``frame_rate_``): its forecast steps would not be the model's. Nothing for arrays or a
+        ``RangeIndex`` (the online path passes arrays: it costs nothing there)."""
+        if not isinstance(X, pd.DataFrame) or isinstance(X.index, pd.RangeIndex):
+            return
+        rate = recordings_frame_rate(X)  # several recordings, a repeated frame: no error
+        trained = getattr(self, "frame_rate_", self.DEFAULT_FRAME_RATE)
+        if rate is not None and abs(rate - trained) > self.FRAME_RATE_TOLERANCE * trained:
+            warnings.warn(
+                f"X is sampled at {rate:g} Hz, the model was trained at {trained:g} Hz: resample "
+                f"it (load_recording(path, fs={trained:g})).",
+                UserWarning,
+                stacklevel=3,
+            )
 
     def _action_log_proba(self, X, groups=None):
         Xs, _, _, rows = self._frames(X, groups)
@@ -612,6 +638,7 @@ class ForecastNet(NeuralNet):
             values inside the 90 % interval of :meth:`predict_interval`), ``interval_score``
             (its Winkler score) and ``crps`` (:func:`~sklearn_gmoe.metrics.table_i`).
         """
+        self._check_frame_rate(X)
         Xs, _ = self.units_.to_inputs(check_frames(self, X, reset=False))
         labels = check_labels(y, len(Xs))
         groups = check_groups(groups, len(Xs))

@@ -55,6 +55,11 @@ _COMMON_PARAMETERS = """
         ball-of-foot angle) is otherwise magnified beyond all others, and where it moves more,
         in another session, so is its weight in the forecast. 0: plain standardization (the
         paper's).
+    frame_rate : float or None, default=None
+        The rate (Hz) of the frames the model is trained on, kept as ``frame_rate_``: its
+        horizon steps are ``1 / frame_rate_`` s apart, and a DataFrame whose time index gives
+        another rate at prediction is warned about. None: inferred from X's time index
+        (:func:`~sklearn_gmoe.validation.frame_rate`), else 25 Hz, the paper's.
 """
 
 _TRAINING_PARAMETERS = """
@@ -133,6 +138,9 @@ _ATTRIBUTES = """
         warning, and the network keeps the best weights so far.
     validation_ : {"time", "recordings"}
         What the validation part of the last :meth:`fit` was (``validation``).
+    frame_rate_ : float
+        The frame rate (Hz) the model was trained at: ``frame_rate``, else that of the time
+        index of X in :meth:`fit`, else 25 (a model saved without it reads as 25 Hz).
 """
 
 
@@ -315,6 +323,7 @@ class GMoERegressorClassifier(ForecastNet):
         monitor="valid_mae",
         tol=1e-4,
         random_state=None,
+        frame_rate=None,
         *,
         optimizer=torch.optim.Adam,
         lr=1e-4,
@@ -366,6 +375,7 @@ class GMoERegressorClassifier(ForecastNet):
         self.monitor = monitor
         self.tol = tol
         self.random_state = random_state
+        self.frame_rate = frame_rate
 
     def _check_params(self):
         super()._check_params()
@@ -595,6 +605,7 @@ class LSTMRegressorClassifier(ForecastNet):
         monitor="valid_loss",
         tol=0.01,
         random_state=None,
+        frame_rate=None,
         *,
         optimizer=torch.optim.Adam,
         lr=1e-3,
@@ -634,6 +645,7 @@ class LSTMRegressorClassifier(ForecastNet):
         self.monitor = monitor
         self.tol = tol
         self.random_state = random_state
+        self.frame_rate = frame_rate
 
     def _network_params(self):
         return {"action_hidden": tuple(self.action_hidden), "motion_hidden": tuple(self.motion_hidden)}

@@ -24,7 +24,7 @@ from .preprocessing import forecast_windows, resolve_targets
 from .progress import EpochProgress, FitsProgress
 from .references import REFERENCES, reference_scores
 from .reporting import history_frame
-from .validation import check_groups, check_labels
+from .validation import check_groups, check_labels, recordings_frame_rate
 
 __all__ = ["PAPER_TABLE", "run_experiment", "split_in_time"]
 
@@ -82,13 +82,11 @@ def _take(data, part):
 
 
 def _infer_fs(X, fs):
+    """``fs``, else the rate of X's time index (:func:`~sklearn_gmoe.validation.frame_rate`),
+    else 25 Hz: an array (or a RangeIndex) is frame numbers, not seconds."""
     if fs is not None:
         return float(fs)
-    if isinstance(X, pd.DataFrame) and pd.api.types.is_numeric_dtype(X.index) and len(X) > 1:
-        step = float(np.median(np.diff(X.index.to_numpy(dtype=float))))
-        if step > 0:
-            return 1.0 / step
-    return 25.0
+    return recordings_frame_rate(X, default=ForecastNet.DEFAULT_FRAME_RATE)  # groups: each from 0
 
 
 def run_experiment(
@@ -157,8 +155,9 @@ def run_experiment(
     references : bool, default=True
         Also compute the references.
     fs : float or None, default=None
-        Frame rate (Hz), for the look-ahead in seconds. None: from the time index of ``X``,
-        else 25.
+        Frame rate (Hz), for the look-ahead in seconds and the networks' ``frame_rate`` (where
+        theirs is None). None: from the time index of ``X``
+        (:func:`~sklearn_gmoe.validation.frame_rate`), else 25 (an array's frames).
     random_state : int, default=0
         Seed of the first trial.
     progress : bool, default=False
@@ -210,7 +209,7 @@ def run_experiment(
     targets = None if targets is None else list(targets)
     names = np.asarray(X.columns, dtype=object) if all(isinstance(c, str) for c in X.columns) else None
     target_indices = resolve_targets(targets, names, X.shape[1])
-    fs = _infer_fs(X, fs)
+    fs = _infer_fs(X, fs)  # an array (now a RangeIndex) is 25 Hz, not 1 Hz
     network_window = window
     if window is None:
         window = next(iter(networks.values())).window if networks else 5
@@ -261,6 +260,8 @@ def run_experiment(
         for name, template in networks.items():
             params = {"horizon": horizon, "targets": targets, "body_mass": mass, "b1": b1,
                       "b2": b2, "validation_fraction": validation_fraction, "random_state": seed}
+            if getattr(template, "frame_rate", None) is None:
+                params["frame_rate"] = fs
             if network_window is not None:
                 params["window"] = network_window
             if max_epochs is not None:

@@ -8,6 +8,8 @@ import numpy as np
 import pandas as pd
 
 from .channels import ANGLES, LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION, VELOCITIES, WRENCHES
+from .preprocessing import split_pipeline
+from .validation import recordings_frame_rate
 
 __all__ = ["action_colors", "plot_history", "plot_horizon", "plot_snapshot"]
 
@@ -424,7 +426,8 @@ def plot_snapshot(model, X, y=None, *, groups=None, instants=None, n_instants=4,
         As :func:`~sklearn_gmoe.reporting.forecast` takes it.
     X : DataFrame of shape (n_frames, n_channels)
         Frames in time order; its index is the time in seconds (as the loaders give), or the
-        frame number otherwise (at 25 Hz).
+        frame number otherwise (a ``RangeIndex`` or integers: frames at the model's
+        ``frame_rate_``, 25 Hz for a model saved without it).
     y : array-like of shape (n_frames,), default=None
         Measured actions. Without it, the instants are chosen around a change of the predicted
         next action.
@@ -473,9 +476,15 @@ def plot_snapshot(model, X, y=None, *, groups=None, instants=None, n_instants=4,
     missing = [c for c in channels if c not in X.columns]
     if missing:
         raise ValueError(f"X has no channel {missing}")
-    numeric = pd.api.types.is_numeric_dtype(X.index) and not isinstance(X.index, pd.RangeIndex)
-    times = X.index.to_numpy(dtype=float) if numeric else np.arange(len(X)) / 25.0
-    fs = 1.0 / np.median(np.diff(times)) if len(times) > 1 else 25.0
+    net = split_pipeline(model)[1]
+    indexed = recordings_frame_rate(X)  # None: frame numbers, at the model's rate
+    fs = indexed if indexed is not None else getattr(net, "frame_rate_", 25.0)
+    if indexed is None:
+        times = np.arange(len(X)) / fs
+    elif isinstance(X.index, (pd.DatetimeIndex, pd.TimedeltaIndex)):
+        times = np.asarray((X.index - X.index[0]) / pd.Timedelta(seconds=1), dtype=float)
+    else:
+        times = X.index.to_numpy(dtype=float)
     horizon = result.proba.shape[1]
     ahead = horizon / fs
     labels = None if y is None else np.asarray(y)

@@ -14,7 +14,7 @@ from .validation import check_labels
 __all__ = ["replay"]
 
 
-def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=3, adapt=False):
+def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, hold=3, adapt=False):
     """Stream a logged recording frame by frame through an :class:`OnlinePredictor`.
 
     As the paper's online pipeline streamed the sensor data to the network, the frames of ``X``
@@ -35,14 +35,15 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
         from the start) gives the printed times.
     y : array-like of shape (n_frames,), default=None
         Measured action label of each frame, printed beside the prediction and scored.
-    rate : float or None, default=25.0
-        Frames per second, as the sensors stream them (the paper resamples to 25 Hz);
-        None or 0 steps as fast as possible.
+    rate : float, "model" or None, default="model"
+        Frames per second, as the sensors stream them. "model": the rate the model was trained
+        at (its ``frame_rate_``; 25 Hz, the paper's, for a model saved without it). None or 0
+        steps as fast as possible.
     file : file-like or None, default=sys.stdout
         Where to print; None prints nothing.
     every : float, default=5.0
-        Seconds of recording between periodic lines (frames at ``rate``, or 25 Hz, without
-        a time index).
+        Seconds of recording between periodic lines (frames at ``rate``, or the model's
+        ``frame_rate_``, without a time index).
     hold : int, default=3
         Frames a new predicted action must hold before its line is printed, so that a
         prediction flickering between two actions does not flood the output.
@@ -88,7 +89,13 @@ def replay(estimator, X, y=None, *, rate=25.0, file=sys.stdout, every=5.0, hold=
     labels = None
     if y is not None:
         labels = check_labels(y, n_frames)
-    fs = rate if rate else 25.0
+    trained = getattr(predictor.net, "frame_rate_", 25.0)
+    if isinstance(rate, str):
+        if rate != "model":
+            raise ValueError(f"rate must be a number of frames per second, 'model' or None; "
+                             f"got {rate!r}")
+        rate = trained
+    fs = rate if rate else trained
     if times is None:
         times = np.arange(n_frames) / fs
     budget = 1000.0 / rate if rate else None

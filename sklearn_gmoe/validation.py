@@ -11,7 +11,7 @@ import pandas as pd
 from sklearn.utils.validation import check_array, validate_data
 
 __all__ = ["check_frames", "check_channels", "check_labels", "check_groups", "check_no_time_column",
-           "TIME_COLUMNS"]
+           "frame_rate", "TIME_COLUMNS"]
 
 
 def check_groups(groups, n_frames):
@@ -81,6 +81,84 @@ def check_no_time_column(names):
                 f"it the index, X.set_index(\"{name}\") (load_recording gives the time as the "
                 f"index)."
             )
+
+
+def frame_rate(X, default=None):
+    """The frame rate (Hz) of X, from its time index, or ``default`` where X has none.
+
+    The time index is in seconds, as :func:`~sklearn_gmoe.datasets.load_recording` gives it
+    (a ``DatetimeIndex`` or ``TimedeltaIndex`` is read in seconds too); the rate is one over
+    the median of its differences, so that a few dropped frames do not change it. An array,
+    a Series or DataFrame with a ``RangeIndex`` or an integer index (frame numbers, as
+    ``X[mask]`` of a frame without time leaves them), one with a non-numeric index, or fewer
+    than two frames give ``default``.
+
+    Parameters
+    ----------
+    X : array-like, Series or DataFrame of shape (n_frames, ...)
+        Frames in time order.
+    default : float or None, default=None
+        What to return where X has no time index.
+
+    Returns
+    -------
+    rate : float or None
+        Frames per second, or ``default``.
+
+    Raises
+    ------
+    ValueError
+        Where the time index does not increase from frame to frame (unsorted or repeated
+        times), naming the first row where it does not.
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> from sklearn_gmoe.validation import frame_rate
+    >>> frame_rate(pd.DataFrame({"a": np.zeros(4)}, index=[0.0, 0.04, 0.08, 0.12]))
+    25.0
+    >>> frame_rate(np.zeros((4, 1)), default=25.0)
+    25.0
+    """
+    times = _index_times(X)
+    if times is None:
+        return default
+    index = X.index
+    steps = np.diff(times)
+    bad = ~(steps > 0)  # NaN too
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0]) + 1
+        raise ValueError(
+            f"The time index of X does not increase at row {row} ({index[row - 1]} then "
+            f"{index[row]}): the frame rate needs the frames in time order, each at a time "
+            f"of its own. Sort X by its index (X.sort_index()) and drop repeated times, or "
+            f"give the frame rate."
+        )
+    return float(round(1.0 / np.median(steps), 9))  # 25.0, not 24.999999999999996
+
+
+def _index_times(X):
+    """The time index of X in seconds (float64), or None where it has none (see frame_rate)."""
+    index = getattr(X, "index", None)
+    if not isinstance(X, (pd.DataFrame, pd.Series)) or isinstance(index, pd.RangeIndex) or len(index) < 2:
+        return None
+    if isinstance(index, (pd.DatetimeIndex, pd.TimedeltaIndex)):
+        return np.asarray((index - index[0]) / pd.Timedelta(seconds=1), dtype=float)
+    if pd.api.types.is_float_dtype(index.dtype):
+        return index.to_numpy(dtype=float)
+    return None  # frame numbers, labels: no time
+
+
+def recordings_frame_rate(X, default=None):
+    """:func:`frame_rate`, for X that may hold several recordings one after the other (each
+    index starting again at 0, with ``groups``): the median of the steps forward only; no
+    error. ``default`` where there is none."""
+    times = _index_times(X)
+    if times is None:
+        return default
+    steps = np.diff(times)
+    steps = steps[steps > 0]
+    return float(round(1.0 / np.median(steps), 9)) if len(steps) else default
 
 
 def check_frames(estimator, X, reset):

@@ -280,3 +280,71 @@ def test_weight_penalties_enter_the_total_loss(recording, small):
     assert plain_metrics["total_loss"] == pytest.approx(
         plain_metrics["action_loss"] + 0.2 * plain_metrics["motion_loss"], rel=1e-5
     )
+
+
+# ------------------------------------------------------------------ the frame rate
+def test_fit_records_the_frame_rate_of_the_time_index(fitted, recording):
+    assert fitted.frame_rate is None
+    assert fitted.frame_rate_ == 25.0  # make_recording's index, 0.04 s apart
+
+
+@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
+def test_the_frame_rate_parameter_wins_and_arrays_are_25_hz(recording, small, kind):
+    X, y = recording
+    part, labels = X.iloc[:300], y.iloc[:300]
+    assert small(kind, max_epochs=1, frame_rate=50).fit(part, labels).frame_rate_ == 50.0
+    assert small(kind, max_epochs=1, targets=[0, 1]).fit(
+        part.to_numpy(), labels.to_numpy()).frame_rate_ == 25.0
+    assert small(kind, max_epochs=1).fit(part.iloc[::4], labels.iloc[::4]).frame_rate_ == 6.25
+
+
+def test_another_frame_rate_at_prediction_is_warned_once_per_call(fitted, recording):
+    import warnings
+
+    X, y = recording
+    slow = X.iloc[::4]
+    message = (r"X is sampled at 6.25 Hz, the model was trained at 25 Hz: resample it "
+               r"\(load_recording\(path, fs=25\)\)")
+    for method in ("predict", "predict_proba", "predict_action_proba", "predict_action"):
+        with pytest.warns(UserWarning, match=message) as record:
+            getattr(fitted, method)(slow)
+        assert len([w for w in record if "sampled at" in str(w.message)]) == 1, method
+    with pytest.warns(UserWarning, match=message):
+        fitted.evaluate(slow, y.iloc[::4])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fitted.predict(X)  # the same rate
+        jittered = X.set_axis(X.index * 1.04)  # 4 % off: within the tolerance
+        fitted.predict(jittered)
+        fitted.predict(X.reset_index(drop=True))  # a RangeIndex: nothing to compare
+        fitted.predict(X.iloc[::4].reset_index(drop=True))
+        fitted.predict(X.iloc[:50])  # a slice keeps the rate
+
+
+def test_arrays_are_never_checked_for_their_rate(recording, small):
+    import warnings
+
+    X, y = recording
+    est = small("gmoe", max_epochs=1, targets=[0, 1]).fit(X.to_numpy()[:300], y.to_numpy()[:300])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        est.predict(X.to_numpy()[::4])
+    # A model without frame_rate_ (saved before it) reads as 25 Hz.
+    del est.frame_rate_
+    with pytest.warns(UserWarning, match="the model was trained at 25 Hz"):
+        est.predict(pd.DataFrame(X.to_numpy()[::4], index=X.index[::4]))
+
+
+def test_recordings_one_after_the_other_keep_their_rate(fitted, recording):
+    """Each recording's index starting again at 0 (with groups), or a frame repeated, is no
+    error at fit or prediction: the rate is that of the steps forward."""
+    import warnings
+
+    X, y = recording
+    two = pd.concat([X.iloc[:100], X.iloc[:100]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fitted.predict(two, groups=np.repeat([0, 1], 100))
+        fitted.predict(X.iloc[[0] * fitted.window])  # one frame, repeated
+    with pytest.warns(UserWarning, match="sampled at 6.25 Hz"):
+        fitted.predict(pd.concat([X.iloc[:400:4], X.iloc[:400:4]]), groups=np.repeat([0, 1], 100))

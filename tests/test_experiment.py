@@ -213,3 +213,27 @@ def test_bad_trials_and_networks_are_clear_errors(recording):
         run_experiment(X, y, trials=0)
     with pytest.raises(TypeError, match=r"networks\['scaler'\] is a StandardScaler"):
         run_experiment(X, y, networks={"scaler": StandardScaler()})
+
+
+def test_an_array_is_read_at_25_hz_not_1_hz(recording, tiny_networks):
+    """An array has no time index: its look-ahead is at 25 Hz (or ``fs``), the networks'
+    ``frame_rate_`` too."""
+    X, y = recording
+    X, y = X.iloc[:400].to_numpy(), y.iloc[:400].to_numpy()
+    networks = {"GMoE": tiny_networks()["GMoE"]}
+    result = run_experiment(X, y, trials=1, networks=networks, max_epochs=1, window=WINDOW,
+                            horizon=HORIZON, references=False, targets=[0, 1])
+    assert result.config["fs"] == 25.0
+    assert result.config["duration_s"] == pytest.approx(400 / 25.0)
+    steps = result.per_step.query("model == 'GMoE'")
+    np.testing.assert_allclose(steps["lookahead_s"], np.arange(1, HORIZON + 1) * 0.04)
+    assert result.models["GMoE"].frame_rate_ == 25.0
+    slow = run_experiment(X, y, trials=1, networks=networks, max_epochs=1, window=WINDOW,
+                          horizon=HORIZON, references=False, targets=[0, 1], fs=6.25)
+    np.testing.assert_allclose(slow.per_step["lookahead_s"], np.arange(1, HORIZON + 1) / 6.25)
+    assert slow.models["GMoE"].frame_rate_ == 6.25
+
+
+def test_the_time_index_gives_the_rate(result):
+    assert result.config["fs"] == 25.0
+    assert all(model.frame_rate_ == 25.0 for model in result.models.values())

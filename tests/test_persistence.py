@@ -373,3 +373,38 @@ def test_a_pickle_that_would_run_code_is_never_unpickled(tmp_path, capsys):
     assert main(["evaluate", str(crafted), str(log)]) == 2
     assert "not a sklearn-gmoe model file" in capsys.readouterr().err
     assert not marker.exists()
+
+
+def test_the_frame_rate_is_saved_and_loaded(recording, small_file, tmp_path):
+    X, _ = recording
+    assert header_of(small_file)["estimator"]["fitted"]["frame_rate_"] == 25.0
+    assert load(small_file).frame_rate_ == 25.0
+
+    def at(rate):
+        def edit(header):
+            header["estimator"]["fitted"]["frame_rate_"] = rate
+            header["estimator"]["params"]["frame_rate"] = rate
+        return edit
+
+    slow = load(tampered(small_file, tmp_path / "slow.safetensors", at(6.25)))
+    assert slow.frame_rate_ == 6.25 and slow.frame_rate == 6.25
+    with pytest.warns(UserWarning, match="X is sampled at 25 Hz, the model was trained at 6.25 Hz"):
+        slow.predict(X.iloc[:50])
+
+
+def test_files_written_before_the_frame_rate_load_at_25_hz(recording, small_file, tmp_path):
+    import warnings
+
+    X, _ = recording
+
+    def without(header):
+        del header["estimator"]["fitted"]["frame_rate_"]
+        del header["estimator"]["params"]["frame_rate"]
+
+    old = load(tampered(small_file, tmp_path / "old.safetensors", without))
+    assert not hasattr(old, "frame_rate_") and old.frame_rate is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(old.predict(X), load(small_file).predict(X))
+    with pytest.warns(UserWarning, match="X is sampled at 6.25 Hz, the model was trained at 25 Hz"):
+        old.predict(X.iloc[::4])

@@ -162,3 +162,54 @@ def test_a_time_column_at_prediction_is_a_channel_not_seen_in_fit(recording, fit
         check_frames(fitted, frames, reset=False)
     with pytest.raises(ValueError, match=r"not seen in fit \['time'\]"):
         fitted.predict(frames)
+
+
+# ------------------------------------------------------------------ frame_rate
+def test_frame_rate_is_inferred_from_the_time_index(recording):
+    import pandas as pd
+
+    from sklearn_gmoe.validation import frame_rate
+
+    X, _ = recording
+    assert frame_rate(X) == 25.0  # make_recording's seconds, as load_recording gives
+    assert frame_rate(X.iloc[::4]) == 6.25
+    assert frame_rate(X["l_shoe_fz"]) == 25.0  # a Series too
+    times = np.arange(10) * 0.04
+    dropped = np.delete(times, [3, 6])  # a few dropped frames: the median step
+    assert frame_rate(pd.DataFrame({"a": np.zeros(8)}, index=dropped)) == 25.0
+    dated = pd.DataFrame({"a": np.zeros(5)}, index=pd.date_range("2024", periods=5, freq="10ms"))
+    assert frame_rate(dated) == 100.0
+
+
+def test_frame_rate_without_a_time_index_is_the_default(recording):
+    import pandas as pd
+
+    from sklearn_gmoe.validation import frame_rate
+
+    X, _ = recording
+    assert frame_rate(X.to_numpy()) is None
+    assert frame_rate(X.to_numpy(), default=25.0) == 25.0
+    assert frame_rate(X.reset_index(drop=True), default=25.0) == 25.0  # RangeIndex
+    numbered = X.reset_index(drop=True).iloc[[0, 1, 2, 5]]  # frame numbers, not seconds
+    assert frame_rate(numbered, default=25.0) == 25.0
+    assert frame_rate(X.set_index(X.index.astype(str)), default=7.0) == 7.0
+    assert frame_rate(X.iloc[:1], default=25.0) == 25.0
+
+
+@pytest.mark.parametrize("index, row", [([0.0, 0.04, 0.04, 0.12], 2), ([0.0, 0.08, 0.04], 2),
+                                        ([0.04, 0.0, 0.08], 1), ([0.0, np.nan, 0.08], 1)])
+def test_frame_rate_of_a_non_increasing_index_is_a_clear_error(index, row):
+    import pandas as pd
+
+    from sklearn_gmoe.validation import frame_rate
+
+    X = pd.DataFrame({"a": np.zeros(len(index))}, index=index)
+    with pytest.raises(ValueError, match=rf"does not increase at row {row} .*X.sort_index\(\)"):
+        frame_rate(X)
+
+
+def test_frame_rate_parameter_is_validated(recording, small):
+    X, y = recording
+    for bad in (0, -25.0, "25"):
+        with pytest.raises(ValueError, match="frame_rate"):
+            small("gmoe", frame_rate=bad).fit(X.iloc[:200], y.iloc[:200])
