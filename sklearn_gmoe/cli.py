@@ -152,11 +152,14 @@ def _load_model(path):
     return model
 
 
-def _threads(args):
-    if getattr(args, "threads", None):
-        import torch
+#: torch threads of every command: one thread holds up on a busy machine, more do not.
+THREADS = 1
 
-        torch.set_num_threads(args.threads)
+
+def _threads(args):
+    import torch
+
+    torch.set_num_threads(args.threads)
 
 
 def _positive_int(text):
@@ -193,7 +196,6 @@ def _demo(args):
     from .experiment import PAPER_TABLE, run_experiment
     from .reporting import format_table
 
-    _threads(args)
     trials = args.trials or (PAPER_TRIALS if args.paper else QUICK["trials"] if args.quick
                              else DEMO_TRIALS)
     max_epochs = args.max_epochs or (PAPER_MAX_EPOCHS if args.paper else QUICK["max_epochs"]
@@ -336,7 +338,6 @@ def _train(args):
     from .plotting import motion_loss_name
     from .progress import EpochProgress
 
-    _threads(args)
     _check_out(args.out)
     X, y, groups = _load_logs(args.logs, labels=True)
     callbacks = None if args.quiet else [("progress", EpochProgress("training", leave=True))]
@@ -585,6 +586,11 @@ def _parser():
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--quiet", "-q", action="store_true",
                         help="no progress bars or progress messages")
+    common.add_argument("--threads", type=_positive_int, default=THREADS, metavar="N",
+                        help=f"torch threads (default {THREADS}: on the 2-core development "
+                             f"machine a default fit of the 97 s shared log took 27.5 s on one "
+                             f"thread and 17.4 s on two when idle, but 30.5 s and 81.1 s with "
+                             f"the other core busy; give --threads 2 on a machine of your own)")
 
     demo = commands.add_parser(
         "demo", parents=[common], help="the paper's experiment (Table I, Figs. 4-5)",
@@ -616,7 +622,6 @@ def _parser():
                       help="output folder, created if needed (default gmoe-demo)")
     demo.add_argument("--seed", type=int, default=0,
                       help="seed of the first trial, and of the embedded recording (default 0)")
-    demo.add_argument("--threads", type=_positive_int, help="torch threads (default: torch's)")
     demo.set_defaults(run=_demo)
 
     train = commands.add_parser(
@@ -658,7 +663,6 @@ def _parser():
     train.add_argument("--seed", type=int, default=0,
                        help="the estimator's random_state (default 0, where the estimator's "
                             "default is None: the same logs give the same model)")
-    train.add_argument("--threads", type=_positive_int, help="torch threads (default: torch's)")
     train.add_argument("--out", default="model.safetensors", metavar="FILE",
                        help="model file (default model.safetensors; .joblib: a pickle)")
     train.set_defaults(run=_train)
@@ -755,6 +759,7 @@ def main(argv=None):
     previous = warnings.showwarning
     warnings.showwarning = _show_warning
     try:
+        _threads(args)
         return args.run(args)
     except UsageError as error:
         print(f"gmoe: error: {' '.join(str(error).split())}", file=sys.stderr)

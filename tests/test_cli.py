@@ -487,3 +487,20 @@ def test_predict_to_parquet_without_pyarrow_fails_before_any_work(model_file, lo
     # one line: no stage started
     assert status == 2 and len(lines) == 1 and "writing Parquet needs pyarrow" in lines[0]
     assert not out.exists()
+
+
+def test_every_command_runs_on_the_threads_asked_for(tmp_path, capsys):
+    import torch
+
+    from sklearn_gmoe.cli import THREADS
+
+    missing = str(tmp_path / "missing.safetensors")
+    try:
+        torch.set_num_threads(2)
+        assert main(["evaluate", missing, "log.txt"]) == 2  # a one-line error, after the setting
+        assert torch.get_num_threads() == THREADS == 1
+        assert main(["predict", "--threads", "2", missing, "log.txt"]) == 2
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(1)
+    assert "missing.safetensors" in capsys.readouterr().err
