@@ -457,9 +457,8 @@ class GMoERegressorClassifier(ForecastNet):
             parts = [None if d is None else (d.windows.flatten(1), d.actions) for d in (train, valid)]
             if by_recording:  # C leaving out each recording; the fit on the training part
                 both = tuple(torch.cat(pair) for pair in zip(*parts))
-                _, _, C = fit_logistic(both, None, len(self.classes_), Cs, folds=folds)
-                coef, intercept, self.gate_C_ = fit_logistic(parts[0], None, len(self.classes_), Cs,
-                                                             step_C=C)
+                coef, intercept, self.gate_C_ = fit_logistic(both, None, len(self.classes_), Cs,
+                                                             folds=folds, fit_mask=fitted_on)
             else:
                 coef, intercept, self.gate_C_ = fit_logistic(*parts, len(self.classes_), Cs,
                                                              step_C=step_C)
@@ -478,9 +477,8 @@ class GMoERegressorClassifier(ForecastNet):
 
             if by_recording:
                 features, change = (np.concatenate(pair) for pair in zip(samples(train), samples(valid)))
-                _, _, alpha = fit_ridge(features, change, None, alphas, folds=folds)
-                coef, intercept, self.linear_alpha_ = fit_ridge(
-                    features[fitted_on], change[fitted_on], None, [alpha])
+                coef, intercept, self.linear_alpha_ = fit_ridge(features, change, None, alphas,
+                                                                folds=folds, fit_mask=fitted_on)
             else:
                 coef, intercept, self.linear_alpha_ = fit_ridge(
                     *samples(train), None if valid is None else samples(valid), alphas

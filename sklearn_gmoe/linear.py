@@ -49,12 +49,13 @@ def _ridge_path(features, change, alphas):
         yield alpha, coef, change_mean - feature_mean @ coef
 
 
-def fit_ridge(features, change, valid, alphas, folds=None):
+def fit_ridge(features, change, valid, alphas, folds=None, fit_mask=None):
     """Ridge regression for every alpha from one eigendecomposition; the best validation MAE.
 
     Returns ``(coef (out, in), intercept (out,), alpha)``. With ``folds`` (the fold, e.g. the
     recording, of each sample), alpha is the one of the best MAE on each fold by the fit on the
-    others (leave one fold out), and the regression is fitted on all the samples. Without
+    others (leave one fold out), and the regression is fitted on the samples of ``fit_mask``
+    (all by default). Without
     validation samples or folds, alpha is chosen by generalized cross-validation
     (:class:`~sklearn.linear_model.RidgeCV`).
     """
@@ -66,7 +67,8 @@ def fit_ridge(features, change, valid, alphas, folds=None):
             for i, (_, coef, intercept) in enumerate(_ridge_path(features[~held], change[~held], alphas)):
                 errors[i] += np.abs(features[held] @ coef + intercept - change[held]).sum()
         alpha = alphas[int(np.argmin(errors))]
-        _, coef, intercept = next(_ridge_path(features, change, [alpha]))
+        fitted = slice(None) if fit_mask is None else fit_mask
+        _, coef, intercept = next(_ridge_path(features[fitted], change[fitted], [alpha]))
         return coef.T, intercept, alpha
     if valid is None and len(alphas) > 1:
         alphas = [RidgeCV(alphas=alphas).fit(features, change).alpha_]
@@ -107,7 +109,7 @@ def _cross_entropy(x, y, weight, bias, n_classes):
     return torch.nn.functional.cross_entropy(logits.transpose(1, 2), y, reduction="none").sum(0)
 
 
-def fit_logistic(train, valid, n_classes, Cs, max_iter=40, folds=None, step_C=None):
+def fit_logistic(train, valid, n_classes, Cs, max_iter=40, folds=None, step_C=None, fit_mask=None):
     """Multinomial logistic regressions of the action at each horizon step on the flattened
     window, each step with the ``C`` of the best validation cross-entropy (the middle ``C``
     without validation).
@@ -117,7 +119,8 @@ def fit_logistic(train, valid, n_classes, Cs, max_iter=40, folds=None, step_C=No
     steps are fitted together by L-BFGS, from the strongest penalty to the weakest, each fit
     starting from the last. With ``folds`` (the fold, e.g. the recording, of each training
     sample), each step's ``C`` is the one of the best cross-entropy on each fold by the fit on
-    the others (leave one fold out), and the regressions are fitted on all of ``train``. With
+    the others (leave one fold out), and the regressions are fitted on the samples of
+    ``fit_mask`` (all of ``train`` by default). With
     ``step_C`` (a ``C`` per step), each step is fitted with its own, without a choice.
     Returns ``(coef (horizon * classes, in), intercept (horizon * classes,), C (horizon,))``,
     with the classes of each step together.
@@ -134,6 +137,8 @@ def fit_logistic(train, valid, n_classes, Cs, max_iter=40, folds=None, step_C=No
                 with torch.no_grad():
                     scores[i] += _cross_entropy(features[held], codes[held], weight, bias, n_classes).numpy()
         step_C = np.asarray(Cs)[scores.argmin(axis=0)]
+        if fit_mask is not None:
+            features, codes = features[torch.as_tensor(fit_mask)], codes[torch.as_tensor(fit_mask)]
     if step_C is not None:
         Cs = sorted(set(float(c) for c in step_C))
     elif valid is None:
