@@ -31,7 +31,7 @@ def main():
                 max_epochs=args.max_epochs, random_state=seed,
             ).fit(X.iloc[:fit_end], y.iloc[:fit_end])
             m = est.evaluate(X.iloc[fit_end:n], y.iloc[fit_end:n])
-            unpenalized = m["action_loss"] + 0.2 * m["motion_loss"]
+            unpenalized = m["action_loss"] + 0.2 * m["mse"]
             print(f"{penalty:>10g} {seed:>4} {len(est.history_):>6} {m['accuracy']:>8.3f} {m['mae']:>6.3f} "
                   f"{unpenalized:>9.3f} {m['total_loss']:>7.3f}", flush=True)
 

@@ -75,7 +75,7 @@ scores = cross_validate(
 # ------------------------------
 # ``test_score`` is the estimator's ``score``: the accuracy of the next frame's action. For the
 # paper's metrics (Table I), evaluate each fold's model on its held-out recording (its
-# ``motion_loss`` and ``total_loss`` use the MSE, whatever error the network trained on).
+# ``mse`` and ``total_loss`` use the squared error, whatever error the network trained on).
 rows = []
 for fold, (model, test) in enumerate(zip(scores["estimator"], scores["indices"]["test"])):
     (recording,) = np.unique(groups[test])  # one recording per fold here

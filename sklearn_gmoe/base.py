@@ -23,7 +23,7 @@ from sklearn.utils.validation import check_is_fitted, check_random_state
 
 from .callbacks import EarlyStopping, ExpertsOffEarlyStopping, epoch_scores
 from .channels import CHANNELS, channel_groups
-from .metrics import INTERVAL_METRICS, action_codes, add_sums, step_sums, table_i
+from .metrics import INTERVAL_METRICS, MOTION_ERRORS, action_codes, add_sums, step_sums, table_i
 from .network import GuidedLoss
 from .preprocessing import BodyWeightNormalizer, SlidingWindows, forecast_windows, resolve_channels, resolve_targets
 from .uncertainty import half_width, has_spread
@@ -33,9 +33,6 @@ from .windows import NoSingletonBatches, WindowDataset, forward_chunks, horizon_
 
 __all__ = ["ForecastNet"]
 
-# The per-epoch metrics recorded in ``history_`` besides skorch's train_loss and valid_loss,
-# with whether lower is better.
-EPOCH_METRICS = {"action_loss": True, "motion_loss": True, "accuracy": False, "mae": True}
 
 
 class ForecastNet(NeuralNet):
@@ -63,7 +60,8 @@ class ForecastNet(NeuralNet):
         "max_epochs": [Interval(numbers.Integral, 1, None, closed="left")],
         "batch_size": [Interval(numbers.Integral, 1, None, closed="left")],
         "lr": [Interval(numbers.Real, 0, None, closed="neither")],
-        "monitor": [StrOptions({"valid_loss", "valid_motion_loss", "valid_mae"})],
+        "monitor": [StrOptions({"valid_loss", "valid_mae",
+                                *(f"valid_motion_{error}" for error in MOTION_ERRORS.values())})],
         "tol": [Interval(numbers.Real, 0, None, closed="left")],
         "random_state": ["random_state"],
         "frame_rate": [Interval(numbers.Real, 0, None, closed="neither"), None],
@@ -104,8 +102,28 @@ class ForecastNet(NeuralNet):
         return False
 
     def _epoch_metrics(self):
-        """The metrics recorded per epoch besides the loss, with whether lower is better."""
-        return EPOCH_METRICS
+        """The metrics recorded per epoch in ``history_`` besides skorch's ``train_loss`` and
+        ``valid_loss``, with whether lower is better: the two terms of the loss, the action
+        accuracy and the MAE."""
+        return {"action_loss": True, self.motion_metric(): True, "accuracy": False, "mae": True}
+
+    def motion_metric(self):
+        """The name of the motion loss ``L2`` the network trains on, by its error
+        (:data:`~sklearn_gmoe.metrics.MOTION_ERRORS`): ``"motion_mae"`` for
+        ``motion_loss="l1"``, ``"motion_mse"`` or ``"motion_huber"``; ``history_`` records
+        it as ``train_<name>`` and ``valid_<name>``.
+
+        Examples
+        --------
+        >>> from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier
+        >>> GMoERegressorClassifier().motion_metric()
+        'motion_mae'
+        >>> GMoERegressorClassifier(**PAPER_GMOE).motion_metric()
+        'motion_mse'
+        """
+        loss = {**self._criterion_params(), **self.get_params_for("criterion")}.get(
+            "motion_loss", GuidedLoss().motion_loss)
+        return f"motion_{MOTION_ERRORS[loss]}"
 
     # ------------------------------------------------------------------ skorch hooks
     def initialize_module(self):
@@ -187,7 +205,7 @@ class ForecastNet(NeuralNet):
         with torch.no_grad():
             batch = {
                 "action_loss": action_loss,
-                "motion_loss": motion_loss,
+                self.motion_metric(): motion_loss,
                 "accuracy": (y_pred[0].argmax(-1) == actions).float().mean(),
                 "mae": (y_pred[1] - motion).abs().mean(),
             }
@@ -228,6 +246,10 @@ class ForecastNet(NeuralNet):
         """scikit-learn's validation of the parameters (``_parameter_constraints``), plus the
         checks that relate several parameters (in the subclasses)."""
         BaseEstimator._validate_params(self)
+        motion = f"valid_{self.motion_metric()}"
+        if self.monitor.startswith("valid_motion_") and self.monitor != motion:
+            raise ValueError(f"monitor={self.monitor!r} watches a motion loss the network does not "
+                             f"train on: with these parameters history_ records {motion!r}.")
 
     def _codes(self, labels, warm=False):
         """Index of each label in ``classes_``; an error for a label not in them."""
@@ -630,8 +652,9 @@ class ForecastNet(NeuralNet):
         Returns
         -------
         metrics : dict
-            ``total_loss`` (``b1 * action_loss + b2 * motion_loss`` plus the weight penalties,
-            as the paper reports it), ``action_loss`` (cross-entropy), ``motion_loss`` (MSE),
+            ``total_loss`` (``b1 * action_loss + b2 * mse`` plus the weight penalties,
+            as the paper reports it), ``action_loss`` (cross-entropy), ``mse`` (the motion
+            loss of Table I, whatever error the network trained on),
             ``accuracy`` (of the actions over the horizon steps) and ``mae`` (over targets and
             horizon steps), the errors in standardized units; then the scores of the forecast's
             distribution (NaN for a model without a spread): ``coverage`` (the share of true

@@ -58,7 +58,8 @@ class ExpertsOffEarlyStopping(EarlyStopping):
 
 
 def validation_scores(net, dataset):
-    """The motion scores of ``net``'s network as it is on ``dataset``: ``valid_motion_loss``,
+    """The motion scores of ``net``'s network as it is on ``dataset``: its motion loss
+    (``valid_motion_mae`` for ``motion_loss="l1"``, :meth:`~sklearn_gmoe.base.ForecastNet.motion_metric`),
     ``valid_mae`` and ``mae_per_step`` (horizon,)."""
     motion_loss, steps, count = 0.0, 0.0, 0
     for batch in net.get_iterator(dataset, training=False):
@@ -70,7 +71,7 @@ def validation_scores(net, dataset):
         steps = steps + error.sum(dim=0).cpu().numpy().astype(np.float64)
         count += len(motion)
     steps = steps / count
-    return {"valid_motion_loss": motion_loss / count, "valid_mae": float(steps.mean()),
+    return {f"valid_{net.motion_metric()}": motion_loss / count, "valid_mae": float(steps.mean()),
             "mae_per_step": steps}
 
 

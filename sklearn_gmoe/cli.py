@@ -309,7 +309,7 @@ def _demo_figures(args, result, X, y, groups):
         plt.close(fig)
         written.append(name)
 
-    save(plot_history(result.histories, motion_loss=result.models), "fig4_training.png")
+    save(plot_history(result.histories), "fig4_training.png")
     save(plot_horizon(result.per_step, title="Test set, per horizon step (look-ahead)"),
          "horizon.png")
     test = result.splits[2]
@@ -335,7 +335,7 @@ def _train_params(args):
 
 def _train(args):
     from .estimator import GMoERegressorClassifier
-    from .plotting import motion_loss_name
+    from .plotting import MOTION_ERROR_NAMES
     from .progress import EpochProgress
 
     _check_out(args.out)
@@ -376,13 +376,14 @@ def _train(args):
         row = history[best - 1]
         part = ("the last recording, held out whole" if estimator.validation_ == "recordings"
                 else f"the last {100 * estimator.validation_fraction:g} % of the frames")
-        loss = motion_loss_name(estimator)
+        motion = estimator.motion_metric()
+        loss = MOTION_ERROR_NAMES[motion[len("motion_"):]]
         scores = {"valid_mae": f"MAE {row.get('valid_mae', float('nan')):.3f} (standardized)",
                   "valid_accuracy": f"accuracy {row.get('valid_accuracy', float('nan')):.3f}",
                   "valid_loss": f"total loss {row.get('valid_loss', float('nan')):.3f} (the "
                                 f"loss it trains on, b1 x cross-entropy + b2 x {loss}; gmoe "
                                 f"evaluate's has the MSE)"}
-        watched = {"valid_loss": "total loss", "valid_motion_loss": f"motion loss ({loss})",
+        watched = {"valid_loss": "total loss", f"valid_{motion}": f"motion loss ({loss})",
                    "valid_mae": "MAE"}.get(monitor, monitor)
         print(f"Kept epoch {best}, the best {watched} on the validation part ({part}): "
               + ", ".join(scores[key] for key in ("valid_mae", "valid_accuracy", "valid_loss")

@@ -80,9 +80,11 @@ _TRAINING_PARAMETERS = """
         recordings, "time" otherwise (``validation_`` says which).
     patience : int, default=5
         Epochs without an improvement of at least ``tol`` of ``monitor`` before training stops.
-    monitor : {{"valid_loss", "valid_motion_loss", "valid_mae"}}, default="{monitor}"
+    monitor : {{"valid_loss", "valid_mae", "valid_motion_mae", "valid_motion_mse", \
+"valid_motion_huber"}}, default="{monitor}"
         What early stopping watches on the validation part: the total loss (the paper's), the
-        motion loss or the motion MAE.
+        motion MAE, or the motion loss the network trains on, named by its error
+        (``valid_motion_mae`` for ``motion_loss="l1"``; see :meth:`motion_metric`).
     tol : float, default={tol}
         Smallest improvement of ``monitor`` that counts.
     random_state : int, RandomState instance or None, default=None
@@ -128,8 +130,10 @@ _ATTRIBUTES = """
     module_ : torch.nn.Module
         The trained network.
     history_ : skorch.History
-        Per epoch: ``train_loss`` / ``valid_loss`` (total loss), ``train_action_loss``,
-        ``train_motion_loss``, ``train_accuracy``, ``train_mae`` and their ``valid_`` twins,
+        Per epoch: ``train_loss`` / ``valid_loss`` (total loss), ``train_action_loss`` (the
+        cross-entropy), the motion loss named by its error (``train_motion_mae`` for
+        ``motion_loss="l1"``, ``train_motion_mse`` for "mse", ``train_motion_huber``; see
+        :meth:`motion_metric`), ``train_accuracy``, ``train_mae`` and their ``valid_`` twins,
         ``event_lr`` (learning rate) and ``dur`` (seconds).
     n_parameters_ : int
         Trainable parameters of the network.
@@ -207,8 +211,10 @@ class GMoERegressorClassifier(ForecastNet):
         error weighted by its gate probability (see :class:`~sklearn_gmoe.network.GuidedLoss`).
     motion_loss : {{"mse", "l1", "huber"}}, default="l1"
         The error in ``L2``: squared (the paper's), absolute, or Huber (delta 1, standardized
-        units). The absolute error forecast best on the real logs; ``evaluate`` reports the
-        MSE as ``motion_loss`` whatever the training error.
+        units). The absolute error forecast best on the real logs. ``history_`` records this
+        loss as ``train_motion_mae`` (``"mse"``: ``train_motion_mse``, ``"huber"``:
+        ``train_motion_huber``); ``evaluate`` reports Table I's ``mse`` whatever the training
+        error.
     gate_lr : float or None, default=1e-3
         Initial learning rate of the gate; the experts learn at ``lr``. The gate classifies
         from scratch and needs the larger steps; the experts only correct the linear path. None:

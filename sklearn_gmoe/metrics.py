@@ -27,10 +27,15 @@ from .preprocessing import split_pipeline
 __all__ = ["METRICS", "INTERVAL_METRICS", "INTERVAL_COVERAGE", "action_codes", "evaluate",
            "accuracy_scorer", "neg_mae_scorer", "neg_total_loss_scorer", "SCORERS",
            "neg_coverage_error_scorer", "neg_interval_score_scorer", "neg_crps_scorer",
-           "INTERVAL_SCORERS"]
+           "INTERVAL_SCORERS", "MOTION_ERRORS"]
 
-#: The Table I metrics, in the order ``evaluate`` returns them.
-METRICS = ("total_loss", "action_loss", "motion_loss", "accuracy", "mae")
+#: The Table I metrics, in the order ``evaluate`` returns them: the motion loss of Table I
+#: (``L2``) is its ``mse``, whatever error the network trained on.
+METRICS = ("total_loss", "action_loss", "mse", "accuracy", "mae")
+
+#: The name of each motion loss (``motion_loss="l1"``, ...) by the error it is: ``history_``
+#: records the training motion loss as ``train_motion_<error>`` and ``valid_motion_<error>``.
+MOTION_ERRORS = {"l1": "mae", "mse": "mse", "huber": "huber"}
 
 #: The scores of the forecast's distribution that ``evaluate`` adds for a model with a spread
 #: (``uncertainty=True``; NaN otherwise): the share of true values inside the
@@ -185,8 +190,8 @@ def add_sums(total, sums):
 def table_i(sums, *, b1, b2, penalty=0.0, per_step=False):
     """The Table I metrics from :func:`step_sums`: over all horizon steps, or per step.
 
-    ``total_loss`` is ``b1 * action_loss + b2 * motion_loss + penalty``; ``action_loss`` the
-    cross-entropy of the known actions, ``motion_loss`` the MSE and ``mae`` the MAE over the
+    ``total_loss`` is ``b1 * action_loss + b2 * mse + penalty``; ``action_loss`` the
+    cross-entropy of the known actions, ``mse`` the MSE and ``mae`` the MAE over the
     targets, ``accuracy`` the share of forecast actions that are right. NaN where the sums lack
     what a metric needs (a reference without probabilities has no action loss). With the
     interval sums (``std`` given to :func:`step_sums`), also :data:`INTERVAL_METRICS`:
@@ -211,11 +216,11 @@ def table_i(sums, *, b1, b2, penalty=0.0, per_step=False):
         return total(key) / count if key in sums else nan
 
     action_loss = ratio("log_loss", total("seen")) if "seen" in sums else nan
-    motion_loss = ratio("squared", forecasts * sums["targets"])
+    mse = ratio("squared", forecasts * sums["targets"])
     metrics = {
-        "total_loss": b1 * action_loss + b2 * motion_loss + penalty,
+        "total_loss": b1 * action_loss + b2 * mse + penalty,
         "action_loss": action_loss,
-        "motion_loss": motion_loss,
+        "mse": mse,
         "accuracy": ratio("correct", forecasts),
         "mae": ratio("absolute", forecasts * sums["targets"]),
     }

@@ -67,75 +67,33 @@ def action_colors(classes):
 _HISTORY_PANELS = (
     ("loss", "total loss  b1 L1 + b2 L2"),
     ("action_loss", "action loss L1 (cross-entropy)"),
-    ("motion_loss", None),  # titled by the models' motion loss: _motion_loss_title
+    ("motion", None),  # the motion loss L2, titled by the error each model trained on
     ("accuracy", "action accuracy"),
     ("mae", "motion MAE (standardized)"),
 )
 
-#: The error of the motion loss ``L2``, by the estimator's ``motion_loss``.
-MOTION_LOSS_NAMES = {"mse": "MSE", "l1": "absolute error (L1)", "huber": "Huber"}
+#: The error of each motion loss that ``history_`` records (``train_motion_<error>``).
+MOTION_ERROR_NAMES = {"mae": "absolute error (MAE)", "mse": "squared error (MSE)", "huber": "Huber"}
 
 
-def motion_loss_name(model):
-    """The error the motion loss of ``model`` is, as :data:`MOTION_LOSS_NAMES` names it.
-
-    Parameters
-    ----------
-    model : estimator, Pipeline, str or None
-        A :class:`~sklearn_gmoe.GMoERegressorClassifier` or
-        :class:`~sklearn_gmoe.LSTMRegressorClassifier` (or a Pipeline ending in one): its
-        fitted loss's ``motion_loss``, else its ``motion_loss`` parameter; or that value itself
-        (``"mse"``, ``"l1"``, ``"huber"``).
-
-    Returns
-    -------
-    name : str or None
-        None for what has no motion loss (a history alone).
-
-    Examples
-    --------
-    >>> from sklearn_gmoe.plotting import motion_loss_name
-    >>> motion_loss_name("l1")
-    'absolute error (L1)'
-    """
-    if not isinstance(model, str):
-        steps = getattr(model, "steps", None)
-        if isinstance(steps, list) and steps:
-            model = steps[-1][1]
-        criterion = getattr(model, "criterion_", None)
-        model = getattr(criterion, "motion_loss", None) or getattr(model, "motion_loss", None)
-        if not isinstance(model, str):
-            return None
-    return MOTION_LOSS_NAMES.get(model, model)
+def _motion_columns(rows):
+    """``{error: (train column, valid column)}`` of the motion losses in a model's history
+    rows (``train_motion_mae``, ...)."""
+    errors = [c[len("train_motion_"):] for c in rows if c.startswith("train_motion_")
+              and not rows[c].isna().all()]
+    return {error: (f"train_motion_{error}", f"valid_motion_{error}") for error in errors}
 
 
-def _motion_losses(history):
-    """``{model label: motion loss name or None}`` of the estimators in :func:`plot_history`'s
-    input (None for a history alone, or trials that differ)."""
-    if isinstance(history, pd.DataFrame):
-        return {}
-    items = history.items() if isinstance(history, dict) else [("", history)]
-    losses = {}
-    for label, item in items:
-        trials = (item if isinstance(item, (list, tuple)) and item and not isinstance(item[0], dict)
-                  else [item])
-        names = {None if isinstance(trial, str) else motion_loss_name(trial) for trial in trials}
-        losses[str(label)] = names.pop() if len(names) == 1 else None
-    return losses
-
-
-def _motion_loss_title(losses, models):
-    """The title of the motion loss panel: the training loss of the models drawn, named when
-    they say what it is (``history_`` records the loss the model trained on, which
-    ``evaluate``'s ``motion_loss``, the MSE, need not be)."""
-    named = {model: losses.get(model) for model in models}
-    known = {model: name for model, name in named.items() if name is not None}
-    if not known:
-        return "motion loss L2 (training loss, standardized)"
-    if len(set(known.values())) == 1 and len(known) == len(named):
-        return f"motion loss L2: {next(iter(known.values()))} (training loss, standardized)"
-    return ("motion loss L2 (training loss, standardized)\n"
-            + ", ".join(f"{model}: {name}" if model else name for model, name in known.items()))
+def _motion_title(errors):
+    """The motion panel's title from ``{model: [errors]}``: the error if all models share it,
+    else each model's."""
+    named = {model: ", ".join(MOTION_ERROR_NAMES.get(e, e) for e in found)
+             for model, found in errors.items() if found}
+    title = "motion loss L2 (training loss, standardized)"
+    if len(set(named.values())) == 1:
+        return f"motion loss L2: {next(iter(named.values()))} (standardized)"
+    return title + ("\n" + ", ".join(f"{model}: {name}" if model else name
+                                      for model, name in named.items()) if named else "")
 
 
 def _band(ax, x, frame, color, style, label):
@@ -148,7 +106,7 @@ def _band(ax, x, frame, color, style, label):
     return line
 
 
-def plot_history(history, *, title=None, motion_loss=None):
+def plot_history(history, *, title=None):
     """Training and validation curves over the epochs, as the paper's Fig. 4.
 
     Five panels: the total loss, the action loss and the motion loss (left, Fig. 4a); the
@@ -156,11 +114,10 @@ def plot_history(history, *, title=None, motion_loss=None):
     dashed; with several trials, the line is the mean and the band ± one standard deviation
     over the trials that reached that epoch.
 
-    The losses are those the model trained on (``history_``): the motion loss panel names its
-    error from the model (``motion_loss``: "mse" the MSE, "l1" the absolute error, "huber"
-    the Huber loss; the default GMoE trains on the absolute error), where ``evaluate``'s
-    ``motion_loss`` is always the MSE. Histories given without their model leave it unnamed,
-    unless ``motion_loss`` says it.
+    The losses are those the models trained on, as ``history_`` names them: the motion loss
+    panel draws ``train_motion_mae`` for the default GMoE (``motion_loss="l1"``),
+    ``train_motion_mse`` for the paper's networks, and says which in its title (``evaluate``'s
+    ``mse`` is the squared error whatever the training error).
 
     Parameters
     ----------
@@ -171,11 +128,6 @@ def plot_history(history, *, title=None, motion_loss=None):
         models; or the ``history`` DataFrame of :func:`~sklearn_gmoe.experiment.run_experiment`.
     title : str, default=None
         Title of the figure.
-    motion_loss : {"mse", "l1", "huber"}, dict or None, default=None
-        The motion loss the models trained on, for the title of its panel: for every model, or
-        ``{model name: "mse", "l1", "huber" or the fitted estimator}`` (the models it leaves
-        out as the estimators given say). None: as the estimators given say (histories alone:
-        unnamed).
 
     Returns
     -------
@@ -205,24 +157,23 @@ def plot_history(history, *, title=None, motion_loss=None):
             fig.add_subplot(grid[4:6, 0]), fig.add_subplot(grid[0:3, 1]),
             fig.add_subplot(grid[3:6, 1])]
     models = list(dict.fromkeys(frame["model"]))
-    losses = _motion_losses(history)
-    if isinstance(motion_loss, dict):
-        losses.update({str(model): motion_loss_name(loss) for model, loss in motion_loss.items()})
-    elif motion_loss is not None:
-        losses = {model: motion_loss_name(motion_loss) for model in models}
     for ax, (key, name) in zip(axes, _HISTORY_PANELS):
-        if name is None:
-            name = _motion_loss_title(losses, models)
+        errors = {}
         for m, model in enumerate(models):
             rows = frame[frame["model"] == model]
-            for prefix, style in (("train", "-"), ("valid", "--")):
-                column = f"{prefix}_{key}"
-                if column not in rows or rows[column].isna().all():
-                    continue
-                wide = rows.pivot(index="trial", columns="epoch", values=column)
-                label = " ".join(filter(None, [model, "training" if prefix == "train"
-                                               else "validation"]))
-                _band(ax, wide.columns.to_numpy(), wide, f"C{m}", style, label)
+            columns = {"": (f"train_{key}", f"valid_{key}")}
+            if key == "motion":
+                columns = _motion_columns(rows)
+                errors[model] = list(columns)
+            for error, pair in columns.items():
+                for column, prefix, style in zip(pair, ("training", "validation"), ("-", "--")):
+                    if column not in rows or rows[column].isna().all():
+                        continue
+                    wide = rows.pivot(index="trial", columns="epoch", values=column)
+                    label = " ".join(filter(None, [model, prefix]))
+                    _band(ax, wide.columns.to_numpy(), wide, f"C{m}", style, label)
+        if name is None:
+            name = _motion_title(errors)
         ax.set_title(name)
         ax.set_xlabel("epoch")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))

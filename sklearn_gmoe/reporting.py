@@ -11,6 +11,7 @@ import pandas as pd
 from sklearn.pipeline import Pipeline
 from sklearn.utils import Bunch
 
+from .metrics import MOTION_ERRORS
 from .preprocessing import split_pipeline
 from .uncertainty import half_width, has_spread
 from .windows import horizon_steps
@@ -187,9 +188,9 @@ def _histories(history):
 
 
 _HISTORY_KEYS = (
-    "train_loss", "valid_loss", "train_action_loss", "valid_action_loss", "train_motion_loss",
-    "valid_motion_loss", "train_accuracy", "valid_accuracy", "train_mae", "valid_mae",
-    "event_lr", "dur",
+    "train_loss", "valid_loss", "train_action_loss", "valid_action_loss",
+    *(f"{part}_motion_{error}" for error in MOTION_ERRORS.values() for part in ("train", "valid")),
+    "train_accuracy", "valid_accuracy", "train_mae", "valid_mae", "event_lr", "dur",
 )
 
 

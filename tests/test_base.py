@@ -239,7 +239,36 @@ def test_evaluate_matches_a_hand_computed_accuracy_and_mae(recording, fitted, sm
     assert fitted.score(X, y) == pytest.approx(hand_accuracy[0])
     overall = fitted.evaluate(X, y)
     assert overall["accuracy"] == pytest.approx(hand_accuracy.mean())
-    assert overall["total_loss"] == pytest.approx(overall["action_loss"] + 0.2 * overall["motion_loss"], rel=1e-5)
+    assert overall["total_loss"] == pytest.approx(overall["action_loss"] + 0.2 * overall["mse"], rel=1e-5)
+
+
+def test_history_and_evaluate_name_each_loss_by_its_error(recording, fitted, small):
+    X, y = recording
+    # the default trains on the absolute error: its motion loss is the MAE of the batch
+    row = fitted.history_[-1]
+    assert "train_motion_mae" in row and "valid_motion_mae" in row and "train_motion_loss" not in row
+    for batch in (batch for batch in row["batches"] if "train_mae" in batch):
+        assert batch["train_motion_mae"] == pytest.approx(batch["train_mae"], rel=1e-6)
+    paper = small("lstm", max_epochs=1).fit(X, y)  # the squared error
+    assert "train_motion_mse" in paper.history_[-1] and "train_motion_mae" not in paper.history_[-1]
+    # evaluate's motion loss is the squared error whatever the network trained on
+    metrics = fitted.evaluate(X, y)
+    assert "mse" in metrics and "motion_loss" not in metrics
+    frames = np.arange(4, len(X) - 5)
+    future = frames[:, None] + np.arange(1, 6)
+    scale = fitted.scaler_.scale_[fitted.target_indices_]
+    errors = (fitted.predict(X)[frames] - X[small.targets].to_numpy()[future]) / scale
+    assert metrics["mse"] == pytest.approx(np.square(errors).mean(), rel=1e-4)
+
+
+def test_early_stopping_watches_the_motion_loss_by_its_name(recording, small):
+    X, y = recording
+    est = small("gmoe", monitor="valid_motion_mae", max_epochs=3).fit(X, y)
+    assert est.best_epoch() == 1 + int(np.argmin(est.history_[:, "valid_motion_mae"]))
+    with pytest.raises(ValueError, match="monitor='valid_motion_mse'.*'valid_motion_mae'"):
+        small("gmoe", monitor="valid_motion_mse").fit(X, y)
+    with pytest.raises(ValueError, match="monitor"):
+        small("gmoe", monitor="valid_motion_loss").fit(X, y)  # the old name, ambiguous
 
 
 def test_actions_unseen_in_fit_count_as_errors(recording, fitted):
@@ -275,10 +304,10 @@ def test_weight_penalties_enter_the_total_loss(recording, small):
     penalty = 1e-3 * sum(float(w.abs().sum()) for w in weights) + 1e-3 * sum(float(w.square().sum()) for w in weights)
     assert penalty > 0.1
     assert metrics["total_loss"] == pytest.approx(
-        metrics["action_loss"] + 0.2 * metrics["motion_loss"] + penalty, rel=1e-5)
+        metrics["action_loss"] + 0.2 * metrics["mse"] + penalty, rel=1e-5)
     plain_metrics = plain.evaluate(X, y)
     assert plain_metrics["total_loss"] == pytest.approx(
-        plain_metrics["action_loss"] + 0.2 * plain_metrics["motion_loss"], rel=1e-5
+        plain_metrics["action_loss"] + 0.2 * plain_metrics["mse"], rel=1e-5
     )
 
 

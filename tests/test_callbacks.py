@@ -71,7 +71,7 @@ def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording
     # each epoch's score is the mean over its batches, weighted by the batch sizes
     for epoch in est.history_:
         sizes = np.array([batch["train_batch_size"] for batch in epoch["batches"]])
-        for key in ["train_loss", "train_action_loss", "train_motion_loss", "train_accuracy", "train_mae"]:
+        for key in ["train_loss", "train_action_loss", "train_motion_mae", "train_accuracy", "train_mae"]:
             values = np.array([batch[key] for batch in epoch["batches"]])
             assert epoch[key] == pytest.approx((values * sizes).sum() / sizes.sum(), rel=1e-9)
     np.testing.assert_allclose(est.history_[:, "event_lr"], [est.lr] * 5 + [0.9 * est.lr])

@@ -174,7 +174,7 @@ def test_train_prints_what_it_trained_and_the_epoch_kept(model_file):
     assert kept.startswith(f"Kept epoch {best}, the best MAE on the validation part "
                            f"(the last recording, held out whole)")
     assert f"MAE {row['valid_mae']:.3f}" in kept and f"total loss {row['valid_loss']:.3f}" in kept
-    assert "absolute error (L1)" in kept  # the loss the default trains on, not evaluate's MSE
+    assert "absolute error (MAE)" in kept  # the loss the default trains on, not evaluate's MSE
 
 
 def test_evaluate_help_says_what_model_files_are(capsys):

@@ -79,7 +79,7 @@ def test_table_i_by_hand():
     action_loss = -(np.log(0.5) + np.log(0.8) + np.log(0.3)) / 3  # over the 3 known actions
     motion_loss = (9.0 + 6.0) / 8  # 2 forecasts x 2 steps x 2 targets
     assert metrics["action_loss"] == pytest.approx(action_loss)
-    assert metrics["motion_loss"] == pytest.approx(motion_loss)
+    assert metrics["mse"] == pytest.approx(motion_loss)
     assert metrics["accuracy"] == pytest.approx(2 / 4)
     assert metrics["mae"] == pytest.approx((5.0 + 4.0) / 8)
     assert metrics["total_loss"] == pytest.approx(action_loss + 0.2 * motion_loss + 0.5)
@@ -92,7 +92,7 @@ def test_table_i_per_step_by_hand():
     action_loss = np.array([-np.log(0.5), -(np.log(0.8) + np.log(0.3)) / 2])
     motion_loss = np.array([9.0, 6.0]) / 4  # 2 forecasts x 2 targets
     np.testing.assert_allclose(metrics["action_loss"], action_loss)
-    np.testing.assert_allclose(metrics["motion_loss"], motion_loss)
+    np.testing.assert_allclose(metrics["mse"], motion_loss)
     np.testing.assert_allclose(metrics["accuracy"], [0.5, 0.5])
     np.testing.assert_allclose(metrics["mae"], [5.0 / 4, 4.0 / 4])
     np.testing.assert_allclose(metrics["total_loss"], 0.5 * action_loss + 2.0 * motion_loss)
@@ -102,7 +102,7 @@ def test_table_i_per_step_by_hand():
 def test_table_i_is_nan_for_what_the_sums_lack():
     labels_only = table_i(step_sums(ACTIONS, labels=np.zeros((2, 2), int)), b1=1.0, b2=0.2)
     assert labels_only["accuracy"] == pytest.approx(0.25)
-    for name in ("total_loss", "action_loss", "motion_loss", "mae"):
+    for name in ("total_loss", "action_loss", "mse", "mae"):
         assert np.isnan(labels_only[name]), name
     motion_only = table_i(step_sums(ACTIONS, predicted=PREDICTED, motion=MOTION), b1=1.0,
                           b2=0.2, per_step=True)
@@ -127,7 +127,7 @@ class FakeForecaster(BaseEstimator):
     def evaluate(self, X, y, groups=None, per_step=False):
         X = np.asarray(X, dtype=float)
         self.seen_ = (X, np.asarray(y), None if groups is None else np.asarray(groups), per_step)
-        return {"total_loss": float(X.sum()), "action_loss": 0.0, "motion_loss": 0.0,
+        return {"total_loss": float(X.sum()), "action_loss": 0.0, "mse": 0.0,
                 "accuracy": float(len(X)),
                 "mae": -1.0 if groups is None else float(np.sum(groups))}
 

@@ -72,32 +72,31 @@ def test_history_of_several_trials_is_mean_and_band():
 def test_history_names_the_motion_loss_the_model_trained_on(fitted):
     model, _, _ = fitted
     assert model.motion_loss == "l1"  # the default: the absolute error, not the MSE
-    title = plot_history(model).axes[2].get_title()
-    assert "absolute error (L1)" in title and "training loss" in title
-    assert "MSE" not in title
-    # histories alone do not say their loss; the title does not guess it
-    title = plot_history(model.history_).axes[2].get_title()
-    assert title.startswith("motion loss") and "MSE" not in title and "L1)" not in title
-    # ... unless told
-    assert "Huber" in plot_history(model.history_, motion_loss="huber").axes[2].get_title()
+    assert "train_motion_mae" in model.history_[-1] and "train_motion_mse" not in model.history_[-1]
+    fig = plot_history(model)
+    title = fig.axes[2].get_title()
+    assert "absolute error (MAE)" in title and "MSE" not in title
+    np.testing.assert_allclose(fig.axes[2].get_lines()[0].get_ydata(),
+                               model.history_[:, "train_motion_mae"])
+    # the history alone names its loss too: the names are its keys
+    assert plot_history(model.history_).axes[2].get_title() == title
 
 
 def test_history_of_models_with_different_motion_losses_names_each():
-    from types import SimpleNamespace
+    def motion_history(error, scale):
+        return [{**row, f"train_motion_{error}": scale / e, f"valid_motion_{error}": 2 * scale / e}
+                for e, row in enumerate(fake_history(scale), start=1)]
 
-    def fake_model(loss, scale):  # what plot_history reads of a fitted estimator
-        return SimpleNamespace(history_=fake_history(scale),
-                               criterion_=SimpleNamespace(motion_loss=loss))
-
-    both = {"GMoE": [fake_model("l1", 1.0), fake_model("l1", 2.0)],
-            "paper": fake_model("mse", 3.0)}
-    title = plot_history(both).axes[2].get_title()
-    assert "GMoE: absolute error (L1)" in title and "paper: MSE" in title
-    # histories with their models given apart (as gmoe demo draws its trials)
-    histories = {"GMoE": [fake_history(1.0)], "paper": [fake_history(3.0)]}
-    title = plot_history(histories, motion_loss={"GMoE": "l1", "paper": "mse"}).axes[2].get_title()
-    assert "GMoE: absolute error (L1)" in title and "paper: MSE" in title
-    title = plot_history({"a": fake_model("mse", 1.0), "b": fake_model("mse", 2.0)}).axes[2]
+    both = {"GMoE": [motion_history("mae", 1.0), motion_history("mae", 2.0)],
+            "paper": motion_history("mse", 3.0)}
+    panel = plot_history(both).axes[2]
+    assert "GMoE: absolute error (MAE)" in panel.get_title()
+    assert "paper: squared error (MSE)" in panel.get_title()
+    # each model's own column: the GMoE's mean over its trials, the paper's MSE
+    lines = panel.get_lines()
+    np.testing.assert_allclose(lines[0].get_ydata(), 1.5 / np.arange(1, 4))
+    np.testing.assert_allclose(lines[2].get_ydata(), 3.0 / np.arange(1, 4))
+    title = plot_history({"a": motion_history("mse", 1.0), "b": motion_history("mse", 2.0)}).axes[2]
     assert "MSE" in title.get_title() and "a:" not in title.get_title()  # one loss: said once
 
 

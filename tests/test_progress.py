@@ -63,10 +63,10 @@ def test_epoch_bar_shows_the_score_its_net_monitors():
     assert progress.bar_.postfix == "train_loss=0.333, valid_loss=0.700, best 1"
     progress.on_train_end(net)
     # a history without skorch's marks: the lowest score so far
-    net = fake_net(max_epochs=3, monitor="valid_motion_loss")
-    rows = [{"train_loss": 1.0, "valid_motion_loss": v} for v in (0.9, 0.2, 0.4)]
+    net = fake_net(max_epochs=3, monitor="valid_motion_mse")
+    rows = [{"train_loss": 1.0, "valid_motion_mse": v} for v in (0.9, 0.2, 0.4)]
     run_epochs(progress, net, rows)
-    assert progress.bar_.postfix == "train_loss=1.000, valid_motion_loss=0.400, best 2"
+    assert progress.bar_.postfix == "train_loss=1.000, valid_motion_mse=0.400, best 2"
     progress.on_train_end(net)
 
 

@@ -27,7 +27,7 @@ def test_zero_velocity_is_the_change_since_the_last_frame():
     ends = np.arange(1, 6)
     errors = np.array([(ends + k) ** 3 - ends ** 3 for k in (1, 2)])  # (step, window)
     np.testing.assert_allclose(scores["mae"], np.abs(errors).mean(axis=1))
-    np.testing.assert_allclose(scores["motion_loss"], np.square(errors).mean(axis=1))
+    np.testing.assert_allclose(scores["mse"], np.square(errors).mean(axis=1))
     # it forecasts no actions: no accuracy, no action loss, so no total loss
     assert np.isnan(scores["accuracy"]).all() and np.isnan(scores["action_loss"]).all()
     assert np.isnan(scores["total_loss"]).all()
@@ -81,7 +81,7 @@ def test_the_class_prior_is_the_training_frequencies_plus_one(sine_scores):
     np.testing.assert_allclose(metrics["action_loss"], expected_loss, rtol=1e-6)
     # the mean motion is 0 (standardized units): the error is the motion itself
     np.testing.assert_allclose(metrics["mae"], np.abs(Z[future, 0]).mean(axis=0), rtol=1e-5)
-    np.testing.assert_allclose(metrics["motion_loss"], np.square(Z[future, 0]).mean(axis=0),
+    np.testing.assert_allclose(metrics["mse"], np.square(Z[future, 0]).mean(axis=0),
                                rtol=1e-5)
     np.testing.assert_allclose(metrics["total_loss"],
                                expected_loss + 0.2 * np.square(Z[future, 0]).mean(axis=0),
@@ -119,5 +119,5 @@ def test_the_fit_free_references_are_the_persistence_scores_of_the_test_part(sin
     for name in ("zero velocity", "current action continues"):
         metrics, n_parameters, fit_time, note = scores[name]
         assert (n_parameters, fit_time, note) == (0, 0.0, "")
-        for key in ("accuracy", "mae", "motion_loss"):
+        for key in ("accuracy", "mae", "mse"):
             np.testing.assert_allclose(metrics[key], alone[name][key], rtol=1e-6)
