@@ -22,10 +22,20 @@ Run: ``OMP_NUM_THREADS=1 python benchmarks/search.py`` (``--quick``: 2 epochs, f
 ``--logs`` picks log file names). Run time on 2 shared cores: about 30 s a fit, 13 fits a log:
 7 min for lifting_2022_04_19, about 13 min for lifting_2022_05_11; ``--quick`` 1.5 min.
 
-Verdict (full run of lifting_2022_04_19 only, seed spread of the MAE 0.0056): ``b1`` (0.5, 2)
-and ``b2`` (0.05, 1) move the 1 s MAE by 0.001-0.003, inside the seed spread, as do
-``experts_per_action``, ``window``, ``l2`` and ``gate_lr``; ``lr`` 3e-4 (+0.026) and ``l1``
-1e-4 (+0.006) move it beyond. Accuracy is 0 on that test part (unseen action) for all but one.
+Verdict (full runs, one log at a time):
+
+- lifting_2022_04_19 (seed spread of the MAE 0.0056 around 0.278): ``b1`` (0.5, 2) and ``b2``
+  (0.05, 1) move the 1 s MAE by 0.001-0.003, inside the seed spread, as do
+  ``experts_per_action``, ``window``, ``l2`` and ``gate_lr``; ``lr`` 3e-4 (+0.026) and ``l1``
+  1e-4 (+0.006) move it beyond. Accuracy is 0 on that test part (unseen action) for all but one.
+- lifting_2022_05_11 (seed spread 0.0062 around 1.103): nothing moves it beyond the seed spread.
+  ``b1`` and ``b2`` by at most 0.0003; ``experts_per_action`` 2 +0.0034, ``window`` 5 +0.0038,
+  ``l1`` 1e-4 +0.0062 (at the spread), ``l2`` 1e-4 -0.0021, ``lr`` 3e-4 +0.0013, ``gate_lr``
+  3e-4 +0.0003. Accuracy is 0 throughout (unseen action).
+
+So the gains ``b1`` and ``b2`` do not matter for the default (the Adam argument of the user
+guide); the learning rate and the l1 penalty are the parameters worth a search, and only on
+the 2022-04-19 log did they move the MAE beyond the seed.
 """
 
 import argparse
