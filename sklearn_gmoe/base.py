@@ -21,7 +21,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.metaestimators import available_if
 from sklearn.utils.validation import check_is_fitted, check_random_state
 
-from .callbacks import EarlyStopping, ExpertsOffEarlyStopping, epoch_scores
+from .callbacks import EarlyStopping, ExpertsOffEarlyStopping, WeightAveraging, epoch_scores
 from .channels import CHANNELS, channel_groups
 from .metrics import INTERVAL_METRICS, MOTION_ERRORS, action_codes, add_sums, step_sums, table_i
 from .network import GuidedLoss
@@ -56,6 +56,7 @@ class ForecastNet(NeuralNet):
         "validation_fraction": [Interval(numbers.Real, 0, 1, closed="left")],
         "validation": [StrOptions({"auto", "time", "recordings"})],
         "scale_floor": [Interval(numbers.Real, 0, None, closed="left")],
+        "ema_decay": [Interval(numbers.Real, 0, 1, closed="left"), None],
         "patience": [Interval(numbers.Integral, 1, None, closed="left")],
         "max_epochs": [Interval(numbers.Integral, 1, None, closed="left")],
         "batch_size": [Interval(numbers.Integral, 1, None, closed="left")],
@@ -172,6 +173,8 @@ class ForecastNet(NeuralNet):
         callbacks.append(
             ("lr_decay", LRScheduler(torch.optim.lr_scheduler.StepLR, step_size=5, gamma=0.9))
         )
+        if self.ema_decay is not None:  # before early stopping: it validates the average
+            callbacks.append(("weight_averaging", WeightAveraging(self.ema_decay)))
         if self.validation_fraction > 0:
             from_start = self._starts_from_forecast() and self.monitor != "valid_loss"
             stopping = ExpertsOffEarlyStopping if from_start else EarlyStopping

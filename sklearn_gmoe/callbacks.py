@@ -1,12 +1,85 @@
 """The training callbacks: early stopping that notes its stop, early stopping that switches
-the experts off where they do not help, and the per-epoch scores of ``history_``."""
+the experts off where they do not help, the moving average of the weights, and the per-epoch
+scores of ``history_``."""
 
 import numpy as np
 import torch
+from skorch.callbacks import Callback, PassthroughScoring
 from skorch.callbacks import EarlyStopping as _SkorchEarlyStopping
-from skorch.callbacks import PassthroughScoring
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
-__all__ = ["EarlyStopping", "ExpertsOffEarlyStopping", "epoch_scores", "validation_scores"]
+__all__ = ["EarlyStopping", "ExpertsOffEarlyStopping", "WeightAveraging", "epoch_scores",
+           "validation_scores"]
+
+
+class WeightAveraging(Callback):
+    """An exponential moving average of the network's weights over the training steps
+    (:class:`torch.optim.swa_utils.AveragedModel`), which is the network that is validated,
+    kept by early stopping and returned; training goes on from the raw weights.
+
+    After every training batch, ``average = decay * average + (1 - decay) * weights``. Before
+    each epoch's validation the averaged weights are put in the network (the raw ones set
+    aside), so that the validation scores, the checkpoints of early stopping and the weights
+    it restores are the average's; the next epoch trains on from the raw weights. Without
+    validation, the average is put in at the end of training. Averaging the weights of the
+    last steps is a one-network stand-in for an ensemble of networks: it smooths the
+    seed-to-seed and step-to-step noise of the experts' corrections.
+
+    Parameters
+    ----------
+    decay : float
+        Weight of the average at each step, in [0, 1): 0.995 averages over about 200 steps.
+
+    Attributes
+    ----------
+    average_ : torch.optim.swa_utils.AveragedModel
+        The average, during training (None after it: the network holds it then).
+
+    Examples
+    --------
+    The estimators add it by their ``ema_decay`` (0.995 for the default GMoE, None for the
+    paper's networks):
+
+    >>> from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier
+    >>> dict(GMoERegressorClassifier().get_default_callbacks())["weight_averaging"].decay
+    0.995
+    >>> "weight_averaging" in dict(GMoERegressorClassifier(**PAPER_GMOE).get_default_callbacks())
+    False
+    """
+
+    def __init__(self, decay):
+        self.decay = decay
+
+    def on_train_begin(self, net, **kwargs):
+        self.average_ = AveragedModel(net.module_, multi_avg_fn=get_ema_multi_avg_fn(self.decay))
+        self._raw = None  # the raw weights while the average is in the network
+
+    def _put(self, net, weights):
+        """Copy ``weights`` into the network's parameters, in place (the optimizer keeps its
+        references)."""
+        with torch.no_grad():
+            for param, weight in zip(net.module_.parameters(), weights):
+                param.copy_(weight)
+
+    def on_epoch_begin(self, net, **kwargs):
+        if self._raw is not None:  # train on from the raw weights
+            self._put(net, self._raw)
+            self._raw = None
+
+    def on_batch_end(self, net, training=False, **kwargs):
+        if training:
+            self.average_.update_parameters(net.module_)
+
+    def on_batch_begin(self, net, training=False, **kwargs):
+        if not training and self._raw is None and self.average_.n_averaged:
+            # the epoch's validation, and the checkpoint early stopping may take, see the average
+            self._raw = [p.detach().clone() for p in net.module_.parameters()]
+            self._put(net, self.average_.module.parameters())
+
+    def on_train_end(self, net, **kwargs):
+        if self._raw is None and self.average_.n_averaged:  # not validated: the average is kept
+            self._put(net, self.average_.module.parameters())
+        self._raw = self.average_ = None  # no copy of the network in the fitted estimator
 
 
 class EarlyStopping(_SkorchEarlyStopping):

@@ -87,6 +87,12 @@ _TRAINING_PARAMETERS = """
         (``valid_motion_mae`` for ``motion_loss="l1"``; see :meth:`motion_metric`).
     tol : float, default={tol}
         Smallest improvement of ``monitor`` that counts.
+    ema_decay : float or None, default={ema_decay}
+        Keep an exponential moving average of the network's weights over the training steps
+        (``average = ema_decay * average + (1 - ema_decay) * weights`` after every batch;
+        :class:`~sklearn_gmoe.callbacks.WeightAveraging`): the average is what is validated,
+        what early stopping keeps and what ``fit`` returns, while training goes on from the raw
+        weights. 0.995 averages over about 200 steps. None: the raw weights (the paper's).
     random_state : int, RandomState instance or None, default=None
         Seeds weight initialization, dropout and batch shuffling; the same seed gives identical
         results. None draws from torch's global generator.
@@ -163,9 +169,9 @@ class GMoERegressorClassifier(ForecastNet):
     (``residual``) on top of a shared linear path fitted in closed form (``linear_path``, strongly
     penalized and refitted on every frame), with a window of 3 frames, a floor under each
     channel's standardization scale (``scale_floor``), the absolute error as motion loss, a
-    learning rate of 1e-4 for the experts (1e-3 for the gate) and early stopping on the
-    validation MAE; with several recordings, the validation holds out a whole one
-    (``validation``).
+    learning rate of 1e-4 for the experts (1e-3 for the gate), a moving average of the weights
+    (``ema_decay``) and early stopping on the validation MAE; with several recordings, the
+    validation holds out a whole one (``validation``).
     :data:`PAPER_GMOE` holds the paper's network and training exactly:
     ``GMoERegressorClassifier(**PAPER_GMOE)`` has 2.21 M trainable parameters with the paper's
     144 channels, 4 actions and 78 targets (the default ``targets=None``).
@@ -233,7 +239,7 @@ class GMoERegressorClassifier(ForecastNet):
         windows, with the penalties chosen on validation (as
         :class:`~sklearn.linear_model.RidgeCV` refits on all its data): the closed forms then
         use every frame ``fit`` is given. The network keeps the epoch early stopping chose,
-        and the spreads their calibration (made before, on windows the paths had not seen).{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4)}
+        and the spreads their calibration (made before, on windows the paths had not seen).{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4, ema_decay=0.995)}
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
@@ -328,6 +334,7 @@ class GMoERegressorClassifier(ForecastNet):
         patience=5,
         monitor="valid_mae",
         tol=1e-4,
+        ema_decay=0.995,
         random_state=None,
         frame_rate=None,
         *,
@@ -380,6 +387,7 @@ class GMoERegressorClassifier(ForecastNet):
         self.patience = patience
         self.monitor = monitor
         self.tol = tol
+        self.ema_decay = ema_decay
         self.random_state = random_state
         self.frame_rate = frame_rate
 
@@ -542,6 +550,7 @@ PAPER_GMOE = {
     "uncertainty": False,
     "scale_floor": 0.0,
     "refit": False,
+    "ema_decay": None,
     "validation_fraction": 0.2,
     "patience": 5,
     "monitor": "valid_loss",
@@ -565,7 +574,7 @@ class LSTMRegressorClassifier(ForecastNet):
         LSTM units of the action stack, each followed by BatchNorm.
     motion_hidden : tuple of int, default=(512, 256, 128, 64)
         LSTM units of the motion stack, each followed by BatchNorm.{_TRAINING_PARAMETERS.format(
-        monitor="valid_loss", tol=0.01, lr=1e-3)}
+        monitor="valid_loss", tol=0.01, lr=1e-3, ema_decay=None)}
     Attributes
     ----------{_ATTRIBUTES}
     See Also
@@ -608,6 +617,7 @@ class LSTMRegressorClassifier(ForecastNet):
         patience=5,
         monitor="valid_loss",
         tol=0.01,
+        ema_decay=None,
         random_state=None,
         frame_rate=None,
         *,
@@ -648,6 +658,7 @@ class LSTMRegressorClassifier(ForecastNet):
         self.patience = patience
         self.monitor = monitor
         self.tol = tol
+        self.ema_decay = ema_decay
         self.random_state = random_state
         self.frame_rate = frame_rate
 

@@ -75,3 +75,72 @@ def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording
             values = np.array([batch[key] for batch in epoch["batches"]])
             assert epoch[key] == pytest.approx((values * sizes).sum() / sizes.sum(), rel=1e-9)
     np.testing.assert_allclose(est.history_[:, "event_lr"], [est.lr] * 5 + [0.9 * est.lr])
+
+
+class _Weights:
+    """A callback that records the network's parameters around every batch (it runs after
+    the estimator's own callbacks)."""
+
+    def __init__(self):
+        from skorch.callbacks import Callback
+
+        spy = self
+
+        class Spy(Callback):
+            def on_batch_begin(self, net, training=False, **kwargs):
+                (spy.before_train if training else spy.at_validation).append(spy.copy(net))
+
+            def on_batch_end(self, net, training=False, **kwargs):
+                if training:
+                    spy.after_step.append(spy.copy(net))
+
+            def on_epoch_end(self, net, **kwargs):
+                spy.steps_per_epoch.append(len(spy.after_step))
+
+        self.callback = Spy()
+        self.before_train, self.at_validation, self.after_step, self.steps_per_epoch = [], [], [], []
+
+    @staticmethod
+    def copy(net):
+        return torch.cat([p.detach().flatten().double() for p in net.module_.parameters()])
+
+
+def _moving_average(trajectory, decay):
+    average = trajectory[0].clone()
+    for weights in trajectory[1:]:
+        average = decay * average + (1 - decay) * weights
+    return average
+
+
+def test_the_moving_average_of_the_weights_is_validated_and_training_goes_on_from_the_raw(recording, small):
+    X, y = recording
+    spy = _Weights()
+    est = small("gmoe", ema_decay=0.9, max_epochs=2, patience=5, uncertainty=False, refit=False,
+                callbacks=[("spy", spy.callback)]).fit(X, y)
+    first, second = spy.steps_per_epoch
+    # each epoch's validation sees the average of every training step so far, in every batch
+    for epoch, steps in enumerate((first, second)):
+        expected = _moving_average(spy.after_step[:steps], 0.9)
+        n_valid = len(spy.at_validation) // 2
+        for seen in spy.at_validation[epoch * n_valid:(epoch + 1) * n_valid]:
+            torch.testing.assert_close(seen, expected, rtol=1e-5, atol=1e-6)
+    # the second epoch trains on from the raw weights of the first, not from their average
+    torch.testing.assert_close(spy.before_train[first], spy.after_step[first - 1], rtol=0, atol=0)
+    assert not torch.allclose(spy.before_train[first], spy.at_validation[0])
+    # the network kept is an average that was validated (early stopping's best epoch)
+    best = est.best_epoch()
+    torch.testing.assert_close(_Weights.copy(est), spy.at_validation[(best - 1) * n_valid])
+
+
+def test_without_validation_fit_returns_the_moving_average(recording, small):
+    X, y = recording
+    spy = _Weights()
+    est = small("gmoe", ema_decay=0.5, max_epochs=2, validation_fraction=0.0, uncertainty=False,
+                refit=False, callbacks=[("spy", spy.callback)]).fit(X, y)
+    assert spy.at_validation == []
+    torch.testing.assert_close(_Weights.copy(est), _moving_average(spy.after_step, 0.5),
+                               rtol=1e-5, atol=1e-6)
+    raw = small("gmoe", ema_decay=None, max_epochs=2, validation_fraction=0.0, uncertainty=False,
+                refit=False).fit(X, y)
+    # the same training steps; None keeps the raw weights of the last one
+    torch.testing.assert_close(_Weights.copy(raw), spy.after_step[-1], rtol=0, atol=0)
