@@ -70,6 +70,8 @@ class ForecastNet(NeuralNet):
 
     #: The frame rate (Hz) of a model without ``frame_rate_`` (one saved before it): the paper's.
     DEFAULT_FRAME_RATE = 25.0
+    #: Prefixes of the names of the network's parameters that ``ema_decay`` leaves raw.
+    NOT_AVERAGED = ()
     #: How far (relative) the rate of X at prediction may be from ``frame_rate_`` unwarned.
     FRAME_RATE_TOLERANCE = 0.05
 
@@ -174,7 +176,7 @@ class ForecastNet(NeuralNet):
             ("lr_decay", LRScheduler(torch.optim.lr_scheduler.StepLR, step_size=5, gamma=0.9))
         )
         if self.ema_decay is not None:  # before early stopping: it validates the average
-            callbacks.append(("weight_averaging", WeightAveraging(self.ema_decay)))
+            callbacks.append(("weight_averaging", WeightAveraging(self.ema_decay, self.NOT_AVERAGED)))
         if self.validation_fraction > 0:
             from_start = self._starts_from_forecast() and self.monitor != "valid_loss"
             stopping = ExpertsOffEarlyStopping if from_start else EarlyStopping

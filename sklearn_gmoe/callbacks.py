@@ -29,6 +29,8 @@ class WeightAveraging(Callback):
     ----------
     decay : float
         Weight of the average at each step, in [0, 1): 0.995 averages over about 200 steps.
+    exclude : tuple of str, default=()
+        Prefixes of the names of parameters left out (``("gate.",)``: the gate's raw weights).
 
     Attributes
     ----------
@@ -37,29 +39,34 @@ class WeightAveraging(Callback):
 
     Examples
     --------
-    The estimators add it by their ``ema_decay`` (0.995 for the default GMoE, None for the
-    paper's networks):
+    The estimators add it by their ``ema_decay`` (0.995 for the default GMoE, whose gate keeps
+    its raw weights; None for the paper's networks):
 
     >>> from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier
-    >>> dict(GMoERegressorClassifier().get_default_callbacks())["weight_averaging"].decay
-    0.995
+    >>> averaging = dict(GMoERegressorClassifier().get_default_callbacks())["weight_averaging"]
+    >>> averaging.decay, averaging.exclude
+    (0.995, ('gate.',))
     >>> "weight_averaging" in dict(GMoERegressorClassifier(**PAPER_GMOE).get_default_callbacks())
     False
     """
 
-    def __init__(self, decay):
+    def __init__(self, decay, exclude=()):
         self.decay = decay
+        self.exclude = exclude
 
     def on_train_begin(self, net, **kwargs):
         self.average_ = AveragedModel(net.module_, multi_avg_fn=get_ema_multi_avg_fn(self.decay))
+        self._averaged = [not name.startswith(tuple(self.exclude))
+                          for name, _ in net.module_.named_parameters()]
         self._raw = None  # the raw weights while the average is in the network
 
     def _put(self, net, weights):
         """Copy ``weights`` into the network's parameters, in place (the optimizer keeps its
         references)."""
         with torch.no_grad():
-            for param, weight in zip(net.module_.parameters(), weights):
-                param.copy_(weight)
+            for averaged, param, weight in zip(self._averaged, net.module_.parameters(), weights):
+                if averaged:
+                    param.copy_(weight)
 
     def on_epoch_begin(self, net, **kwargs):
         if self._raw is not None:  # train on from the raw weights

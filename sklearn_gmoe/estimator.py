@@ -88,7 +88,7 @@ _TRAINING_PARAMETERS = """
     tol : float, default={tol}
         Smallest improvement of ``monitor`` that counts.
     ema_decay : float or None, default={ema_decay}
-        Keep an exponential moving average of the network's weights over the training steps
+        Keep an exponential moving average of {averaged} over the training steps
         (``average = ema_decay * average + (1 - ema_decay) * weights`` after every batch;
         :class:`~sklearn_gmoe.callbacks.WeightAveraging`): the average is what is validated,
         what early stopping keeps and what ``fit`` returns, while training goes on from the raw
@@ -152,6 +152,11 @@ _ATTRIBUTES = """
         The frame rate (Hz) the model was trained at: ``frame_rate``, else that of the time
         index of X in :meth:`fit`, else 25 (a model saved without it reads as 25 Hz).
 """
+
+
+_GMOE_AVERAGED = """the experts' weights
+        (the gate keeps its raw weights: averaged, the gate of an early epoch lags behind, and
+        its next-action accuracy on a new synthetic subject fell from 0.95 to 0.60)"""
 
 
 class GMoERegressorClassifier(ForecastNet):
@@ -239,7 +244,8 @@ class GMoERegressorClassifier(ForecastNet):
         windows, with the penalties chosen on validation (as
         :class:`~sklearn.linear_model.RidgeCV` refits on all its data): the closed forms then
         use every frame ``fit`` is given. The network keeps the epoch early stopping chose,
-        and the spreads their calibration (made before, on windows the paths had not seen).{_TRAINING_PARAMETERS.format(monitor="valid_mae", tol=1e-4, lr=1e-4, ema_decay=0.995)}
+        and the spreads their calibration (made before, on windows the paths had not seen).{_TRAINING_PARAMETERS.format(
+        monitor="valid_mae", tol=1e-4, lr=1e-4, ema_decay=0.995, averaged=_GMOE_AVERAGED)}
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
@@ -302,6 +308,8 @@ class GMoERegressorClassifier(ForecastNet):
         "uncertainty": ["boolean"],
         "refit": ["boolean"],
     }
+
+    NOT_AVERAGED = ("gate.",)  # ema_decay averages the experts, not the gate
 
     def __init__(
         self,
@@ -574,7 +582,7 @@ class LSTMRegressorClassifier(ForecastNet):
         LSTM units of the action stack, each followed by BatchNorm.
     motion_hidden : tuple of int, default=(512, 256, 128, 64)
         LSTM units of the motion stack, each followed by BatchNorm.{_TRAINING_PARAMETERS.format(
-        monitor="valid_loss", tol=0.01, lr=1e-3, ema_decay=None)}
+        monitor="valid_loss", tol=0.01, lr=1e-3, ema_decay=None, averaged="the network's weights")}
     Attributes
     ----------{_ATTRIBUTES}
     See Also

@@ -79,7 +79,7 @@ def test_history_records_the_papers_curves_and_the_learning_rate_decay(recording
 
 class _Weights:
     """A callback that records the network's parameters around every batch (it runs after
-    the estimator's own callbacks)."""
+    the estimator's own callbacks): the experts' and the gate's apart."""
 
     def __init__(self):
         from skorch.callbacks import Callback
@@ -102,7 +102,12 @@ class _Weights:
 
     @staticmethod
     def copy(net):
-        return torch.cat([p.detach().flatten().double() for p in net.module_.parameters()])
+        """The parameters outside the gate and the gate's, each flattened."""
+        return {part: torch.cat([torch.zeros(0, dtype=torch.float64)]
+                                + [p.detach().flatten().double()
+                                   for name, p in net.module_.named_parameters()
+                                   if name.startswith("gate.") == (part == "gate")])
+                for part in ("experts", "gate")}
 
 
 def _moving_average(trajectory, decay):
@@ -112,24 +117,29 @@ def _moving_average(trajectory, decay):
     return average
 
 
-def test_the_moving_average_of_the_weights_is_validated_and_training_goes_on_from_the_raw(recording, small):
+def test_the_moving_average_of_the_experts_is_validated_and_training_goes_on_from_the_raw(recording, small):
     X, y = recording
     spy = _Weights()
     est = small("gmoe", ema_decay=0.9, max_epochs=2, patience=5, uncertainty=False, refit=False,
                 callbacks=[("spy", spy.callback)]).fit(X, y)
     first, second = spy.steps_per_epoch
-    # each epoch's validation sees the average of every training step so far, in every batch
+    n_valid = len(spy.at_validation) // 2
+    # each epoch's validation sees the average of every training step so far, in every batch;
+    # the gate's raw weights
     for epoch, steps in enumerate((first, second)):
-        expected = _moving_average(spy.after_step[:steps], 0.9)
-        n_valid = len(spy.at_validation) // 2
+        expected = _moving_average([w["experts"] for w in spy.after_step[:steps]], 0.9)
         for seen in spy.at_validation[epoch * n_valid:(epoch + 1) * n_valid]:
-            torch.testing.assert_close(seen, expected, rtol=1e-5, atol=1e-6)
+            torch.testing.assert_close(seen["experts"], expected, rtol=1e-5, atol=1e-6)
+            torch.testing.assert_close(seen["gate"], spy.after_step[steps - 1]["gate"], rtol=0, atol=0)
     # the second epoch trains on from the raw weights of the first, not from their average
-    torch.testing.assert_close(spy.before_train[first], spy.after_step[first - 1], rtol=0, atol=0)
-    assert not torch.allclose(spy.before_train[first], spy.at_validation[0])
+    for part in ("experts", "gate"):
+        torch.testing.assert_close(spy.before_train[first][part], spy.after_step[first - 1][part],
+                                   rtol=0, atol=0)
+    assert not torch.allclose(spy.before_train[first]["experts"], spy.at_validation[0]["experts"])
     # the network kept is an average that was validated (early stopping's best epoch)
-    best = est.best_epoch()
-    torch.testing.assert_close(_Weights.copy(est), spy.at_validation[(best - 1) * n_valid])
+    kept, validated = _Weights.copy(est), spy.at_validation[(est.best_epoch() - 1) * n_valid]
+    for part in ("experts", "gate"):
+        torch.testing.assert_close(kept[part], validated[part])
 
 
 def test_without_validation_fit_returns_the_moving_average(recording, small):
@@ -138,9 +148,22 @@ def test_without_validation_fit_returns_the_moving_average(recording, small):
     est = small("gmoe", ema_decay=0.5, max_epochs=2, validation_fraction=0.0, uncertainty=False,
                 refit=False, callbacks=[("spy", spy.callback)]).fit(X, y)
     assert spy.at_validation == []
-    torch.testing.assert_close(_Weights.copy(est), _moving_average(spy.after_step, 0.5),
+    kept = _Weights.copy(est)
+    torch.testing.assert_close(kept["experts"], _moving_average([w["experts"] for w in spy.after_step], 0.5),
                                rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(kept["gate"], spy.after_step[-1]["gate"], rtol=0, atol=0)
     raw = small("gmoe", ema_decay=None, max_epochs=2, validation_fraction=0.0, uncertainty=False,
                 refit=False).fit(X, y)
     # the same training steps; None keeps the raw weights of the last one
-    torch.testing.assert_close(_Weights.copy(raw), spy.after_step[-1], rtol=0, atol=0)
+    for part in ("experts", "gate"):
+        torch.testing.assert_close(_Weights.copy(raw)[part], spy.after_step[-1][part], rtol=0, atol=0)
+
+
+def test_the_lstm_averages_every_weight(recording, small):
+    X, y = recording
+    spy = _Weights()
+    est = small("lstm", ema_decay=0.5, max_epochs=1, validation_fraction=0.0,
+                callbacks=[("spy", spy.callback)]).fit(X, y)
+    steps = [w["experts"] for w in spy.after_step]  # the LSTM has no gate: every parameter
+    torch.testing.assert_close(_Weights.copy(est)["experts"], _moving_average(steps, 0.5),
+                               rtol=1e-5, atol=1e-6)
