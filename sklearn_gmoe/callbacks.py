@@ -6,36 +6,39 @@ import numpy as np
 import torch
 from skorch.callbacks import Callback, PassthroughScoring
 from skorch.callbacks import EarlyStopping as _SkorchEarlyStopping
-from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from torch.optim.swa_utils import get_ema_multi_avg_fn
 
 __all__ = ["EarlyStopping", "ExpertsOffEarlyStopping", "WeightAveraging", "epoch_scores",
            "validation_scores"]
 
 
 class WeightAveraging(Callback):
-    """An exponential moving average of the network's weights over the training steps
-    (:class:`torch.optim.swa_utils.AveragedModel`), which is the network that is validated,
-    kept by early stopping and returned; training goes on from the raw weights.
+    """An exponential moving average of the network's trained weights over the training steps,
+    which is the network that is validated, kept by early stopping and returned; training goes
+    on from the raw weights.
 
-    After every training batch, ``average = decay * average + (1 - decay) * weights``. Before
-    each epoch's validation the averaged weights are put in the network (the raw ones set
-    aside), so that the validation scores, the checkpoints of early stopping and the weights
-    it restores are the average's; the next epoch trains on from the raw weights. Without
-    validation, the average is put in at the end of training. Averaging the weights of the
-    last steps is a one-network stand-in for an ensemble of networks: it smooths the
-    seed-to-seed and step-to-step noise of the experts' corrections.
+    After every training batch, ``average = decay * average + (1 - decay) * weights``
+    (:func:`torch.optim.swa_utils.get_ema_multi_avg_fn`), for the parameters that train (those
+    with a gradient after the first batch) and whose names do not start with one of
+    ``exclude``. Before each
+    epoch's validation the averaged weights are put in the network (the raw ones set aside), so
+    that the validation scores, the checkpoints of early stopping and the weights it restores
+    are the average's; the next epoch trains on from the raw weights. Without validation, the
+    average is put in at the end of training. Averaging the weights of the last steps is a
+    one-network stand-in for an ensemble of networks: it smooths the seed-to-seed and
+    step-to-step noise of the experts' corrections.
 
     Parameters
     ----------
     decay : float
         Weight of the average at each step, in [0, 1): 0.995 averages over about 200 steps.
     exclude : tuple of str, default=()
-        Prefixes of the names of parameters left out (``("gate.",)``: the gate's raw weights).
+        Prefixes of the names of parameters left raw (``("gate.",)``: the gate's).
 
     Attributes
     ----------
-    average_ : torch.optim.swa_utils.AveragedModel
-        The average, during training (None after it: the network holds it then).
+    average_ : list of torch.Tensor
+        The averaged parameters, during training (None after it: the network holds them then).
 
     Examples
     --------
@@ -55,38 +58,44 @@ class WeightAveraging(Callback):
         self.exclude = exclude
 
     def on_train_begin(self, net, **kwargs):
-        self.average_ = AveragedModel(net.module_, multi_avg_fn=get_ema_multi_avg_fn(self.decay))
-        self._averaged = [not name.startswith(tuple(self.exclude))
-                          for name, _ in net.module_.named_parameters()]
+        self._params = None  # those the first training batch gives a gradient
+        self._update = get_ema_multi_avg_fn(self.decay)
+        self.average_ = None  # a copy of the first step's weights
         self._raw = None  # the raw weights while the average is in the network
 
-    def _put(self, net, weights):
-        """Copy ``weights`` into the network's parameters, in place (the optimizer keeps its
+    def _put(self, weights):
+        """Copy ``weights`` into the averaged parameters, in place (the optimizer keeps its
         references)."""
         with torch.no_grad():
-            for averaged, param, weight in zip(self._averaged, net.module_.parameters(), weights):
-                if averaged:
-                    param.copy_(weight)
+            for param, weight in zip(self._params, weights):
+                param.copy_(weight)
 
     def on_epoch_begin(self, net, **kwargs):
         if self._raw is not None:  # train on from the raw weights
-            self._put(net, self._raw)
+            self._put(self._raw)
             self._raw = None
 
     def on_batch_end(self, net, training=False, **kwargs):
-        if training:
-            self.average_.update_parameters(net.module_)
+        if not training:
+            return
+        with torch.no_grad():
+            if self.average_ is None:
+                self._params = [param for name, param in net.module_.named_parameters()
+                                if param.grad is not None and not name.startswith(tuple(self.exclude))]
+                self.average_ = [param.detach().clone() for param in self._params]
+            else:
+                self._update(self.average_, [param.detach() for param in self._params], None)
 
     def on_batch_begin(self, net, training=False, **kwargs):
-        if not training and self._raw is None and self.average_.n_averaged:
+        if not training and self._raw is None and self.average_ is not None:
             # the epoch's validation, and the checkpoint early stopping may take, see the average
-            self._raw = [p.detach().clone() for p in net.module_.parameters()]
-            self._put(net, self.average_.module.parameters())
+            self._raw = [param.detach().clone() for param in self._params]
+            self._put(self.average_)
 
     def on_train_end(self, net, **kwargs):
-        if self._raw is None and self.average_.n_averaged:  # not validated: the average is kept
-            self._put(net, self.average_.module.parameters())
-        self._raw = self.average_ = None  # no copy of the network in the fitted estimator
+        if self._raw is None and self.average_ is not None:  # not validated: the average is kept
+            self._put(self.average_)
+        self._raw = self.average_ = self._params = None  # no copy of the network kept
 
 
 class EarlyStopping(_SkorchEarlyStopping):

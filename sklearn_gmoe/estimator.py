@@ -450,7 +450,9 @@ class GMoERegressorClassifier(ForecastNet):
         return (groups,), kwargs
 
     def infer(self, x, **fit_params):
-        """The network's output; with the competitive loss, the experts' forecasts as well."""
+        """The network's output in the training and validation steps: without the spread (their
+        loss does not use it); with the competitive loss, the experts' forecasts as well."""
+        fit_params = {"return_spread": False, **fit_params}
         if self.mixture == "competitive":
             fit_params = {**fit_params, "return_experts": True}
         return super().infer(x, **fit_params)

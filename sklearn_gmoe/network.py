@@ -268,11 +268,12 @@ class GMoENetwork(nn.Module):
             shared = shared + linear
         return shared
 
-    def forward(self, x, return_experts=False):
+    def forward(self, x, return_experts=False, return_spread=True):
         """``(action log-probabilities, forecast)``, then with ``return_experts`` the experts'
         log-weights ``(batch, horizon, experts)`` and forecasts ``(experts, batch, horizon,
-        targets)``, then with ``spread`` the mixture's variance ``(batch, horizon, targets)``
-        (and with ``return_experts`` the experts' log-scales, shaped as their forecasts)."""
+        targets)``, then with ``spread`` (and ``return_spread``, which training steps turn off:
+        their loss has no use for it) the mixture's variance ``(batch, horizon, targets)`` (and
+        with ``return_experts`` the experts' log-scales, shaped as their forecasts)."""
         log_weights = self.gate_log_weights(x)
         last_state = self.expert_norm(self.expert_lstm(x)[:, :, -1])  # (experts, batch, hidden)
         shape = (self.n_experts, x.shape[0], self.horizon, self.n_targets)
@@ -285,7 +286,7 @@ class GMoENetwork(nn.Module):
         out = (log_proba, motion)
         if return_experts:
             out = (*out, log_weights, experts + shared)
-        if self.spread is not None:
+        if self.spread is not None and return_spread:
             log_scales = self.expert_spread(last_state.detach()).reshape(shape)
             variance = mixture_moments(weights, experts, spread_variance(log_scales, self.spread),
                                        mean=change)[1]

@@ -76,6 +76,33 @@ def test_uncertainty_leaves_the_forecast_as_it_is():
     assert without.std_scale_ is None
 
 
+def test_training_steps_do_not_compute_the_spread(fitted):
+    # the loss of a training or validation step has no use for the spread: its head is not run
+    calls = []
+    hook = fitted.module_.expert_spread.register_forward_hook(lambda *args: calls.append(1))
+    try:
+        X, y = make_recording(duration=10.0, random_state=1)
+        batch = next(iter(fitted.get_iterator(_batch_dataset(fitted, X, y), training=True)))
+        fitted.train_step(batch)
+        fitted.evaluation_step(batch, training=False)
+        assert calls == []
+        fitted.predict(X)  # prediction does
+        assert calls
+    finally:
+        hook.remove()
+
+
+def _batch_dataset(est, X, y):
+    """A small training dataset of ``est``'s windows (the estimator's own construction)."""
+    from sklearn_gmoe.windows import WindowDataset
+
+    Xs, _ = est.units_.to_inputs(X.to_numpy(np.float64))
+    past, future, samples = est._samples(len(Xs), None)
+    codes = np.searchsorted(est.classes_, np.asarray(y))
+    actions, motion = est._targets(Xs, codes, future, samples)
+    return WindowDataset(Xs[past[samples]], actions, motion)
+
+
 def _regimes(n, seed):
     """A channel that follows z_t = 0.9 z_{t-1} + e_t, with e_t of std 0.2 in calm blocks of 40
     frames and 1.0 in busy ones (the action); another channel says which block."""
