@@ -86,14 +86,18 @@ def _motion_columns(rows):
 
 def _motion_title(errors):
     """The motion panel's title from ``{model: [errors]}``: the error if all models share it,
-    else each model's."""
-    named = {model: ", ".join(MOTION_ERROR_NAMES.get(e, e) for e in found)
-             for model, found in errors.items() if found}
-    title = "motion loss L2 (training loss, standardized)"
+    else the models of each error ("MAE: GMoE · MSE: GMoE (paper), LSTM")."""
+    named = {model: ", ".join(found) for model, found in errors.items() if found}
     if len(set(named.values())) == 1:
-        return f"motion loss L2: {next(iter(named.values()))} (standardized)"
-    return title + ("\n" + ", ".join(f"{model}: {name}" if model else name
-                                      for model, name in named.items()) if named else "")
+        error = next(iter(named.values()))
+        return f"motion loss L2: {MOTION_ERROR_NAMES.get(error, error)} (standardized)"
+    title = "motion loss L2 (training loss, standardized)"
+    by_error = {}
+    for model, error in named.items():
+        by_error.setdefault(error, []).append(model)
+    return title + ("\n" + " · ".join(f"{error.upper() if error != 'huber' else 'Huber'}: "
+                                        f"{', '.join(filter(None, models))}"
+                                        for error, models in by_error.items()) if by_error else "")
 
 
 def _band(ax, x, frame, color, style, label):

@@ -90,8 +90,7 @@ def test_history_of_models_with_different_motion_losses_names_each():
     both = {"GMoE": [motion_history("mae", 1.0), motion_history("mae", 2.0)],
             "paper": motion_history("mse", 3.0)}
     panel = plot_history(both).axes[2]
-    assert "GMoE: absolute error (MAE)" in panel.get_title()
-    assert "paper: squared error (MSE)" in panel.get_title()
+    assert panel.get_title().endswith("\nMAE: GMoE · MSE: paper")
     # each model's own column: the GMoE's mean over its trials, the paper's MSE
     lines = panel.get_lines()
     np.testing.assert_allclose(lines[0].get_ydata(), 1.5 / np.arange(1, 4))
