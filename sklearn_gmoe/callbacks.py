@@ -95,7 +95,8 @@ class WeightAveraging(Callback):
     def on_train_end(self, net, **kwargs):
         if self._raw is None and self.average_ is not None:  # not validated: the average is kept
             self._put(self.average_)
-        self._raw = self.average_ = self._params = None  # no copy of the network kept
+        # no copy of the network kept, and nothing that does not pickle
+        self._raw = self.average_ = self._params = self._update = None
 
 
 class EarlyStopping(_SkorchEarlyStopping):
