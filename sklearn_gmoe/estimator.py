@@ -174,9 +174,9 @@ class GMoERegressorClassifier(ForecastNet):
     (``residual``) on top of a shared linear path fitted in closed form (``linear_path``, strongly
     penalized and refitted on every frame), with a window of 3 frames, a floor under each
     channel's standardization scale (``scale_floor``), the absolute error as motion loss, a
-    learning rate of 1e-4 for the experts (1e-3 for the gate), a moving average of the experts' weights
-    (``ema_decay``) and early stopping on the validation MAE; with several recordings, the
-    validation holds out a whole one (``validation``).
+    learning rate of 1e-4 for the experts (1e-3 for the gate), a moving average of the
+    experts' weights (``ema_decay``) and early stopping on the validation MAE; with several
+    recordings, the validation holds out a whole one (``validation``).
     :data:`PAPER_GMOE` holds the paper's network and training exactly:
     ``GMoERegressorClassifier(**PAPER_GMOE)`` has 2.21 M trainable parameters with the paper's
     144 channels, 4 actions and 78 targets (the default ``targets=None``).
