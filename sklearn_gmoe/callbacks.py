@@ -20,10 +20,10 @@ class WeightAveraging(Callback):
     After every training batch, ``average = decay * average + (1 - decay) * weights``
     (:func:`torch.optim.swa_utils.get_ema_multi_avg_fn`), for the parameters that train (those
     with a gradient after the first batch) and whose names do not start with one of
-    ``exclude``. Before each
-    epoch's validation the averaged weights are put in the network (the raw ones set aside), so
-    that the validation scores, the checkpoints of early stopping and the weights it restores
-    are the average's; the next epoch trains on from the raw weights. Without validation, the
+    ``exclude``. Before each epoch's validation the averaged weights are put in the network
+    (the raw ones set aside), so that the validation scores, the checkpoints of early stopping
+    and the weights it restores are the average's; the next epoch trains on from the raw
+    weights. Without validation, the
     average is put in at the end of training. Averaging the weights of the last steps is a
     one-network stand-in for an ensemble of networks: it smooths the seed-to-seed and
     step-to-step noise of the experts' corrections.
@@ -149,8 +149,9 @@ class ExpertsOffEarlyStopping(EarlyStopping):
 
 def validation_scores(net, dataset):
     """The motion scores of ``net``'s network as it is on ``dataset``: its motion loss
-    (``valid_motion_mae`` for ``motion_loss="l1"``, :meth:`~sklearn_gmoe.base.ForecastNet.motion_metric`),
-    ``valid_mae`` and ``mae_per_step`` (horizon,)."""
+    (``valid_motion_mae`` for ``motion_loss="l1"``;
+    :meth:`~sklearn_gmoe.base.ForecastNet.motion_metric`), ``valid_mae`` and ``mae_per_step``
+    (horizon,)."""
     motion_loss, steps, count = 0.0, 0.0, 0
     for batch in net.get_iterator(dataset, training=False):
         _, (actions, motion) = batch
