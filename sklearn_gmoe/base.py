@@ -283,7 +283,24 @@ class ForecastNet(NeuralNet):
     # ------------------------------------------------------------------ windows
     def _samples(self, n_frames, groups, what="X"):
         """Past and future rows of each frame, and which frames have both complete."""
-        return forecast_windows(n_frames, groups, self.window, self.horizon, what)
+        return forecast_windows(n_frames, groups, self._input_window(), self.horizon, what)
+
+    def _input_window(self):
+        """Frames each forecast reads: ``window`` (the GMoE's linear path may read more)."""
+        return self.window
+
+    @property
+    def input_window_(self):
+        """Frames each forecast of the fitted model reads: ``window``, or the longer window
+        of the GMoE's linear path (``linear_window_``). The online predictor keeps this many
+        frames, and the ONNX export takes this many."""
+        check_is_fitted(self)
+        return self._input_window()
+
+    def _choose_window(self, Xs, groups, validation):
+        """Choose what the windows depend on, from the standardized frames ``Xs``, their
+        segment (``groups``: recording and part) and the ``validation`` mask, before any
+        window is made (nothing here)."""
 
     @property
     def units_(self):
@@ -358,7 +375,13 @@ class ForecastNet(NeuralNet):
         recording = pd.factorize(groups)[0] if groups is not None else np.zeros(n_frames, int)
         validation = self._validation_part(recording)
         # The validation part is a recording of its own: no training window reaches into it.
-        past_rows, future_rows, samples = self._samples(n_frames, 2 * recording + validation, None)
+        segments = 2 * recording + validation
+        if not warm:
+            self._fit_scaler(values, ~validation)
+        Xs, _ = self._units().to_inputs(values)
+        if not warm:
+            self._choose_window(Xs, segments, validation)
+        past_rows, future_rows, samples = self._samples(n_frames, segments, None)
         train, valid = samples & ~validation, samples & validation
         parts = [(~validation, "training")] + [(validation, "validation")] * bool(validation.any())
         for part, name in parts:
@@ -367,9 +390,6 @@ class ForecastNet(NeuralNet):
                               f"The {name} part of X (validation={self.validation_!r}, "
                               f"validation_fraction={self.validation_fraction}, "
                               f"{int(part.sum())} of {n_frames} frames)")
-        if not warm:
-            self._fit_scaler(values, ~validation)
-        Xs, _ = self._units().to_inputs(values)
 
         def dataset(mask):
             actions, motion = self._targets(Xs, codes, future_rows, mask)
@@ -477,7 +497,7 @@ class ForecastNet(NeuralNet):
         self._check_frame_rate(X)
         Xs, weight = units.to_inputs(check_frames(self, X, reset=False))
         groups = check_groups(groups, len(Xs))
-        rows, _ = SlidingWindows(self.window).window_indices(len(Xs), groups)
+        rows, _ = SlidingWindows(self._input_window()).window_indices(len(Xs), groups)
         return Xs, units, weight, rows
 
     def _check_frame_rate(self, X):

@@ -367,7 +367,10 @@ def _train(args):
         _write_atomically(args.out, lambda path: save(model, path))
     print(f"Trained GMoE on {len(X)} frames of {len(args.logs)} log(s), "
           f"{len(estimator.classes_)} actions ({', '.join(map(str, estimator.classes_))}), "
-          f"{len(estimator.target_indices_)} forecast channels, window {estimator.window}, "
+          f"{len(estimator.target_indices_)} forecast channels, window {estimator.window}"
+          + (f" (linear path {estimator.linear_window_})"
+             if getattr(estimator, "linear_window_", estimator.window) != estimator.window else "")
+          + ", "
           f"horizon {estimator.horizon}: "
           f"{estimator.n_parameters_:,} parameters, {len(history)} epochs in {fit_time:.0f} s.")
     best = estimator.best_epoch()
@@ -412,7 +415,7 @@ def _evaluate(args):
     Z, _ = estimator.units_.to_inputs(np.asarray(X if transformers is None else transformers.transform(X),
                                         dtype=np.float64))
     codes = action_codes(estimator.classes_, y)
-    references = persistence_scores(Z, codes, groups, window=estimator.window,
+    references = persistence_scores(Z, codes, groups, window=estimator.input_window_,
                                     horizon=estimator.horizon,
                                     target_indices=estimator.target_indices_)
     rows = {type(estimator).__name__.replace("RegressorClassifier", ""): {

@@ -14,12 +14,17 @@ import torch
 from sklearn.utils._param_validation import Interval, StrOptions
 
 from .base import ForecastNet
-from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features
+from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features, ridge_fold_errors
+from .preprocessing import forecast_windows
 from .network import GMoENetwork, LSTMNetwork
 from .windows import WindowDataset
 from .uncertainty import calibrate, fit_spread, initialize_spread
 
-__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE"]
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "LINEAR_WINDOWS"]
+
+#: The longer windows ``linear_window="auto"`` tries for the linear path, beside ``window``,
+#: when held-out recordings can judge them: up to 0.6 s at 25 Hz.
+LINEAR_WINDOWS = (5, 10, 15)
 
 
 _COMMON_PARAMETERS = """
@@ -207,6 +212,17 @@ class GMoERegressorClassifier(ForecastNet):
         Ridge penalties tried for the linear path, in the standardized units of the window.
         Weaker penalties (down to 1) won within a recording but lost on a new session, as did
         any choice made on one recording's time tail (``benchmarks/generalization.py``).
+    linear_window : int or "auto", default="auto"
+        Frames the linear path reads (the gate and the experts read ``window``); the network's
+        input, the frames the online predictor keeps and the ONNX export takes are the longer
+        of the two (``input_window_``). An int: that many. "auto": with validation by
+        recordings (``validation_ == "recordings"``), ``window`` or a longer one of
+        :data:`~sklearn_gmoe.estimator.LINEAR_WINDOWS`, by the error of the linear path leaving
+        out each recording in turn (with the best of ``alphas``, which it then keeps): each
+        longer window is tried while it does better than the shorter; otherwise ``window``. On new synthetic subjects the longer windows
+        forecast much better (a stride spans 25 frames), while on the 2022-04-19 log alone the
+        time tail chose 10 frames, which forecast both its test seconds and the next session
+        worse than 3: only held-out recordings choose it (``benchmarks/generalization.py``).
     linear_gate : {{"logistic"}} or None, default="logistic"
         A linear map of the window inside the gate, to which its dense layers add corrections
         (their last layer starts at zero). "logistic": fitted before the networks train, as a
@@ -249,6 +265,8 @@ class GMoERegressorClassifier(ForecastNet):
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
+    linear_window_ : int
+        Frames the linear path reads (``linear_window``, "auto" resolved).
     gate_C_ : ndarray of shape (horizon,) or None
         Inverse penalty chosen for the gate's linear path at each horizon step (None without
         one).
@@ -300,6 +318,7 @@ class GMoERegressorClassifier(ForecastNet):
         "residual": ["boolean"],
         "linear_path": [StrOptions({"ridge"}), None],
         "alphas": [tuple, list],
+        "linear_window": [Interval(numbers.Integral, 1, None, closed="left"), StrOptions({"auto"})],
         "linear_gate": [StrOptions({"logistic"}), None],
         "Cs": [tuple, list],
         "mixture": [StrOptions({"cooperative", "competitive"})],
@@ -327,6 +346,7 @@ class GMoERegressorClassifier(ForecastNet):
         residual=True,
         linear_path="ridge",
         alphas=(3e3, 1e4, 3e4, 1e5),
+        linear_window="auto",
         linear_gate="logistic",
         Cs=(0.01, 0.1, 1.0),
         mixture="cooperative",
@@ -380,6 +400,7 @@ class GMoERegressorClassifier(ForecastNet):
         self.residual = residual
         self.linear_path = linear_path
         self.alphas = alphas
+        self.linear_window = linear_window
         self.linear_gate = linear_gate
         self.Cs = Cs
         self.mixture = mixture
@@ -424,7 +445,39 @@ class GMoERegressorClassifier(ForecastNet):
             "residual": bool(self.residual),
             "linear": self.linear_path is not None,
             "linear_gate": self.linear_gate is not None,
+            "linear_window": self._linear_window(),
         }
+
+    def _linear_window(self):
+        """``linear_window_``; ``window`` before a fit (and for model files saved before it)."""
+        return getattr(self, "linear_window_", self.window)
+
+    def _input_window(self):
+        return max(self.window, self._linear_window()) if self.linear_path is not None else self.window
+
+    def _choose_window(self, Xs, groups, validation):
+        """``linear_window_``: ``linear_window``, or "auto" resolved (see the parameter); a
+        choice by recordings also sets ``linear_alpha_``, the penalty of the chosen window."""
+        self.linear_alpha_ = None
+        self.linear_window_ = self.window if self.linear_window == "auto" else int(self.linear_window)
+        if self.linear_window != "auto" or self.linear_path is None or self.validation_ != "recordings":
+            return
+        # Every candidate on the samples of the longest: the same forecasts, the same folds.
+        candidates = sorted({self.window, *(w for w in LINEAR_WINDOWS if w > self.window)})
+        past, future, complete = forecast_windows(len(Xs), groups, candidates[-1], self.horizon, None)
+        targets = self.target_indices_
+        windows = Xs[past[complete]].astype(np.float64)
+        change = (Xs[future[complete]][:, :, targets] - windows[:, -1:, targets]).reshape(len(windows), -1)
+        folds = groups[complete] // 2  # the recording (groups also mark the validation part)
+        if len(np.unique(folds)) < 2:
+            return
+        best = None  # (error, window, alpha), longer windows while they do better
+        for w in candidates:
+            errors = ridge_fold_errors(ridge_features(windows[:, -w:], targets), change, self.alphas, folds)
+            if best is not None and errors.min() >= best[0]:
+                break
+            best = (errors.min(), w, float(self.alphas[int(np.argmin(errors))]))
+        self.linear_window_, self.linear_alpha_ = best[1:]
 
     def _criterion_params(self):
         return {"mixture": self.mixture, "motion_loss": self.motion_loss}
@@ -460,7 +513,7 @@ class GMoERegressorClassifier(ForecastNet):
     def _initialize_from_data(self, train, valid):
         """Fit the linear paths of the experts (a ridge regression of the change, in closed
         form) and of the gate (a logistic regression of the actions), and start the spreads."""
-        self.linear_alpha_ = self.gate_C_ = None
+        self.gate_C_ = None
         by_recording = self.validation_ == "recordings" and valid is not None
         self._fit_linear_paths(train, valid, by_recording)
         initialize_spread(self.module_, train, self._spread(), self.target_indices_)
@@ -473,12 +526,15 @@ class GMoERegressorClassifier(ForecastNet):
         alphas, Cs, step_C = self.alphas, self.Cs, None
         if chosen:
             alphas, step_C = [self.linear_alpha_], self.gate_C_
+        elif self.linear_alpha_ is not None:  # chosen with linear_window_
+            alphas = [self.linear_alpha_]
         folds = None
         if by_recording:
             folds = np.concatenate([train.recordings, valid.recordings])
             fitted_on = np.arange(len(folds)) < len(train)
         if self.linear_gate is not None:
-            parts = [None if d is None else (d.windows.flatten(1), d.actions) for d in (train, valid)]
+            parts = [None if d is None else (d.windows[:, -self.window :].flatten(1), d.actions)
+                     for d in (train, valid)]
             if by_recording:  # C leaving out each recording; the fit on the training part
                 both = tuple(torch.cat(pair) for pair in zip(*parts))
                 coef, intercept, self.gate_C_ = fit_logistic(both, None, len(self.classes_), Cs,
@@ -495,7 +551,7 @@ class GMoERegressorClassifier(ForecastNet):
             targets = self.target_indices_
 
             def samples(dataset):  # the windows and future motion the network trains on
-                windows = dataset.windows.numpy().astype(np.float64)
+                windows = dataset.windows.numpy()[:, -self._linear_window() :].astype(np.float64)
                 change = dataset.motion.numpy() - windows[:, -1:, targets]
                 return ridge_features(windows, targets), change.reshape(len(windows), -1)
 
@@ -507,7 +563,7 @@ class GMoERegressorClassifier(ForecastNet):
                 coef, intercept, self.linear_alpha_ = fit_ridge(
                     *samples(train), None if valid is None else samples(valid), alphas
                 )
-            weight = fold_ridge_features(coef, self.window, self.n_features_in_, targets)
+            weight = fold_ridge_features(coef, self._linear_window(), self.n_features_in_, targets)
             self._freeze(self.module_.linear, torch.as_tensor(weight), torch.as_tensor(intercept))
 
     def _after_training(self, train, valid):

@@ -48,7 +48,8 @@ def export_onnx(estimator, path, *, opset=17):
     motion back to the units of X.
 
     - input ``frames``: float32 ``(batch, window, n_channels)``, the last ``window`` frames in
-      time order, channels in the order of the estimator's ``feature_names_in_``;
+      time order (the estimator's ``input_window_``: ``window``, or its linear path's longer
+      window), channels in the order of the estimator's ``feature_names_in_``;
     - output ``action_proba``: float32 ``(batch, horizon, n_classes)``;
     - output ``motion``: float32 ``(batch, horizon, n_targets)``, in the units of X (N and N m
       for the wrenches), as ``predict`` gives them;
@@ -123,7 +124,7 @@ def export_onnx(estimator, path, *, opset=17):
     model = _DeployedNetwork(net)
     model = model.to("cpu").eval()
     example = torch.as_tensor(
-        np.broadcast_to(net.scaler_.mean_, (1, net.window, net.n_features_in_)).copy(),
+        np.broadcast_to(net.scaler_.mean_, (1, net.input_window_, net.n_features_in_)).copy(),
         dtype=torch.float32,
     )
     path = str(path)
@@ -135,7 +136,7 @@ def export_onnx(estimator, path, *, opset=17):
         "classes": json.dumps(np.asarray(net.classes_).tolist()),
         "target_names": json.dumps(np.asarray(net.target_names_).tolist()),
         "channels": json.dumps(np.asarray(names).tolist()),
-        "window": str(net.window),
+        "window": str(net.input_window_),
         "horizon": str(net.horizon),
         "producer": f"sklearn-gmoe {type(net).__name__}",
     }

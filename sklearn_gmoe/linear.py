@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from sklearn.linear_model import RidgeCV
 
-__all__ = ["ridge_features", "fold_ridge_features", "fit_ridge", "fit_logistic"]
+__all__ = ["ridge_features", "fold_ridge_features", "ridge_fold_errors", "fit_ridge", "fit_logistic"]
 
 
 def ridge_features(windows, targets):
@@ -35,18 +35,41 @@ def fold_ridge_features(coef, window, n_channels, targets):
     return weight.reshape(len(coef), -1)
 
 
+def _ridge_eigen(features, change):
+    """The ridge regression of ``change`` on ``features`` for any alpha, from one
+    eigendecomposition of the centered ``F'F = V diag(eigenvalues) V'`` (an SVD of F costs 50x
+    more here): ``(eigenvalues, V, V' F'D, feature mean, change mean)``."""
+    feature_mean, change_mean = features.mean(axis=0), change.mean(axis=0)
+    centered = features - feature_mean
+    eigenvalues, vectors = np.linalg.eigh(centered.T @ centered)
+    projected = vectors.T @ (centered.T @ (change - change_mean))
+    return np.maximum(eigenvalues, 0.0), vectors, projected, feature_mean, change_mean
+
+
 def _ridge_path(features, change, alphas):
     """``(alpha, coef (in, out), intercept (out,))`` for every alpha, from one
     eigendecomposition."""
-    feature_mean, change_mean = features.mean(axis=0), change.mean(axis=0)
-    centered = features - feature_mean
-    # (F'F + alpha I)^-1 F'D for every alpha from F'F = V diag(eigenvalues) V' (an SVD of F
-    # costs 50x more here)
-    eigenvalues, vectors = np.linalg.eigh(centered.T @ centered)
-    projected = vectors.T @ (centered.T @ (change - change_mean))
-    for alpha in alphas:
-        coef = vectors @ (projected / (np.maximum(eigenvalues, 0.0) + alpha)[:, None])  # (in, out)
+    eigenvalues, vectors, projected, feature_mean, change_mean = _ridge_eigen(features, change)
+    for alpha in alphas:  # (F'F + alpha I)^-1 F'D
+        coef = vectors @ (projected / (eigenvalues + alpha)[:, None])  # (in, out)
         yield alpha, coef, change_mean - feature_mean @ coef
+
+
+def ridge_fold_errors(features, change, alphas, folds):
+    """The absolute error of the ridge regression of each alpha on each fold of ``folds`` (the
+    fold, e.g. the recording, of each sample) by the fit on the others, summed over the folds:
+    ``(len(alphas),)``."""
+    alphas = [float(a) for a in alphas]
+    errors = np.zeros(len(alphas))
+    for fold in np.unique(folds):
+        held = folds == fold
+        eigenvalues, vectors, projected, feature_mean, change_mean = _ridge_eigen(
+            features[~held], change[~held])
+        # the held-out forecasts in the eigenbasis: no coefficients to form for each alpha
+        rotated, residual = (features[held] - feature_mean) @ vectors, change[held] - change_mean
+        for i, alpha in enumerate(alphas):
+            errors[i] += np.abs(rotated @ (projected / (eigenvalues + alpha)[:, None]) - residual).sum()
+    return errors
 
 
 def fit_ridge(features, change, valid, alphas, folds=None, fit_mask=None):
@@ -61,12 +84,8 @@ def fit_ridge(features, change, valid, alphas, folds=None, fit_mask=None):
     """
     alphas = [float(a) for a in alphas]
     if folds is not None:
-        errors = np.zeros(len(alphas))
-        for fold in np.unique(folds):
-            held = folds == fold
-            for i, (_, coef, intercept) in enumerate(_ridge_path(features[~held], change[~held], alphas)):
-                errors[i] += np.abs(features[held] @ coef + intercept - change[held]).sum()
-        alpha = alphas[int(np.argmin(errors))]
+        alpha = alphas[0] if len(alphas) == 1 else alphas[int(np.argmin(
+            ridge_fold_errors(features, change, alphas, folds)))]
         fitted = slice(None) if fit_mask is None else fit_mask
         _, coef, intercept = next(_ridge_path(features[fitted], change[fitted], [alpha]))
         return coef.T, intercept, alpha

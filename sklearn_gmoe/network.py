@@ -123,7 +123,9 @@ class GMoENetwork(nn.Module):
       that an untrained network forecasts zero velocity (the last frame repeated);
     - ``linear``: a linear map of the flattened window shared by all experts (the estimator fits
       it in closed form, as a ridge regression, before training), the experts adding
-      action-specific corrections: ``y_i = x_last + linear(X) + d_i``.
+      action-specific corrections: ``y_i = x_last + linear(X) + d_i``. It may read a longer
+      window than the gate and the experts (``linear_window``): the network's input is then the
+      last ``linear_window`` frames, of which the gate and the experts read the last ``window``.
 
     A third option does the same for the gate: with ``linear_gate``, the gate's logits are a
     linear map of the flattened window (the estimator fits it as a multinomial logistic
@@ -145,7 +147,7 @@ class GMoENetwork(nn.Module):
     n_targets : int
         Number of forecast channels.
     window : int, default=5
-        Frames in the input window.
+        Frames the gate and the experts read.
     horizon : int, default=25
         Future steps to forecast.
     gate_hidden : sequence of int, default=(1024, 512)
@@ -162,6 +164,9 @@ class GMoENetwork(nn.Module):
         Forecast the change from the last frame (see above).
     linear : bool, default=False
         Add the shared linear path (see above), initialized at zero.
+    linear_window : int or None, default=None
+        Frames the linear path reads; None: ``window``. The network's input window is the longer
+        of the two (:attr:`input_window`).
     linear_gate : bool, default=False
         Add the gate's linear path (see above), initialized at zero.
     spread : {"laplace", "gaussian"} or None, default=None
@@ -184,6 +189,7 @@ class GMoENetwork(nn.Module):
         linear=False,
         linear_gate=False,
         spread=None,
+        linear_window=None,
     ):
         super().__init__()
         if spread not in (None, "laplace", "gaussian"):
@@ -191,6 +197,10 @@ class GMoENetwork(nn.Module):
         self.n_classes = n_classes
         self.n_targets = n_targets
         self.horizon = horizon
+        self.window = window
+        self.linear_window = window if linear_window is None else linear_window
+        #: Frames of the network's input: the gate and the experts read the last ``window``.
+        self.input_window = max(window, self.linear_window) if linear else window
         self.experts_per_action = experts_per_action
         n_experts = n_classes * experts_per_action
         self.n_experts = n_experts
@@ -220,7 +230,7 @@ class GMoENetwork(nn.Module):
             nn.init.zeros_(self.expert_head.weight)
         self.linear = None
         if linear:
-            self.linear = nn.Linear(window * n_channels, horizon * n_targets)
+            self.linear = nn.Linear(self.linear_window * n_channels, horizon * n_targets)
             nn.init.zeros_(self.linear.weight)
             nn.init.zeros_(self.linear.bias)
         # Drawing nothing at random, so that training draws what it would without it.
@@ -243,6 +253,7 @@ class GMoENetwork(nn.Module):
 
     def gate_log_weights(self, x):
         """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""
+        x = x[:, -self.window :]
         logits = self.gate(x)
         if self.linear_gate is not None:
             logits = logits + self.linear_gate(x.flatten(1))
@@ -264,7 +275,8 @@ class GMoENetwork(nn.Module):
         if self.residual:
             shared = x[:, -1, self.target_indices][:, None, :]
         if self.linear is not None:
-            linear = self.linear(x.flatten(1)).reshape(x.shape[0], self.horizon, self.n_targets)
+            linear = self.linear(x[:, -self.linear_window :].flatten(1))
+            linear = linear.reshape(x.shape[0], self.horizon, self.n_targets)
             shared = shared + linear
         return shared
 
@@ -275,7 +287,8 @@ class GMoENetwork(nn.Module):
         their loss has no use for it) the mixture's variance ``(batch, horizon, targets)`` (and
         with ``return_experts`` the experts' log-scales, shaped as their forecasts)."""
         log_weights = self.gate_log_weights(x)
-        last_state = self.expert_norm(self.expert_lstm(x)[:, :, -1])  # (experts, batch, hidden)
+        states = self.expert_lstm(x[:, -self.window :])
+        last_state = self.expert_norm(states[:, :, -1])  # (experts, batch, hidden)
         shape = (self.n_experts, x.shape[0], self.horizon, self.n_targets)
         experts = self.expert_head(last_state).reshape(shape)
         shared = self.shared_forecast(x)

@@ -62,7 +62,7 @@ class Forecast(NamedTuple):
 class OnlinePredictor:
     """Predict actions and motion frame by frame, as the frames of a recording arrive.
 
-    The predictor keeps the last ``window`` frames. :meth:`step` takes the newest frame and
+    The predictor keeps the last ``window`` frames (the estimator's ``input_window_``). :meth:`step` takes the newest frame and
     returns the probabilities of the actions and the forecast of the target channels over the
     next ``horizon`` frames: the same numbers as the estimator's :meth:`predict_action_proba`
     and :meth:`predict` give for that frame of the whole recording, the first frames included
@@ -96,7 +96,7 @@ class OnlinePredictor:
     net : GMoERegressorClassifier or LSTMRegressorClassifier
         The estimator that forecasts (the last step of a Pipeline).
     window, horizon : int
-        The estimator's input window and forecast horizon, in frames.
+        The estimator's input window (``input_window_``) and forecast horizon, in frames.
     channels : ndarray of str or None
         Names of the input channels, in the order an array frame must follow (None when the
         estimator was fitted on an array without names).
@@ -156,7 +156,7 @@ class OnlinePredictor:
         self._transformers, net = split_pipeline(estimator)
         self.net = net
         self._units = net.units_
-        self.window, self.horizon = net.window, net.horizon
+        self.window, self.horizon = net.input_window_, net.horizon
         self.n_channels = estimator.n_features_in_
         self.channels = getattr(estimator, "feature_names_in_", None)
         self._positions = (
@@ -165,8 +165,8 @@ class OnlinePredictor:
         self._channels_out = getattr(net, "feature_names_in_", None)
         self.classes, self.target_names = net.classes_, net.target_names_
         n_channels = net.n_features_in_
-        self._stepper = (GMoEStepper.build(net.module_, net.window, n_channels)
-                         or WindowStepper(net.module_, net.window, n_channels, net.device))
+        self._stepper = (GMoEStepper.build(net.module_, self.window, n_channels)
+                         or WindowStepper(net.module_, self.window, n_channels, net.device))
         self.adapter = None
         if adapt is True:
             self.adapter = AdaptiveIntervals()

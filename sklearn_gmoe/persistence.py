@@ -247,7 +247,7 @@ def _encode_transformer(step, name, tensors):
 # their own) and what skorch's ``initialize`` rebuilds.
 _FITTED = ("n_features_in_", "feature_names_in_", "target_indices_", "target_names_", "classes_",
            "linear_alpha_", "gate_C_", "interrupted_", "std_scale_", "interval_quantiles_",
-           "spread_history_", "validation_", "frame_rate_")
+           "spread_history_", "validation_", "frame_rate_", "linear_window_")
 
 
 def _encode_estimator(est, name, tensors, optimizer):

@@ -156,11 +156,18 @@ class GMoEStepper(WindowStepper):
         self._gates, self._state = self.gates.numpy(), self.state.numpy()
         self._cell = np.empty((experts, 1, hidden), np.float32)
         self._product = np.empty_like(self._cell)
-        # Views of the buffers, made once: indexing a tensor costs more than a list.
-        window = self.window
+        # Views of the buffers, made once: indexing a tensor costs more than a list. The ring
+        # holds the input window; the gate and the experts read its last ``module.window``
+        # frames, the linear path its last ``module.linear_window``.
+        window, self.net_window = self.window, module.window
         self._newest = [self.frames[k : k + 1] for k in range(window)]
         self._slots = [self.projections[k] for k in range(window)]
-        self._windows = [self.frames[k : k + window].view(1, -1) for k in range(window + 1)]
+
+        def last(n):  # the last n frames of the window starting at each ring index, flattened
+            return [self.frames[k + window - n : k + window].view(1, -1) for k in range(window + 1)]
+
+        self._windows = last(self.net_window)
+        self._linear_windows = last(module.linear_window)
 
     def _store(self, fill):
         slot = self._slots[self.position]
@@ -186,8 +193,9 @@ class GMoEStepper(WindowStepper):
         hidden, g, c, h, product = self.hidden, self._gates, self._cell, self._state, self._product
         i, f, o, cell = (g[..., k * hidden : (k + 1) * hidden] for k in range(4))
         ifo = g[..., : 3 * hidden]
-        for step in range(self.window):
-            projection = self._slots[(start + step) % self.window]
+        first = start + self.window - self.net_window  # the experts' first frame
+        for step in range(self.net_window):
+            projection = self._slots[(first + step) % self.window]
             if step:
                 torch.baddbmm(projection, self.state, self.w_hh, out=self.gates)
             else:  # zero initial state: the gates are the input projection
@@ -216,7 +224,7 @@ class GMoEStepper(WindowStepper):
             deviation *= p
             variance = deviation.sum(0)
         if self.linear is not None:
-            torch.addmm(self.linear[1], self._windows[start], self.linear[0], out=self.shared)
+            torch.addmm(self.linear[1], self._linear_windows[start], self.linear[0], out=self.shared)
             motion += self.shared.numpy().reshape(self.horizon, -1)
         if self.targets is not None:
             motion += self._frames[start + self.window - 1, self.targets]

@@ -45,7 +45,8 @@ def initialize_spread(module, train, spread, target_indices):
         forecast += windows[:, -1:, target_indices]
     if module.linear is not None:
         weight, bias = (p.detach().cpu().numpy().astype(np.float64) for p in module.linear.parameters())
-        forecast += (windows.reshape(len(windows), -1) @ weight.T + bias).reshape(shape)
+        linear = windows[:, -module.linear_window :].reshape(len(windows), -1)
+        forecast += (linear @ weight.T + bias).reshape(shape)
     error = train.motion.numpy() - forecast
     scale = (np.abs(error).mean(axis=0) if spread == "laplace"
              else np.sqrt(np.square(error).mean(axis=0)))

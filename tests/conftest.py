@@ -123,6 +123,10 @@ def online_models(online_recording):
         "gmoe-2x2": GMoERegressorClassifier(
             gate_hidden=(32, 16), expert_hidden=8, experts_per_action=2, **tiny
         ).fit(X, y),
+        # The linear path reads 8 frames, the gate and the experts 5: the input window is 8.
+        "gmoe-long-linear": GMoERegressorClassifier(
+            gate_hidden=(32,), expert_hidden=8, linear_window=8, **tiny
+        ).fit(X, y),
         # Fitted on an array: frames without channel names.
         "lstm-array": LSTMRegressorClassifier(
             action_hidden=(16, 8), motion_hidden=(16, 8), **{**tiny, "targets": target_positions}

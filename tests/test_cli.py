@@ -166,7 +166,9 @@ def test_train_help_shows_the_estimators_defaults(capsys):
 def test_train_prints_what_it_trained_and_the_epoch_kept(model_file):
     printed = (model_file.parent / "train.out").read_text()
     model = load(model_file)
-    assert f"window {model.window}, horizon {model.horizon}:" in printed
+    # two logs: the linear path's window is chosen leaving out each log, and said when longer
+    linear = f" (linear path {model.linear_window_})" if model.linear_window_ != model.window else ""
+    assert f"window {model.window}{linear}, horizon {model.horizon}:" in printed
     best = model.best_epoch()
     row = model.history_[best - 1]
     kept = next(line for line in printed.splitlines() if line.startswith("Kept epoch"))
@@ -308,10 +310,10 @@ def test_the_trained_model_forecasts_newtons_on_every_path(model_file, logs, tmp
     session = ort.InferenceSession(export_onnx(model, tmp_path / "m.onnx"),
                                    providers=["CPUExecutionProvider"])
     frames = X[list(model.feature_names_in_)].to_numpy(np.float32)
-    windows = np.stack([frames[t - model.window + 1 : t + 1] for t in range(10, 40)])
+    windows = np.stack([frames[t - model.input_window_ + 1 : t + 1] for t in range(20, 50)])
     _, motion, std = session.run(None, {"frames": windows})
-    np.testing.assert_allclose(motion[..., k], batch[10:40], rtol=1e-4, atol=1e-2)
-    batch_std = model.predict(X, return_std=True)[1][10:40, :, k]
+    np.testing.assert_allclose(motion[..., k], batch[20:50], rtol=1e-4, atol=1e-2)
+    batch_std = model.predict(X, return_std=True)[1][20:50, :, k]
     np.testing.assert_allclose(std[..., k], batch_std, rtol=1e-4, atol=1e-2)
     assert np.median(batch_std) > 1  # newtons too
 

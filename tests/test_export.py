@@ -16,8 +16,8 @@ def _windows(X, window):
     return SlidingWindows(window).fit_transform(np.asarray(X, dtype=np.float64)).astype(np.float32)
 
 
-@pytest.mark.parametrize("model", ["gmoe-2x2", "gmoe-absolute", "lstm-array", "body-mass",
-                                   "body-mass-channel"])
+@pytest.mark.parametrize("model", ["gmoe-2x2", "gmoe-long-linear", "gmoe-absolute", "lstm-array",
+                                   "body-mass", "body-mass-channel"])
 def test_onnx_round_trip_equals_estimator(online_models, online_recording, model, tmp_path,
                                         frames_for, batch_outputs):
     ort = pytest.importorskip("onnxruntime")
@@ -27,7 +27,7 @@ def test_onnx_round_trip_equals_estimator(online_models, online_recording, model
 
     session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
     final = estimator[-1] if isinstance(estimator, Pipeline) else estimator
-    proba, motion, *std = session.run(None, {"frames": _windows(X, final.window)})  # all at once
+    proba, motion, *std = session.run(None, {"frames": _windows(X, final.input_window_)})  # all at once
     batch_proba, batch_motion, _, batch_std = batch_outputs(estimator, X)
     np.testing.assert_allclose(proba, batch_proba, rtol=0, atol=1e-4)
     np.testing.assert_allclose(motion, batch_motion, rtol=1e-4, atol=1e-4)
@@ -36,13 +36,14 @@ def test_onnx_round_trip_equals_estimator(online_models, online_recording, model
     else:
         np.testing.assert_allclose(std[0], batch_std, rtol=1e-4, atol=1e-4)
     # One window, as a robot would run it.
-    proba_one, *_ = session.run(None, {"frames": _windows(X, final.window)[[42]]})
+    proba_one, *_ = session.run(None, {"frames": _windows(X, final.input_window_)[[42]]})
     np.testing.assert_allclose(proba_one[0], proba[42], rtol=0, atol=1e-6)
 
     meta = session.get_modelmeta().custom_metadata_map
     assert json.loads(meta["classes"]) == list(final.classes_)
     assert json.loads(meta["target_names"]) == list(final.target_names_)
-    assert int(meta["window"]) == final.window and int(meta["horizon"]) == final.horizon
+    assert int(meta["window"]) == final.input_window_ and int(meta["horizon"]) == final.horizon
+    assert final.input_window_ == (8 if model == "gmoe-long-linear" else final.window)
     channels = json.loads(meta["channels"])
     if model == "lstm-array":
         assert channels == [f"x{i}" for i in range(X.shape[1])]

@@ -171,3 +171,58 @@ def test_refit_fits_the_linear_path_on_every_frame(recording, small):
     with torch.no_grad():
         path = est.module_.linear(torch.as_tensor(windows.reshape(len(t), -1), dtype=torch.float32)).numpy()
     np.testing.assert_allclose(path, ridge.predict(ridge_features(windows, targets)), rtol=1e-3, atol=1e-4)
+
+
+def _delayed_recordings(n_recordings=3, n_frames=240, delay=8, seed=0):
+    """Recordings whose target channel ``b`` is channel ``a`` ``delay`` frames late: its next
+    5 frames are in ``a``'s last 8, which a window of 3 frames cannot see."""
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    frames, labels, groups = [], [], []
+    for recording in range(n_recordings):
+        a = np.convolve(rng.normal(size=n_frames + delay + 4), np.ones(5) / 5, mode="valid")
+        b = a[: n_frames]
+        frames.append(np.c_[a[delay : delay + n_frames], b, rng.normal(size=(n_frames, 2))])
+        labels.append(np.where(np.arange(n_frames) // 40 % 2, "lift", "walk"))
+        groups.append(np.full(n_frames, recording))
+    X = pd.DataFrame(np.concatenate(frames), columns=["a", "b", "noise_1", "noise_2"])
+    return X, np.concatenate(labels), np.concatenate(groups)
+
+
+def test_linear_window_auto_is_chosen_by_held_out_recordings_only():
+    """"auto": with validation by recordings, the longer window that sees the delayed channel
+    (10 or 15 frames, of LINEAR_WINDOWS); with validation in time, or an int, no choice."""
+    from sklearn_gmoe import GMoERegressorClassifier
+    from sklearn_gmoe.estimator import LINEAR_WINDOWS
+
+    X, y, groups = _delayed_recordings()
+    params = dict(window=3, horizon=5, targets=["b"], gate_hidden=(8,), expert_hidden=4, max_epochs=1,
+                  alphas=(1.0,), uncertainty=False, random_state=0)
+    by_recording = GMoERegressorClassifier(**params).fit(X, y, groups=groups)
+    assert by_recording.validation_ == "recordings"
+    assert by_recording.linear_window_ in (10, 15) and {10, 15} <= set(LINEAR_WINDOWS)
+    assert by_recording.input_window_ == by_recording.linear_window_
+    assert by_recording.module_.linear.in_features == by_recording.linear_window_ * 4
+    assert by_recording.module_.gate[1].in_features == 3 * 4  # the gate reads the window
+    in_time = GMoERegressorClassifier(**params, validation="time").fit(X, y, groups=groups)
+    assert in_time.linear_window_ == in_time.input_window_ == 3
+    given = GMoERegressorClassifier(**params, linear_window=6).fit(X, y, groups=groups)
+    assert given.linear_window_ == given.input_window_ == 6
+    shorter = GMoERegressorClassifier(**params, linear_window=2).fit(X, y, groups=groups)
+    assert shorter.linear_window_ == 2 and shorter.input_window_ == 3
+
+    # The longer window forecasts the delayed channel on a recording none of them saw.
+    X_new, _, _ = _delayed_recordings(n_recordings=1, seed=1)
+    truth = X_new["b"].to_numpy()[np.arange(20, 230)[:, None] + np.arange(1, 6)]
+    errors = [np.abs(est.predict(X_new)[20:230, :, 0] - truth).mean() for est in (by_recording, in_time)]
+    assert errors[0] < 0.5 * errors[1]
+
+
+def test_linear_window_must_be_a_positive_int_or_auto(recording, small):
+    import pytest
+
+    X, y = recording
+    for bad in (0, "long", 2.5):
+        with pytest.raises(ValueError, match="linear_window"):
+            small("gmoe", linear_window=bad).fit(X.iloc[:200], y.iloc[:200])

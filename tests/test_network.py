@@ -197,6 +197,30 @@ def test_the_linear_path_is_shared_by_all_experts():
     torch.testing.assert_close(experts, (x[:, -1, [4, 1]][:, None, :] + shift).expand(3, 7, 5, 2))
 
 
+def test_a_longer_linear_window_is_read_by_the_linear_path_alone():
+    """With linear_window=7 and window=4 the input is 7 frames: the gate and the experts read the
+    last 4, the linear path all 7. Changing the 3 oldest frames changes no action probability
+    and moves the forecast by the linear path's response to the change, and nothing else."""
+    torch.manual_seed(0)
+    net = GMoENetwork(n_channels=6, n_classes=3, n_targets=2, window=4, horizon=5, gate_hidden=(8,),
+                      expert_hidden=5, target_indices=(4, 1), residual=True, linear=True,
+                      linear_gate=True, linear_window=7).eval()
+    assert net.input_window == 7 and net.linear.in_features == 7 * 6
+    assert net.gate[1].in_features == 4 * 6 and net.linear_gate.in_features == 4 * 6
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    x = torch.randn(3, 7, 6)
+    moved = x.clone()
+    moved[:, :3] += torch.randn(3, 3, 6)
+    with torch.no_grad():
+        (log_proba, motion), (moved_log_proba, moved_motion) = net(x)[:2], net(moved)[:2]
+        response = (net.linear(moved.flatten(1)) - net.linear(x.flatten(1))).reshape(3, 5, 2)
+    torch.testing.assert_close(moved_log_proba, log_proba)
+    torch.testing.assert_close(moved_motion - motion, response)
+    assert response.abs().min() > 0
+
+
 @pytest.mark.parametrize("experts_per_action", [1, 2])
 def test_an_untrained_linear_gate_is_its_linear_path(experts_per_action):
     torch.manual_seed(0)

@@ -31,8 +31,8 @@ def _step_all(predictor, X):
 
 
 @pytest.mark.parametrize(
-    "model", ["gmoe", "gmoe-2x2", "gmoe-absolute", "lstm-array", "body-mass", "body-mass-channel",
-              "pipeline-generic"]
+    "model", ["gmoe", "gmoe-2x2", "gmoe-long-linear", "gmoe-absolute", "lstm-array", "body-mass",
+              "body-mass-channel", "pipeline-generic"]
 )
 def test_online_equals_batch_on_every_frame(models, recording, model, frames_for, batch_outputs):
     """Frame by frame, including the padded first frames, equals the estimator on the recording."""

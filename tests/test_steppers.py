@@ -8,11 +8,11 @@ from sklearn_gmoe.network import GMoENetwork, LSTMNetwork
 from sklearn_gmoe.steppers import GMoEStepper, WindowStepper
 
 
-def _networks():
+def _networks(linear_window=None):
     torch.manual_seed(0)
     gmoe = GMoENetwork(n_channels=6, n_classes=3, n_targets=2, window=4, horizon=3, gate_hidden=(8, 8),
                        expert_hidden=5, experts_per_action=2, target_indices=(1, 4), residual=True,
-                       linear=True, linear_gate=True, spread="laplace")
+                       linear=True, linear_gate=True, spread="laplace", linear_window=linear_window)
     lstm = LSTMNetwork(n_channels=6, n_classes=3, n_targets=2, window=4, horizon=3, action_hidden=(8,),
                        motion_hidden=(8,))
     for module in (gmoe, lstm):  # batch norms with statistics of their own, as after training
@@ -26,18 +26,23 @@ def _networks():
     return gmoe.eval(), lstm.eval()
 
 
-@pytest.mark.parametrize("kind", ["gmoe", "lstm"])
-def test_a_stepper_gives_the_forward_pass_of_the_last_window(kind):
-    gmoe, lstm = _networks()
+@pytest.mark.parametrize("kind, linear_window", [("gmoe", None), ("gmoe", 7), ("gmoe", 2),
+                                                  ("lstm", None)])
+def test_a_stepper_gives_the_forward_pass_of_the_last_window(kind, linear_window):
+    """Also with a linear path that reads more frames than the gate and the experts (the input
+    window is then its 7), or fewer (2 of the 4)."""
+    gmoe, lstm = _networks(linear_window)
     module = gmoe if kind == "gmoe" else lstm
-    stepper = GMoEStepper.build(module, 4, 6) if kind == "gmoe" else WindowStepper(module, 4, 6)
+    n = getattr(module, "input_window", 4)
+    assert n == (7 if linear_window == 7 else 4)
+    stepper = GMoEStepper.build(module, n, 6) if kind == "gmoe" else WindowStepper(module, n, 6)
     assert isinstance(stepper, GMoEStepper) == (kind == "gmoe")
-    frames = torch.randn(9, 6)
-    padded = torch.cat([frames[:1].repeat(3, 1), frames])  # the first windows: the first frame
-    for t in range(9):
+    frames = torch.randn(12, 6)
+    padded = torch.cat([frames[:1].repeat(n - 1, 1), frames])  # the first windows: the first frame
+    for t in range(12):
         with torch.inference_mode():  # as the online predictor runs it
             proba, motion, variance = stepper.push(frames[t].numpy())
-            expected = module(padded[None, t : t + 4])
+            expected = module(padded[None, t : t + n])
         np.testing.assert_allclose(proba, expected[0][0].exp().numpy(), rtol=1e-4, atol=1e-6)
         np.testing.assert_allclose(motion, expected[1][0].numpy(), rtol=1e-4, atol=1e-5)
         if kind == "gmoe":
@@ -47,7 +52,7 @@ def test_a_stepper_gives_the_forward_pass_of_the_last_window(kind):
     stepper.reset()  # a new recording: its first frame fills the window
     with torch.inference_mode():
         proba, motion, _ = stepper.push(frames[5].numpy())
-        expected = module(frames[5].repeat(4, 1)[None])
+        expected = module(frames[5].repeat(n, 1)[None])
     np.testing.assert_allclose(motion, expected[1][0].numpy(), rtol=1e-4, atol=1e-5)
 
 
