@@ -7,7 +7,9 @@ trained for one epoch on a short synthetic recording: latency does not depend on
 
 Prints, each beside its reference:
 
-- ``OnlinePredictor.step`` (array frame; with the adapted intervals, ``adapt=True``; dict and
+- ``OnlinePredictor.step`` (array frame; with the adapted intervals, ``adapt=True``, also with
+  the linear path over 15 frames, ``linear_window=15``, which ``linear_window="auto"`` chose for
+  new synthetic subjects; dict and
   Series frames; the body-weight normalization inside, ``body_mass``; the LSTM baseline): median and p99 per step, the share of the 40 ms
   budget of a 25 Hz frame (target: median <= 1 ms; the paper reports 30 ms per step, the same
   network in Keras takes about 65 ms on this machine class);
@@ -100,7 +102,7 @@ def main():
     # Without the predictor: the network on one window, and the estimator's public API.
     module = gmoe.module_.eval()
     windows = torch.from_numpy(gmoe.units_.to_inputs(arrays)[0])
-    windows = windows.unfold(0, gmoe.window, 1).transpose(1, 2).contiguous()
+    windows = windows.unfold(0, gmoe.input_window_, 1).transpose(1, 2).contiguous()
     with torch.inference_mode():
         report("plain module_ forward, one window", *timed(lambda w: module(w[None]), windows, 500))
     w = gmoe.window
@@ -114,6 +116,10 @@ def main():
     report("OnlinePredictor.step, array frame", *stepping(online, arrays, 5000), REFERENCES)
     adapting = OnlinePredictor(gmoe, adapt=True)
     report("OnlinePredictor(adapt=True).step, array", *stepping(adapting, arrays, 5000), REFERENCES)
+    longer = GMoERegressorClassifier(targets=targets, linear_window=15, max_epochs=1, random_state=0)
+    longer.fit(X, y)
+    report("GMoE(linear_window=15), adapt=True", *stepping(OnlinePredictor(longer, adapt=True), arrays, 5000),
+           "[the window held-out subjects chose]")
     adapter = adapting.adapter
     forecast = adapting.step(arrays[0])
     truths = arrays[:, gmoe.target_indices_]
