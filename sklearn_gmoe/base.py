@@ -21,7 +21,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.metaestimators import available_if
 from sklearn.utils.validation import check_is_fitted, check_random_state
 
-from .callbacks import EarlyStopping, ExpertsOffEarlyStopping, WeightAveraging, epoch_scores
+from .callbacks import EarlyStopping, ExpertShrinkageEarlyStopping, WeightAveraging, epoch_scores
 from .channels import CHANNELS, channel_groups
 from .metrics import INTERVAL_METRICS, MOTION_ERRORS, action_codes, add_sums, step_sums, table_i
 from .network import GuidedLoss
@@ -101,7 +101,8 @@ class ForecastNet(NeuralNet):
         return {}
 
     def _starts_from_forecast(self):
-        """Whether the network, its experts switched off, is a forecast worth keeping."""
+        """Whether the network, its experts' corrections shrunk or off, is a forecast worth
+        keeping."""
         return False
 
     def _epoch_metrics(self):
@@ -179,7 +180,7 @@ class ForecastNet(NeuralNet):
             callbacks.append(("weight_averaging", WeightAveraging(self.ema_decay, self.NOT_AVERAGED)))
         if self.validation_fraction > 0:
             from_start = self._starts_from_forecast() and self.monitor != "valid_loss"
-            stopping = ExpertsOffEarlyStopping if from_start else EarlyStopping
+            stopping = ExpertShrinkageEarlyStopping if from_start else EarlyStopping
             callbacks.append(
                 (
                     "early_stopping",

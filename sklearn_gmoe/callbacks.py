@@ -1,6 +1,6 @@
-"""The training callbacks: early stopping that notes its stop, early stopping that switches
-the experts off where they do not help, the moving average of the weights, and the per-epoch
-scores of ``history_``."""
+"""The training callbacks: early stopping that notes its stop, early stopping that shrinks the
+experts' corrections where they helped little or not at all, the moving average of the weights,
+and the per-epoch scores of ``history_``."""
 
 import numpy as np
 import torch
@@ -8,8 +8,8 @@ from skorch.callbacks import Callback, PassthroughScoring
 from skorch.callbacks import EarlyStopping as _SkorchEarlyStopping
 from torch.optim.swa_utils import get_ema_multi_avg_fn
 
-__all__ = ["EarlyStopping", "ExpertsOffEarlyStopping", "WeightAveraging", "epoch_scores",
-           "validation_scores"]
+__all__ = ["EarlyStopping", "ExpertShrinkageEarlyStopping", "EXPERT_SCALES", "best_expert_scales",
+           "WeightAveraging", "epoch_scores"]
 
 
 class WeightAveraging(Callback):
@@ -115,55 +115,56 @@ class EarlyStopping(_SkorchEarlyStopping):
             raise
 
 
-class ExpertsOffEarlyStopping(EarlyStopping):
-    """Early stopping on a motion score, with the experts switched off as a candidate too.
+#: The factors :class:`ExpertShrinkageEarlyStopping` tries for the experts' corrections at each
+#: horizon step: from 0 (the shared part alone) to 1 (as trained), by tenths.
+EXPERT_SCALES = tuple(k / 10 for k in range(11))
 
-    A residual network whose experts' output layers are zero forecasts its shared part (zero
-    velocity, plus the linear path), whatever the gate. After training, at every horizon step
-    where the best epoch's validation MAE is not below that of the shared part alone, the
-    experts' outputs are set back to zero (the gate of the best epoch is kept): the experts'
-    corrections are used only at the steps where they helped on validation.
+
+class ExpertShrinkageEarlyStopping(EarlyStopping):
+    """Early stopping on a motion score, then the experts' corrections shrunk at each step.
+
+    A residual network forecasts its shared part (zero velocity, plus the linear path) plus the
+    experts' gate-weighted corrections. After training, with the best epoch's weights, the
+    corrections at every horizon step are multiplied by the factor of :data:`EXPERT_SCALES` of
+    the best validation MAE at that step (``expert_scale_``; of equal ones, the smallest): the
+    corrections are used in the measure that they helped on validation, and not at all (0) where
+    they did not. Corrections fitted on one recording are partly its noise; on the next session
+    that noise made the forecast worse than zero velocity.
     """
 
     def on_train_begin(self, net, X=None, y=None, **kwargs):
         super().on_train_begin(net, X=X, y=y, **kwargs)
         self._valid = X[1] if isinstance(X, tuple) else None
-        self.start_score_ = np.inf
-        self.experts_off_ = np.zeros(net.horizon, dtype=bool)
-        if self._valid is not None:
-            scores = validation_scores(net, self._valid)
-            self.start_score_, self._start_steps = scores[self.monitor], scores["mae_per_step"]
+        self.expert_scale_ = np.ones(net.horizon)
 
     def on_train_end(self, net, **kwargs):
         super().on_train_end(net, **kwargs)
         valid, self._valid = self._valid, None  # no copy of the data in the fitted estimator
         if valid is None:
             return
-        self.experts_off_ = validation_scores(net, valid)["mae_per_step"] >= self._start_steps
-        if self.experts_off_.any():
-            net.module_.switch_off_experts(np.flatnonzero(self.experts_off_))
-            self._sink(f"Experts switched off at {int(self.experts_off_.sum())} of {net.horizon} "
-                       f"horizon steps (no better than their shared part on validation).",
-                       verbose=net.verbose)
+        self.expert_scale_ = best_expert_scales(net, valid)
+        net.module_.scale_experts(self.expert_scale_)
+        off, kept = int((self.expert_scale_ == 0).sum()), int((self.expert_scale_ == 1).sum())
+        self._sink(f"Experts' corrections: off at {off}, whole at {kept}, shrunk at "
+                   f"{net.horizon - off - kept} of {net.horizon} horizon steps (by their validation MAE).",
+                   verbose=net.verbose)
 
 
-def validation_scores(net, dataset):
-    """The motion scores of ``net``'s network as it is on ``dataset``: its motion loss
-    (``valid_motion_mae`` for ``motion_loss="l1"``;
-    :meth:`~sklearn_gmoe.base.ForecastNet.motion_metric`), ``valid_mae`` and ``mae_per_step``
-    (horizon,)."""
-    motion_loss, steps, count = 0.0, 0.0, 0
+def best_expert_scales(net, dataset):
+    """The factor of :data:`EXPERT_SCALES` of the best MAE at each horizon step of
+    ``shared + factor * (forecast - shared)`` on ``dataset``, with ``net``'s network as it is:
+    ``(horizon,)``."""
+    scales = torch.tensor(EXPERT_SCALES, dtype=torch.float64)[:, None, None, None]
+    errors = 0.0
     for batch in net.get_iterator(dataset, training=False):
-        _, (actions, motion) = batch
-        y_pred = net.evaluation_step(batch, training=False)
+        x, (_, motion) = batch
+        forecast = net.evaluation_step(batch, training=False)[1]
         with torch.no_grad():
-            motion_loss += len(motion) * float(net.criterion_(y_pred, (actions, motion))[2])
-            error = (y_pred[1] - motion).abs().mean(dim=2)  # (batch, horizon)
-        steps = steps + error.sum(dim=0).cpu().numpy().astype(np.float64)
-        count += len(motion)
-    steps = steps / count
-    return {f"valid_{net.motion_metric()}": motion_loss / count, "valid_mae": float(steps.mean()),
-            "mae_per_step": steps}
+            shared = net.module_.shared_forecast(x.to(forecast.device))
+            shared, forecast, motion = (t.double().cpu() for t in (shared, forecast, motion))
+            error = (shared + scales * (forecast - shared) - motion).abs()  # (scales, batch, horizon, targets)
+            errors = errors + error.sum(dim=(1, 3)).numpy()
+    return np.asarray(EXPERT_SCALES)[np.argmin(errors, axis=0)]
 
 
 def epoch_scores(metrics):

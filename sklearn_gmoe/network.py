@@ -239,17 +239,16 @@ class GMoENetwork(nn.Module):
         if spread is not None:  # log-scales; the estimator sets the bias from the data
             self.expert_spread = _ExpertLinear(n_experts, expert_hidden, horizon * n_targets, zero=True)
 
-    def switch_off_experts(self, steps=None):
-        """Set the experts' outputs at the horizon ``steps`` (all when None) to zero: a residual
-        network then forecasts its shared part there (the last frame, plus the linear path),
-        whatever the gate says."""
-        columns = torch.arange(self.horizon * self.n_targets).reshape(self.horizon, self.n_targets)
-        if steps is not None:
-            columns = columns[torch.as_tensor(steps, dtype=torch.int64)]
-        columns = columns.flatten()
+    def scale_experts(self, factors):
+        """Multiply the experts' outputs at each horizon step by its factor, ``(horizon,)``: a
+        residual network then forecasts its shared part (the last frame, plus the linear path)
+        plus that share of the experts' corrections; at 0 the shared part alone, whatever the
+        gate says."""
+        factors = torch.as_tensor(factors, dtype=self.expert_head.weight.dtype)
+        columns = factors.repeat_interleave(self.n_targets)  # (horizon * targets,), steps first
         with torch.no_grad():
-            self.expert_head.weight[:, :, columns] = 0.0
-            self.expert_head.bias[:, columns] = 0.0
+            self.expert_head.weight.mul_(columns)
+            self.expert_head.bias.mul_(columns)
 
     def gate_log_weights(self, x):
         """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""

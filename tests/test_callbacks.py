@@ -1,4 +1,6 @@
-"""The training callbacks: early stopping keeps the best weights and is no interruption; experts are switched off exactly where they do not help; the per-epoch scores."""
+"""The training callbacks: early stopping keeps the best weights and is no interruption; the
+experts' corrections are shrunk at each step by the factor that forecast best on validation, and
+switched off where they do not help; the per-epoch scores."""
 
 import warnings
 
@@ -27,8 +29,7 @@ def test_experts_that_never_help_are_switched_off(recording, small):
     # Steps far too large: every epoch's experts forecast worse than the linear path alone.
     est = small("gmoe", window=3, max_epochs=3, lr=10.0).fit(X, y)
     stopping = dict(est.callbacks_)["early_stopping"]
-    assert stopping.experts_off_.all() and len(stopping.experts_off_) == est.horizon
-    assert min(est.history_[:, "valid_mae"]) > stopping.start_score_
+    assert len(stopping.expert_scale_) == est.horizon and np.all(stopping.expert_scale_ == 0)
     head = est.module_.expert_head
     assert torch.all(head.weight == 0) and torch.all(head.bias == 0)
     # The forecast is then the last frame plus the linear path, whatever the gate says.
@@ -39,19 +40,33 @@ def test_experts_that_never_help_are_switched_off(recording, small):
     np.testing.assert_allclose(est.units_.to_units(expected), est.predict(X)[102], rtol=1e-5, atol=1e-5)
 
 
-def test_experts_that_help_are_kept(recording, small):
+def test_the_experts_keep_at_each_step_the_share_of_their_correction_that_forecast_best(recording, small):
+    """At every horizon step, shared + s * correction with the kept factor s beats every other
+    factor of EXPERT_SCALES on the validation windows (the correction measured before shrinking,
+    (forecast - shared) / s, where s > 0)."""
+    from sklearn_gmoe.callbacks import EXPERT_SCALES
+
     X, y = recording
-    # A setting in which the experts do help on this short recording (with the gate's linear
-    # path they do at only two of the five steps).
-    est = small("gmoe", window=3, max_epochs=3, lr=1e-3, linear_gate=None).fit(X, y)
-    stopping = dict(est.callbacks_)["early_stopping"]
-    assert min(est.history_[:, "valid_mae"]) < stopping.start_score_
-    assert not stopping.experts_off_.all() and torch.any(est.module_.expert_head.weight != 0)
-    # Where the experts stay on, they beat the shared part on validation; elsewhere they are 0.
-    head = est.module_.expert_head.weight.detach().reshape(*est.module_.expert_head.weight.shape[:2],
-                                                           est.horizon, -1)
-    off = torch.as_tensor(stopping.experts_off_)
-    assert torch.all(head[:, :, off] == 0) and torch.any(head[:, :, ~off] != 0)
+    # Steps large enough that the experts' corrections, which do help, are partly noise.
+    # (refit=False: the linear path as the choice saw it, not refitted on every frame after)
+    est = small("gmoe", window=3, max_epochs=6, lr=0.1, uncertainty=False, refit=False).fit(X, y)
+    scale = dict(est.callbacks_)["early_stopping"].expert_scale_
+    assert set(scale) <= set(EXPERT_SCALES) and np.any(scale > 0) and np.any((scale > 0) & (scale < 1))
+    Z = est.units_.to_inputs(X.to_numpy())[0]
+    cut, targets = round(len(X) * 0.8), est.target_indices_
+    t = np.arange(cut + 2, len(X) - 5)  # the validation windows, inside the validation part
+    x = torch.as_tensor(Z[t[:, None] + np.arange(-2, 1)])
+    truth = Z[t[:, None] + np.arange(1, 6)][:, :, targets]
+    with torch.no_grad():
+        module = est.module_.eval()
+        forecast, shared = module(x)[1].double().numpy(), module.shared_forecast(x).double().numpy()
+    for step in np.flatnonzero(scale > 0):
+        correction = (forecast[:, step] - shared[:, step]) / scale[step]
+        errors = [np.abs(shared[:, step] + s * correction - truth[:, step]).mean() for s in EXPERT_SCALES]
+        assert EXPERT_SCALES[int(np.argmin(errors))] == scale[step]
+    # where the factor is 0 the forecast is the shared part
+    np.testing.assert_allclose(forecast[:, scale == 0], np.broadcast_to(shared, forecast.shape)[:, scale == 0],
+                               rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.parametrize("kind", ["gmoe", "lstm"])

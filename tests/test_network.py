@@ -287,16 +287,20 @@ def test_competitive_loss_weighs_each_experts_error_by_its_probability():
         assert value.item() == pytest.approx(expected)
 
 
-def test_switching_off_the_experts_at_some_steps_leaves_the_shared_part_there():
+def test_scaling_the_experts_scales_their_corrections_of_the_shared_part_at_each_step():
+    """Factor 0: the shared part alone; 1: as before; 0.3: the shared part plus 0.3 of the
+    experts' correction, whatever the gate says."""
     net = _residual_gmoe(linear=True)
     with torch.no_grad():
         net.expert_head.weight.normal_()
+        net.expert_head.bias.normal_()
         net.linear.bias.normal_()
     x = torch.randn(7, 4, 6)
     before = net(x)[1]
-    net.switch_off_experts([0, 3])
-    after = net(x)[1]
     shared = net.shared_forecast(x).expand(7, 5, 2)
+    net.scale_experts([0.0, 1.0, 0.3, 0.0, 1.0])
+    after = net(x)[1]
     torch.testing.assert_close(after[:, [0, 3]], shared[:, [0, 3]])
-    torch.testing.assert_close(after[:, [1, 2, 4]], before[:, [1, 2, 4]])
+    torch.testing.assert_close(after[:, [1, 4]], before[:, [1, 4]])
+    torch.testing.assert_close(after[:, 2], shared[:, 2] + 0.3 * (before[:, 2] - shared[:, 2]))
     assert not torch.allclose(before[:, 0], shared[:, 0])
