@@ -162,7 +162,8 @@ def best_expert_scales(net, dataset):
         with torch.no_grad():
             shared = net.module_.shared_forecast(x.to(forecast.device))
             shared, forecast, motion = (t.double().cpu() for t in (shared, forecast, motion))
-            error = (shared + scales * (forecast - shared) - motion).abs()  # (scales, batch, horizon, targets)
+            # (scales, batch, horizon, targets)
+            error = (shared + scales * (forecast - shared) - motion).abs()
             errors = errors + error.sum(dim=(1, 3)).numpy()
     return np.asarray(EXPERT_SCALES)[np.argmin(errors, axis=0)]
 

@@ -365,12 +365,12 @@ def _train(args):
         from .persistence import save
 
         _write_atomically(args.out, lambda path: save(model, path))
+    window = f"window {estimator.window}"
+    if estimator.input_window_ != estimator.window:  # the linear path's, chosen by the logs
+        window += f" (linear path {estimator.linear_window_})"
     print(f"Trained GMoE on {len(X)} frames of {len(args.logs)} log(s), "
           f"{len(estimator.classes_)} actions ({', '.join(map(str, estimator.classes_))}), "
-          f"{len(estimator.target_indices_)} forecast channels, window {estimator.window}"
-          + (f" (linear path {estimator.linear_window_})"
-             if getattr(estimator, "linear_window_", estimator.window) != estimator.window else "")
-          + ", "
+          f"{len(estimator.target_indices_)} forecast channels, {window}, "
           f"horizon {estimator.horizon}: "
           f"{estimator.n_parameters_:,} parameters, {len(history)} epochs in {fit_time:.0f} s.")
     best = estimator.best_epoch()

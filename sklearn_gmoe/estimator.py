@@ -218,11 +218,12 @@ class GMoERegressorClassifier(ForecastNet):
         of the two (``input_window_``). An int: that many. "auto": with validation by
         recordings (``validation_ == "recordings"``), ``window`` or a longer one of
         :data:`~sklearn_gmoe.estimator.LINEAR_WINDOWS`, by the error of the linear path leaving
-        out each recording in turn (with the best of ``alphas``, which it then keeps): each
-        longer window is tried while it does better than the shorter; otherwise ``window``. On new synthetic subjects the longer windows
-        forecast much better (a stride spans 25 frames), while on the 2022-04-19 log alone the
-        time tail chose 10 frames, which forecast both its test seconds and the next session
-        worse than 3: only held-out recordings choose it (``benchmarks/generalization.py``).
+        out each recording in turn (with the best of ``alphas``, which it then keeps), each
+        longer window tried while it does better than the shorter; otherwise ``window``. On new
+        synthetic subjects the longer windows forecast much better (a stride spans 25 frames),
+        while on the 2022-04-19 log alone the time tail chose 10 frames, which forecast both its
+        test seconds and the next session worse than 3: only held-out recordings choose it
+        (``benchmarks/generalization.py``).
     linear_gate : {{"logistic"}} or None, default="logistic"
         A linear map of the window inside the gate, to which its dense layers add corrections
         (their last layer starts at zero). "logistic": fitted before the networks train, as a

@@ -62,7 +62,8 @@ class Forecast(NamedTuple):
 class OnlinePredictor:
     """Predict actions and motion frame by frame, as the frames of a recording arrive.
 
-    The predictor keeps the last ``window`` frames (the estimator's ``input_window_``). :meth:`step` takes the newest frame and
+    The predictor keeps the last ``window`` frames (the estimator's ``input_window_``).
+    :meth:`step` takes the newest frame and
     returns the probabilities of the actions and the forecast of the target channels over the
     next ``horizon`` frames: the same numbers as the estimator's :meth:`predict_action_proba`
     and :meth:`predict` give for that frame of the whole recording, the first frames included

@@ -65,7 +65,8 @@ def test_the_experts_keep_at_each_step_the_share_of_their_correction_that_foreca
         errors = [np.abs(shared[:, step] + s * correction - truth[:, step]).mean() for s in EXPERT_SCALES]
         assert EXPERT_SCALES[int(np.argmin(errors))] == scale[step]
     # where the factor is 0 the forecast is the shared part
-    np.testing.assert_allclose(forecast[:, scale == 0], np.broadcast_to(shared, forecast.shape)[:, scale == 0],
+    off = scale == 0
+    np.testing.assert_allclose(forecast[:, off], np.broadcast_to(shared, forecast.shape)[:, off],
                                rtol=1e-6, atol=1e-6)
 
 

@@ -103,7 +103,8 @@ def test_with_several_recordings_the_last_one_is_held_out_whole(recording, small
     groups = np.repeat(["a", "b", "c"], 300)
     windows = _Windows()
     # the linear path's window fixed at the window: windows of 5 frames
-    est = small("gmoe", max_epochs=1, linear_window=5, callbacks=[("windows", windows)]).fit(X, y, groups=groups)
+    est = small("gmoe", max_epochs=1, linear_window=5, callbacks=[("windows", windows)])
+    est.fit(X, y, groups=groups)
     assert est.validation_ == "recordings"
     # window 5, horizon 5: 291 windows in each recording; the validation ones are all of "c"
     assert (len(windows.train), len(windows.valid)) == (2 * 291, 291)
