@@ -1,6 +1,6 @@
-"""The training callbacks: early stopping that notes its stop, early stopping that shrinks the
-experts' corrections where they helped little or not at all, the moving average of the weights,
-and the per-epoch scores of ``history_``."""
+"""The training callbacks: early stopping that notes its stop, early stopping that keeps the
+gate of the best actions and shrinks the experts' corrections where they helped little or not
+at all, the moving average of the weights, and the per-epoch scores of ``history_``."""
 
 import numpy as np
 import torch
@@ -121,27 +121,43 @@ EXPERT_SCALES = tuple(k / 10 for k in range(11))
 
 
 class ExpertShrinkageEarlyStopping(EarlyStopping):
-    """Early stopping on a motion score, then the experts' corrections shrunk at each step.
+    """Early stopping on a motion score, the gate of the best actions, then the experts'
+    corrections shrunk at each step.
 
     A residual network forecasts its shared part (zero velocity, plus the linear path) plus the
-    experts' gate-weighted corrections. After training, with the best epoch's weights, the
-    corrections at every horizon step are multiplied by the factor of :data:`EXPERT_SCALES` of
-    the best validation MAE at that step (``expert_scale_``; of equal ones, the smallest): the
-    corrections are used in the measure that they helped on validation, and not at all (0) where
-    they did not. Corrections fitted on one recording are partly its noise; on the next session
-    that noise made the forecast worse than zero velocity.
+    experts' gate-weighted corrections. After training, the network has the weights of the best
+    epoch on the monitored motion score, except the gate, whose weights are those of the epoch
+    of the best validation action loss (``gate_epoch_``): the gate classifies the actions, and
+    its best epoch on a held-out recording is often not the experts'. Then the corrections at
+    every horizon step are multiplied by the factor of :data:`EXPERT_SCALES` of the best
+    validation MAE at that step (``expert_scale_``; of equal ones, the smallest): they are used
+    in the measure that they helped on validation, and not at all (0) where they did not.
+    Corrections fitted on one recording are partly its noise; on the next session that noise
+    made the forecast worse than zero velocity.
     """
 
     def on_train_begin(self, net, X=None, y=None, **kwargs):
         super().on_train_begin(net, X=X, y=y, **kwargs)
         self._valid = X[1] if isinstance(X, tuple) else None
         self.expert_scale_ = np.ones(net.horizon)
+        self.gate_epoch_, self._gate, self._gate_loss = None, None, np.inf
+
+    def on_epoch_end(self, net, **kwargs):
+        loss = net.history_[-1].get("valid_action_loss")
+        if loss is not None and loss < self._gate_loss:  # the gate of the best actions so far
+            self._gate_loss, self.gate_epoch_ = loss, net.history_[-1]["epoch"]
+            self._gate = {k: v.detach().clone() for k, v in net.module_.state_dict().items()
+                          if k.startswith("gate.")}
+        super().on_epoch_end(net, **kwargs)
 
     def on_train_end(self, net, **kwargs):
         super().on_train_end(net, **kwargs)
         valid, self._valid = self._valid, None  # no copy of the data in the fitted estimator
+        gate, self._gate = self._gate, None
         if valid is None:
             return
+        if gate is not None:
+            net.module_.load_state_dict(gate, strict=False)
         self.expert_scale_ = best_expert_scales(net, valid)
         net.module_.scale_experts(self.expert_scale_)
         off, kept = int((self.expert_scale_ == 0).sum()), int((self.expert_scale_ == 1).sum())

@@ -1,12 +1,14 @@
 """The training callbacks: early stopping keeps the best weights and is no interruption; the
-experts' corrections are shrunk at each step by the factor that forecast best on validation, and
-switched off where they do not help; the per-epoch scores."""
+gate is that of the best validation actions; the experts' corrections are shrunk at each step
+by the factor that forecast best on validation, and switched off where they do not help; the
+per-epoch scores."""
 
 import warnings
 
 import numpy as np
 import pytest
 import torch
+from skorch.callbacks import Callback
 
 
 def test_early_stopping_keeps_the_best_validation_weights(recording, small):
@@ -68,6 +70,31 @@ def test_the_experts_keep_at_each_step_the_share_of_their_correction_that_foreca
     off = scale == 0
     np.testing.assert_allclose(forecast[:, off], np.broadcast_to(shared, forecast.shape)[:, off],
                                rtol=1e-6, atol=1e-6)
+
+
+class _GateAtEachEpoch(Callback):
+    """Keeps the gate's weights and statistics at the end of every epoch."""
+
+    def on_train_begin(self, net, **kwargs):
+        self.gates = []
+
+    def on_epoch_end(self, net, **kwargs):
+        self.gates.append({k: v.clone() for k, v in net.module_.state_dict().items() if k.startswith("gate.")})
+
+
+def test_the_gate_is_that_of_the_epoch_of_the_best_validation_actions(recording, small):
+    """Early stopping keeps the experts of the best motion epoch and the gate of the best
+    validation action loss, here another epoch."""
+    X, y = recording
+    gates = _GateAtEachEpoch()
+    est = small("gmoe", window=3, max_epochs=5, uncertainty=False, callbacks=[("gates", gates)]).fit(X, y)
+    stopping = dict(est.callbacks_)["early_stopping"]
+    action_loss = est.history_[:, "valid_action_loss"]
+    assert stopping.gate_epoch_ == 1 + int(np.argmin(action_loss)) != est.best_epoch()
+    kept = est.module_.state_dict()
+    for key, value in gates.gates[stopping.gate_epoch_ - 1].items():
+        torch.testing.assert_close(kept[key], value, rtol=0, atol=0)
+    assert any(not torch.equal(kept[key], value) for key, value in gates.gates[est.best_epoch() - 1].items())
 
 
 @pytest.mark.parametrize("kind", ["gmoe", "lstm"])
