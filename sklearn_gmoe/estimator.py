@@ -466,19 +466,26 @@ class GMoERegressorClassifier(ForecastNet):
         # Every candidate on the samples of the longest: the same forecasts, the same folds.
         candidates = sorted({self.window, *(w for w in LINEAR_WINDOWS if w > self.window)})
         past, future, complete = forecast_windows(len(Xs), groups, candidates[-1], self.horizon, None)
-        targets = self.target_indices_
         windows = Xs[past[complete]].astype(np.float64)
-        change = (Xs[future[complete]][:, :, targets] - windows[:, -1:, targets]).reshape(len(windows), -1)
+        motion = Xs[future[complete]][:, :, self.target_indices_]
         folds = groups[complete] // 2  # the recording (groups also mark the validation part)
         if len(np.unique(folds)) < 2:
             return
         best = None  # (error, window, alpha), longer windows while they do better
         for w in candidates:
-            errors = ridge_fold_errors(ridge_features(windows[:, -w:], targets), change, self.alphas, folds)
+            errors = ridge_fold_errors(*self._ridge_samples(windows[:, -w:], motion), self.alphas, folds)
             if best is not None and errors.min() >= best[0]:
                 break
             best = (errors.min(), w, float(self.alphas[int(np.argmin(errors))]))
         self.linear_window_, self.linear_alpha_ = best[1:]
+
+    def _ridge_samples(self, windows, motion):
+        """The linear path's regression: features of the ``windows`` (float64, as many frames
+        as it reads) and the change of the target channels over the horizon from their last
+        frame, ``(n, horizon * targets)``."""
+        targets = self.target_indices_
+        change = motion - windows[:, -1:, targets]
+        return ridge_features(windows, targets), change.reshape(len(windows), -1)
 
     def _criterion_params(self):
         return {"mixture": self.mixture, "motion_loss": self.motion_loss}
@@ -553,8 +560,7 @@ class GMoERegressorClassifier(ForecastNet):
 
             def samples(dataset):  # the windows and future motion the network trains on
                 windows = dataset.windows.numpy()[:, -self._linear_window() :].astype(np.float64)
-                change = dataset.motion.numpy() - windows[:, -1:, targets]
-                return ridge_features(windows, targets), change.reshape(len(windows), -1)
+                return self._ridge_samples(windows, dataset.motion.numpy())
 
             if by_recording:
                 features, change = (np.concatenate(pair) for pair in zip(samples(train), samples(valid)))
