@@ -7,9 +7,9 @@ trained for one epoch on a short synthetic recording: latency does not depend on
 
 Prints, each beside its reference:
 
-- ``OnlinePredictor.step`` (array frame; with the adapted intervals, ``adapt=True``, also with
-  the linear path over 15 frames, ``linear_window=15``, which ``linear_window="auto"`` chose for
-  new synthetic subjects; dict and
+- ``OnlinePredictor.step`` (array frame; with the adapted intervals, ``adapt=True``, and the
+  adapted forecasts too, ``adapt_forecast=True``, also with the linear path over 15 frames,
+  ``linear_window=15``, which ``linear_window="auto"`` chose for new synthetic subjects; dict and
   Series frames; the body-weight normalization inside, ``body_mass``; the LSTM baseline): median and p99 per step, the share of the 40 ms
   budget of a 25 Hz frame (target: median <= 1 ms; the paper reports 30 ms per step, the same
   network in Keras takes about 65 ms on this machine class);
@@ -116,9 +116,12 @@ def main():
     report("OnlinePredictor.step, array frame", *stepping(online, arrays, 5000), REFERENCES)
     adapting = OnlinePredictor(gmoe, adapt=True)
     report("OnlinePredictor(adapt=True).step, array", *stepping(adapting, arrays, 5000), REFERENCES)
+    both = OnlinePredictor(gmoe, adapt=True, adapt_forecast=True)
+    report("  and adapt_forecast=True", *stepping(both, arrays, 5000), REFERENCES)
     longer = GMoERegressorClassifier(targets=targets, linear_window=15, max_epochs=1, random_state=0)
     longer.fit(X, y)
-    report("GMoE(linear_window=15), adapt=True", *stepping(OnlinePredictor(longer, adapt=True), arrays, 5000),
+    report("GMoE(linear_window=15), both adaptations",
+           *stepping(OnlinePredictor(longer, adapt=True, adapt_forecast=True), arrays, 5000),
            "[the window held-out subjects chose]")
     adapter = adapting.adapter
     forecast = adapting.step(arrays[0])
@@ -126,6 +129,9 @@ def main():
     adapter.reset()
     report("  of which AdaptiveIntervals.step",
            *timed(lambda y: adapter.step(y, forecast.motion, forecast.std), truths, 5000))
+    forecaster = both.forecast_adapter
+    forecaster.reset()
+    report("  of which AdaptiveForecast.step", *timed(lambda y: forecaster.step(y, forecast.motion), truths, 5000))
     report("OnlinePredictor.step, dict frame", *stepping(online, dicts, 2000))
     report("OnlinePredictor.step, Series frame", *stepping(online, series, 2000))
     plain = GMoERegressorClassifier(targets=targets, uncertainty=False, max_epochs=1, random_state=0)

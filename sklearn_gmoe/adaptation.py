@@ -1,19 +1,26 @@
-"""Online adaptation of the prediction intervals, as the truth of each forecast arrives.
+"""Online adaptation to a new session or subject, as the truth of each forecast arrives.
 
-The intervals of ``predict_interval`` are calibrated once, on the validation part
-(:func:`~sklearn_gmoe.uncertainty.calibrate`): on a new subject or a new task they cover too
-much or too little. In real time the truth of every forecast arrives 1 to ``horizon`` frames
-after it was made, and :class:`AdaptiveIntervals` uses it: **adaptive conformal inference**
-(Gibbs & Candes 2021, *Adaptive conformal inference under distribution shift*) run per horizon
-step, with the delay of each step. The forecast of step ``k`` made at frame ``t`` is scored when
-frame ``t + k`` arrives; then step ``k``'s miss level moves,
-``alpha <- alpha + gamma * (1 - coverage - err)``, ``err`` the share of the targets whose truth
-fell outside the interval that was issued. The interval at a level is the model's own,
-``motion -+ q * std``, with ``q`` the calibration quantile (``interval_quantiles_``) at coverage
-``1 - alpha``.
+In real time the truth of every forecast arrives 1 to ``horizon`` frames after it was made.
+Two adaptations use it, each per horizon step with the delay of that step, and neither reads a
+frame after the one it forecasts from:
 
-:class:`~sklearn_gmoe.online.OnlinePredictor` (``adapt=``) runs it frame by frame;
-:func:`backtest` gives the same numbers for a whole recording at once.
+- :class:`AdaptiveIntervals`: the intervals of ``predict_interval`` are calibrated once, on
+  the validation part (:func:`~sklearn_gmoe.uncertainty.calibrate`); on a new subject or a
+  new task they cover too much or too little. **Adaptive conformal inference** (Gibbs &
+  Candes 2021, *Adaptive conformal inference under distribution shift*) moves each step's
+  level: the forecast of step ``k`` made at frame ``t`` is scored when frame ``t + k``
+  arrives; then step ``k``'s miss level moves, ``alpha <- alpha + gamma * (1 - coverage -
+  err)``, ``err`` the share of the targets whose truth fell outside the interval that was
+  issued. The interval at a level is the model's own, ``motion -+ q * std``, with ``q`` the
+  calibration quantile (``interval_quantiles_``) at coverage ``1 - alpha``.
+- :class:`AdaptiveForecast`: the forecast's change from the last frame, scaled per horizon
+  step and target by a gain fitted online by recursive least squares with forgetting. On a new
+  session the network's changes are often too large or too small for the new person's way of
+  moving; the gain learns by how much, and shrinks the forecast toward zero velocity where it
+  misleads.
+
+:class:`~sklearn_gmoe.online.OnlinePredictor` (``adapt=``, ``adapt_forecast=``) runs them
+frame by frame; :func:`backtest` gives the same numbers for a whole recording at once.
 """
 
 import numbers
@@ -26,7 +33,7 @@ from .preprocessing import split_pipeline
 from .uncertainty import LEVELS
 from .validation import check_frames, check_groups
 
-__all__ = ["AdaptiveIntervals", "Backtest", "backtest", "interval_coverage"]
+__all__ = ["AdaptiveForecast", "AdaptiveIntervals", "Backtest", "backtest", "interval_coverage"]
 
 METHODS = ("aci", "quantile")
 
@@ -142,11 +149,15 @@ class AdaptiveIntervals(BaseEstimator):
         self.n_targets_ = len(estimator.target_names_)
         shape = (self.horizon_, self.n_targets_) if self.per_target else (self.horizon_,)
         self._columns = np.arange(self.horizon_).reshape((-1,) + (1,) * (len(shape) - 1))
+        self._table = self.quantiles_.ravel()
         q0 = self.quantile_at(np.full(shape, float(self.coverage)))
         self._q0 = q0 if self.per_target else q0[:, None]
         self._static = np.broadcast_to(self._q0, (self.horizon_, self.n_targets_)).copy()
         self.initial_ = np.full(shape, 1.0 - self.coverage) if self.method == "aci" else q0.copy()
-        self._steps = np.arange(1, self.horizon_ + 1)
+        h = self.horizon_
+        # the ring slot of the forecast made k frames before a frame in slot r: (r - k) % h
+        self._made = [(r - np.arange(1, h + 1)) % h for r in range(h)]
+        self._steps = np.arange(h)
         self.reset()
         return self
 
@@ -163,11 +174,9 @@ class AdaptiveIntervals(BaseEstimator):
         h, n = self.horizon_, self.n_targets_
         self.state_ = self.initial_.copy()
         self.n_frames_ = 0
-        # The bounds (adapted lower, calibrated lower, adapted upper, calibrated upper) of the
-        # pending forecasts, by the frame they land on: [(s + k) % horizon, k - 1] for step k
-        # of frame s.
-        self._pending = np.zeros((h, h, 4, n))
-        self._landing = [(s + self._steps) % h for s in range(h)]
+        # The forecast and the adapted and the calibrated half-widths of the pending forecasts,
+        # by the frame made: [s % horizon, (motion, adapted, calibrated), step, target].
+        self._pending = np.zeros((h, 3, h, n))
         self.n_scored_ = np.zeros(h, dtype=np.int64)
         self._missed = np.zeros((h, 2), dtype=np.int64)  # adapted, calibrated
 
@@ -185,11 +194,11 @@ class AdaptiveIntervals(BaseEstimator):
         """The calibration quantile ``q`` of ``|error| / std`` at ``coverage`` (clipped to
         [0, 1]), linear between :data:`~sklearn_gmoe.uncertainty.LEVELS`, per step: ``coverage``
         of shape (horizon,) or (horizon, n_targets)."""
-        c = np.clip(coverage, 0.0, 1.0)
-        below = np.clip(np.searchsorted(LEVELS, c, side="right") - 1, 0, len(LEVELS) - 2)
-        frac = (c - LEVELS[below]) / (LEVELS[below + 1] - LEVELS[below])
-        table = self.quantiles_
-        return table[below, self._columns] * (1.0 - frac) + table[below + 1, self._columns] * frac
+        position = np.minimum(np.maximum(coverage, 0.0), 1.0) * (len(LEVELS) - 1)  # LEVELS: uniform
+        below = np.minimum(position.astype(np.intp), len(LEVELS) - 2)
+        frac = position - below
+        flat = below * self.horizon_ + self._columns  # in the raveled (levels, horizon) table
+        return self._table[flat] * (1.0 - frac) + self._table[flat + self.horizon_] * frac
 
     def half_scale(self):
         """The current half-width of each step's (and target's) interval, in stds, shape
@@ -216,9 +225,10 @@ class AdaptiveIntervals(BaseEstimator):
         t, h = self.n_frames_, self.horizon_
         if t == 0:
             return
-        rows = slice(None) if t >= h else slice(0, t)  # step k's forecast, made at t - k
-        block = self._pending[t % h, rows]
-        miss = (truth < block[:, :2]) | (truth > block[:, 2:])  # (steps, 2, targets)
+        m = min(t, h)
+        rows = slice(0, m)  # step k's forecast, made at t - k
+        block = self._pending[self._made[t % h][:m], :, self._steps[:m]]  # (steps, 3, targets)
+        miss = np.abs(truth - block[:, 0])[:, None] > block[:, 1:]  # (steps, 2, targets)
         missed = miss.sum(axis=2)
         self.n_scored_[rows] += 1
         self._missed[rows] += missed
@@ -242,15 +252,12 @@ class AdaptiveIntervals(BaseEstimator):
         -------
         lower, upper : ndarray of shape (horizon, n_targets)
         """
-        bounds = np.empty((self.horizon_, 4, self.n_targets_))
-        half = np.multiply(self.half_scale(), std, out=bounds[:, 2])
-        static = np.multiply(self._static, std, out=bounds[:, 3])
-        np.subtract(motion, half, out=bounds[:, 0])
-        np.subtract(motion, static, out=bounds[:, 1])
-        bounds[:, 2:] += motion[:, None]
-        self._pending[self._landing[self.n_frames_ % self.horizon_], self._steps - 1] = bounds
+        pending = self._pending[self.n_frames_ % self.horizon_]
+        pending[0] = motion
+        half = np.multiply(self.half_scale(), std, out=pending[1])
+        np.multiply(self._static, std, out=pending[2])
         self.n_frames_ += 1
-        return bounds[:, 0], bounds[:, 2]
+        return motion - half, motion + half
 
     def step(self, truth, motion, std):
         """:meth:`update` with the newest frame's ``truth`` (skipped when None), then
@@ -260,18 +267,201 @@ class AdaptiveIntervals(BaseEstimator):
         return self.issue(motion, std)
 
 
+class AdaptiveForecast(BaseEstimator):
+    """Forecasts whose change from the last frame adapts, per horizon step and target, to the
+    truths observed so far.
+
+    The adapted forecast of step ``k`` is ``last + g_k * (motion_k - last)``: the model's
+    forecast change from the last frame's value, times a gain. The gain of each step and
+    target is the least-squares fit, on the forecasts scored so far, of the true change on the
+    forecast change, with forgetting (recursive least squares of one coefficient): with
+    ``S_xx`` the forgotten sum of the squared forecast changes, ``S_xy`` that of their products
+    with the true changes and ``n`` the forgotten count,
+
+    ``g = (n * S_xy / S_xx + prior) / (n + prior)``,
+
+    the fit shrunk toward 1 (the model as it is) by ``prior`` pseudo-forecasts. A gain below 1
+    moves the forecast toward zero velocity (the last frame repeated) where the model's
+    changes overshoot on this recording; above 1 it enlarges changes that fall short. The
+    forecast of step ``k`` made at frame ``t`` is scored when frame ``t + k`` arrives, so a
+    forecast at frame ``t`` depends on the truths of the frames up to ``t`` only.
+
+    Every frame, :meth:`step` takes the truth of the newest frame (its target channels, also
+    the last frame of the new forecast), scores the forecasts that land on it, and adapts the
+    new forecast.
+
+    Parameters
+    ----------
+    forgetting : float, default=0.998
+        Weight of the past per frame, in (0, 1]: the fit remembers about ``1 / (1 -
+        forgetting)`` forecasts per step (500, 20 s at 25 Hz); 1 never forgets.
+    prior : float, default=100.0
+        Pseudo-forecasts with gain 1, >= 0: the gain leaves 1 as the scored forecasts
+        outnumber them; 0 is the plain least-squares fit.
+
+    Attributes
+    ----------
+    horizon_, n_targets_ : int
+        The model's forecast horizon and number of targets.
+    gain_ : ndarray of shape (horizon, n_targets)
+        The gain the next forecast gets.
+    n_frames_ : int
+        Frames stepped since :meth:`reset`.
+    n_scored_ : ndarray of shape (horizon,)
+        Forecasts scored per step since :meth:`reset`.
+
+    See Also
+    --------
+    backtest : The same for a whole recording.
+    AdaptiveIntervals : The intervals' adaptation.
+    sklearn_gmoe.online.OnlinePredictor : Frame-by-frame forecasts, with ``adapt_forecast=``.
+
+    Notes
+    -----
+    Chosen on the shared lifting logs, trained on one and forecasting the other
+    (``benchmarks/generalization.py``): the gain lowered the 1 s MAE by 3 to 5 %. A recursive
+    least-squares update of the whole linear path (one coefficient per input value) was
+    measured too and did worse than no adaptation: a recording of a minute or two is too short
+    to fit hundreds of coefficients per target.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_gmoe.adaptation import AdaptiveForecast
+    >>> class Model:                  # 2 steps, 1 target
+    ...     horizon = 2
+    ...     target_names_ = np.array(["knee"])
+    >>> adapter = AdaptiveForecast(prior=0.0).start(Model())
+    >>> for t in range(6):           # the truth stays at 0; the model forecasts a change of 1
+    ...     motion = adapter.step(np.array([0.0]), np.ones((2, 1)))
+    >>> adapter.gain_.ravel(), motion.ravel()    # it learned that nothing moves
+    (array([0., 0.]), array([0., 0.]))
+    """
+
+    def __init__(self, forgetting=0.998, prior=100.0):
+        self.forgetting = forgetting
+        self.prior = prior
+
+    def start(self, estimator):
+        """Read the shape of a fitted model's forecasts and start a new recording.
+
+        Parameters
+        ----------
+        estimator : GMoERegressorClassifier, LSTMRegressorClassifier or Pipeline
+            Fitted: anything with ``horizon`` and ``target_names_``.
+
+        Returns
+        -------
+        self : AdaptiveForecast
+
+        Raises
+        ------
+        ValueError
+            If a parameter is out of its range.
+        """
+        if not (isinstance(self.forgetting, numbers.Real) and 0 < self.forgetting <= 1):
+            raise ValueError(f"forgetting must be in (0, 1], got {self.forgetting!r}.")
+        if not (isinstance(self.prior, numbers.Real) and self.prior >= 0):
+            raise ValueError(f"prior must be a number of pseudo-forecasts >= 0, got {self.prior!r}.")
+        if hasattr(estimator, "steps"):
+            estimator = split_pipeline(estimator)[1]
+        self.horizon_, self.n_targets_ = int(estimator.horizon), len(estimator.target_names_)
+        h = self.horizon_
+        # the ring slot of the forecast made k frames before a frame in slot r: (r - k) % h
+        self._made = [(r - np.arange(1, h + 1)) % h for r in range(h)]
+        self._steps = np.arange(h)
+        self.reset()
+        return self
+
+    def reset(self):
+        """Forget the scored forecasts and start the gains again at 1: a new recording."""
+        h, n = self.horizon_, self.n_targets_
+        self.n_frames_ = 0
+        self.n_scored_ = np.zeros(h, dtype=np.int64)
+        # the forgotten sums of the forecast change squared and times the true change, per
+        # step and target, the forgotten count per step, and the gains they give
+        self._sums, self._count, self._gain = np.zeros((2, h, n)), np.zeros((h, 1)), np.ones((h, n))
+        self._pair = np.empty((2, h, n))
+        # the forecast change and the last frame of the pending forecasts, by the frame made
+        self._changes, self._last = np.zeros((h, h, n)), np.zeros((h, n))
+
+    @property
+    def gain_(self):
+        """The gain the next forecast gets, per step and target: ``(horizon, n_targets)``."""
+        return self._gain.copy()
+
+    def update(self, truth):
+        """Score the pending forecasts that land on the newest frame and refit the gains.
+
+        Parameters
+        ----------
+        truth : ndarray of shape (n_targets,)
+            The target channels of the newest frame, in the units of the forecasts.
+        """
+        t, h = self.n_frames_, self.horizon_
+        if t == 0:
+            return
+        m = min(t, h)  # step k's forecast, made at t - k
+        made = self._made[t % h][:m]
+        squares, products = self._pair[:, :m]  # of the forecast change and the true change
+        squares[:] = self._changes[made, self._steps[:m]]
+        np.subtract(truth, self._last[made], out=products)
+        np.multiply(products, squares, out=products)
+        np.multiply(squares, squares, out=squares)
+        self._sums *= self.forgetting
+        self._sums[:, :m] += self._pair[:, :m]
+        self._count *= self.forgetting
+        self._count[:m] += 1.0
+        self.n_scored_[:m] += 1
+        squares, products = self._sums
+        gain = self._gain  # 1 + w (S_xy / S_xx - 1), w = n / (n + prior); 1 where S_xx = 0
+        np.divide(products, squares, out=gain, where=squares > 0)
+        gain -= 1.0
+        gain *= self._count / (self._count + self.prior) if self.prior else (self._count > 0)
+        gain += 1.0
+
+    def issue(self, last, motion):
+        """The adapted newest forecast, kept to be scored later.
+
+        Parameters
+        ----------
+        last : ndarray of shape (n_targets,)
+            The target channels of the newest frame.
+        motion : ndarray of shape (horizon, n_targets)
+            The model's forecast of the next ``horizon`` frames.
+
+        Returns
+        -------
+        motion : ndarray of shape (horizon, n_targets)
+        """
+        change = np.subtract(motion, last, out=self._changes[self.n_frames_ % self.horizon_])
+        self._last[self.n_frames_ % self.horizon_] = last
+        self.n_frames_ += 1
+        out = np.multiply(self._gain, change)
+        out += last
+        return out
+
+    def step(self, truth, motion):
+        """:meth:`update` with the newest frame's ``truth``, then :meth:`issue` of its
+        forecast from it: the adapted ``motion``."""
+        self.update(truth)
+        return self.issue(truth, motion)
+
+
 class Backtest(NamedTuple):
     """What :func:`backtest` returns: at every frame, what the online predictor would give.
 
     Attributes
     ----------
-    motion, std : ndarray of shape (n_frames, horizon, n_targets)
-        The forecast and its standard deviation (``predict(X, return_std=True)``).
-    lower, upper : ndarray of shape (n_frames, horizon, n_targets)
-        The adapted intervals.
-    static_lower, static_upper : ndarray of shape (n_frames, horizon, n_targets)
+    motion : ndarray of shape (n_frames, horizon, n_targets)
+        The forecast: adapted with ``forecast``, else ``predict(X)``.
+    std : ndarray of shape (n_frames, horizon, n_targets) or None
+        Its standard deviation (``predict(X, return_std=True)``); None without intervals.
+    lower, upper : ndarray of shape (n_frames, horizon, n_targets) or None
+        The adapted intervals, around ``motion``; None without intervals (``adapter=False``).
+    static_lower, static_upper : ndarray of shape (n_frames, horizon, n_targets) or None
         The calibrated intervals at the same coverage (``predict_interval``).
-    level : ndarray of shape (n_frames, horizon) or (n_frames, horizon, n_targets)
+    level : ndarray of shape (n_frames, horizon) or (n_frames, horizon, n_targets) or None
         The level the intervals of each frame were issued at: the coverage ``1 - alpha`` of
         ``"aci"`` (may leave [0, 1]), the half-width ``q`` in stds of ``"quantile"``.
     truth : ndarray of shape (n_frames, n_targets)
@@ -280,6 +470,8 @@ class Backtest(NamedTuple):
         Frames since the start of each frame's recording.
     recording : ndarray of shape (n_frames,)
         Number of each frame's recording (0, 1, ... in order of appearance).
+    static_motion : ndarray of shape (n_frames, horizon, n_targets)
+        The model's forecast, ``predict(X)`` (``motion`` itself without ``forecast``).
     """
 
     motion: np.ndarray
@@ -292,6 +484,7 @@ class Backtest(NamedTuple):
     truth: np.ndarray
     position: np.ndarray
     recording: np.ndarray
+    static_motion: np.ndarray
 
     def coverage(self, burn_in=0, adapted=True):
         """Share of the true values inside the (adapted, or the calibrated) intervals, over
@@ -299,6 +492,15 @@ class Backtest(NamedTuple):
         their recording (see :func:`interval_coverage`)."""
         lower, upper = (self.lower, self.upper) if adapted else (self.static_lower, self.static_upper)
         return interval_coverage(lower, upper, self.truth, self.recording, burn_in=burn_in)
+
+    def mae(self, burn_in=0, adapted=True):
+        """Mean absolute error of the (adapted, or the model's) forecasts, over the targets,
+        per horizon step, of the forecasts made ``burn_in`` frames or more into their recording
+        with their frame in it, in the units of X: ``(horizon,)``, NaN for a step without
+        one."""
+        motion = self.motion if adapted else self.static_motion
+        return _per_step(lambda made, k, y: np.abs(y - motion[made, k - 1]).mean(),
+                         motion.shape[1], self.truth, self.recording, burn_in)
 
 
 def interval_coverage(lower, upper, truth, groups=None, *, burn_in=0):
@@ -330,16 +532,24 @@ def interval_coverage(lower, upper, truth, groups=None, *, burn_in=0):
     >>> interval_coverage(lower, upper, truth)   # step 1: frames 1, 2; step 2: frame 2
     array([0.5, 0. ])
     """
-    n, h = lower.shape[:2]
+    def covered(made, k, y):
+        return ((y >= lower[made, k - 1]) & (y <= upper[made, k - 1])).mean()
+
+    return _per_step(covered, lower.shape[1], truth, groups, burn_in)
+
+
+def _per_step(score, horizon, truth, groups, burn_in):
+    """``score(made, k, truth of the frames they forecast)`` of the forecasts of each step
+    ``k`` made at frames ``made``, those at least ``burn_in`` frames into their recording
+    (``groups``) with their frame ``k`` later in it: ``(horizon,)``, NaN where none."""
+    n = len(truth)
     recording, position = _recordings(check_groups(groups, n), n)
-    out = np.full(h, np.nan)
-    for k in range(1, h + 1):
-        made = np.arange(n - k)
+    out = np.full(horizon, np.nan)
+    for k in range(1, horizon + 1):
+        made = np.arange(max(n - k, 0))
         made = made[(recording[made + k] == recording[made]) & (position[made] >= burn_in)]
         if len(made):
-            y = truth[made + k]
-            inside = (y >= lower[made, k - 1]) & (y <= upper[made, k - 1])
-            out[k - 1] = inside.mean()
+            out[k - 1] = score(made, k, truth[made + k])
     return out
 
 
@@ -354,36 +564,55 @@ def _recordings(groups, n):
     return recording, np.arange(n) - first[recording]
 
 
-def backtest(estimator, X, groups=None, *, adapter=None):
-    """The adapted intervals a recording would have got online, frame by frame, in one call.
+def fresh_adapter(value, kind, name):
+    """A new, unstarted ``kind`` (AdaptiveIntervals or AdaptiveForecast) for the option
+    ``value``: True its defaults, an instance its parameters (the instance is not changed),
+    False or None none."""
+    if value is True:
+        return kind()
+    if isinstance(value, kind):
+        return kind(**value.get_params())
+    if value is False or value is None:
+        return None
+    raise ValueError(f"{name} must be True, False or an {kind.__name__}, got {value!r}.")
+
+
+def backtest(estimator, X, groups=None, *, adapter=None, forecast_adapter=None):
+    """The adapted intervals and forecasts a recording would have got online, frame by frame,
+    in one call.
 
     The forecasts and their standard deviations are the estimator's (``predict(X, groups,
     return_std=True)``, exactly what :class:`~sklearn_gmoe.online.OnlinePredictor` gives frame
-    by frame); the levels are then updated in time order, as online: the interval at frame
-    ``t`` uses the true values of the frames up to ``t`` only. Each recording (a run of equal
-    ``groups``) starts from the calibrated level.
+    by frame); the forecasts' gains (with ``forecast_adapter``) and then the intervals' levels
+    are updated in time order, as online: the forecast and the interval at frame ``t`` use the
+    true values of the frames up to ``t`` only. Each recording (a run of equal ``groups``)
+    starts from the model as fitted.
 
     Parameters
     ----------
-    estimator : GMoERegressorClassifier or Pipeline
-        Fitted with ``uncertainty=True``.
+    estimator : GMoERegressorClassifier, LSTMRegressorClassifier or Pipeline
+        Fitted; with ``uncertainty=True`` for the intervals.
     X : array-like or DataFrame of shape (n_frames, n_channels)
         Frames in time order; the target channels among them are the truth.
     groups : array-like of shape (n_frames,), default=None
         Recording of each frame; frames of one recording contiguous.
-    adapter : AdaptiveIntervals or None, default=None
-        The adaptation (its parameters; it is not changed); None: ``AdaptiveIntervals()``.
+    adapter : AdaptiveIntervals, bool or None, default=None
+        The intervals' adaptation (its parameters; it is not changed); None or True:
+        ``AdaptiveIntervals()``; False: no intervals.
+    forecast_adapter : AdaptiveForecast, bool or None, default=None
+        The forecasts' adaptation (its parameters); True: ``AdaptiveForecast()``; None or
+        False: the model's forecasts.
 
     Returns
     -------
     result : Backtest
         The forecasts, the adapted and the calibrated intervals and the levels of every frame;
-        ``result.coverage(burn_in)`` scores them.
+        ``result.coverage(burn_in)`` and ``result.mae(burn_in)`` score them.
 
     Raises
     ------
     ValueError
-        If the model forecasts no spread.
+        If intervals are asked of a model that forecasts no spread.
 
     Examples
     --------
@@ -394,28 +623,45 @@ def backtest(estimator, X, groups=None, *, adapter=None):
     >>> est = GMoERegressorClassifier(horizon=5, targets=["l_shoe_fz", "r_shoe_fz"],
     ...                               gate_hidden=(32,), expert_hidden=8, max_epochs=1,
     ...                               random_state=0).fit(X, y)
-    >>> result = backtest(est, X, adapter=AdaptiveIntervals(coverage=0.9, gamma=0.02))
+    >>> result = backtest(est, X, adapter=AdaptiveIntervals(coverage=0.9, gamma=0.02),
+    ...                   forecast_adapter=True)
     >>> result.lower.shape, result.level.shape
     ((500, 5, 2), (500, 5))
     >>> bool(abs(result.coverage().mean() - 0.9) < 0.1)
     True
+    >>> result.mae().shape, result.mae(adapted=False).shape   # adapted, and the model's
+    ((5,), (5,))
     """
-    adapter = AdaptiveIntervals() if adapter is None else adapter
-    adapter = AdaptiveIntervals(**adapter.get_params()).start(estimator)
+    adapter = fresh_adapter(True if adapter is None else adapter, AdaptiveIntervals, "adapter")
+    forecaster = fresh_adapter(forecast_adapter, AdaptiveForecast, "forecast_adapter")
+    if adapter is not None:
+        adapter.start(estimator)
+    if forecaster is not None:
+        forecaster.start(estimator)
     transformers, net = split_pipeline(estimator)
     Xt = X if transformers is None else transformers.transform(X)
-    motion, std = net.predict(Xt, groups, return_std=True)
+    static, std = net.predict(Xt, groups, return_std=True) if adapter is not None else (net.predict(Xt, groups), None)
     truth = check_frames(net, Xt, reset=False)[:, net.target_indices_]
-    n = len(motion)
+    n = len(static)
     recording, position = _recordings(check_groups(groups, n), n)
-    lower, upper = np.empty_like(motion), np.empty_like(motion)
-    level = np.empty((n,) + adapter.initial_.shape)
-    to_level = (lambda s: 1.0 - s) if adapter.method == "aci" else (lambda s: s)
+    motion = np.empty_like(static) if forecaster is not None else static
+    lower = upper = level = static_lower = static_upper = None
+    if adapter is not None:
+        lower, upper = np.empty_like(static), np.empty_like(static)
+        level = np.empty((n,) + adapter.initial_.shape)
+        to_level = (lambda s: 1.0 - s) if adapter.method == "aci" else (lambda s: s)
     for t in range(n):
         if position[t] == 0:
-            adapter.reset()
-        lower[t], upper[t] = adapter.step(truth[t], motion[t], std[t])
-        level[t] = to_level(adapter.state_)
-    half = adapter.half_scale_static()[None] * std
-    return Backtest(motion, std, lower, upper, motion - half, motion + half, level, truth,
-                    position, recording)
+            for each in (adapter, forecaster):
+                if each is not None:
+                    each.reset()
+        if forecaster is not None:
+            motion[t] = forecaster.step(truth[t], static[t])
+        if adapter is not None:
+            lower[t], upper[t] = adapter.step(truth[t], motion[t], std[t])
+            level[t] = to_level(adapter.state_)
+    if adapter is not None:
+        half = adapter.half_scale_static()[None] * std
+        static_lower, static_upper = static - half, static + half
+    return Backtest(motion, std, lower, upper, static_lower, static_upper, level, truth,
+                    position, recording, static)

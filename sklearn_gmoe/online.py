@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from .adaptation import AdaptiveIntervals
+from .adaptation import AdaptiveForecast, AdaptiveIntervals, fresh_adapter
 from .preprocessing import split_pipeline
 from .steppers import GMoEStepper, WindowStepper
 
@@ -35,6 +35,8 @@ class Forecast(NamedTuple):
     motion : ndarray of shape (horizon, n_targets)
         ``motion[k]`` forecasts the target channels at frame ``t + k + 1``, as ``predict``
         gives them: in the units of X (N and N m for the wrenches, whatever ``body_mass``).
+        With ``adapt_forecast``, the adapted forecast
+        (:class:`~sklearn_gmoe.adaptation.AdaptiveForecast`).
     classes : ndarray of shape (n_classes,)
         The action labels, the estimator's ``classes_``.
     target_names : ndarray of shape (n_targets,)
@@ -91,6 +93,12 @@ class OnlinePredictor:
         ``AdaptiveIntervals()`` (90 % intervals); an instance gives the parameters (a copy is
         used). Needs a model with uncertainty. The same numbers for a whole recording:
         :func:`~sklearn_gmoe.adaptation.backtest`.
+    adapt_forecast : bool or AdaptiveForecast, default=False
+        Adapt the forecasts to the truths observed so far: each step's change from the last
+        frame is scaled per target by a gain fitted online (recursive least squares with
+        forgetting); ``motion`` is the adapted forecast and the intervals are around it. True
+        uses ``AdaptiveForecast()``; an instance gives the parameters. The same numbers for a
+        whole recording: ``backtest(..., forecast_adapter=)``.
 
     Attributes
     ----------
@@ -110,7 +118,10 @@ class OnlinePredictor:
     n_frames : int
         Frames stepped since the last :meth:`reset`.
     adapter : AdaptiveIntervals or None
-        The adaptation in use, started on the estimator (its levels: ``adapter.state_``).
+        The intervals' adaptation in use, started on the estimator (its levels:
+        ``adapter.state_``).
+    forecast_adapter : AdaptiveForecast or None
+        The forecasts' adaptation in use (its gains: ``forecast_adapter.gain_``).
 
     See Also
     --------
@@ -151,9 +162,10 @@ class OnlinePredictor:
     True
     """
 
-    def __init__(self, estimator, adapt=False):
+    def __init__(self, estimator, adapt=False, adapt_forecast=False):
         self.estimator = estimator
         self.adapt = adapt
+        self.adapt_forecast = adapt_forecast
         self._transformers, net = split_pipeline(estimator)
         self.net = net
         self._units = net.units_
@@ -168,18 +180,12 @@ class OnlinePredictor:
         n_channels = net.n_features_in_
         self._stepper = (GMoEStepper.build(net.module_, self.window, n_channels)
                          or WindowStepper(net.module_, self.window, n_channels, net.device))
-        self.adapter = None
-        if adapt is True:
-            self.adapter = AdaptiveIntervals()
-        elif isinstance(adapt, AdaptiveIntervals):
-            self.adapter = AdaptiveIntervals(**adapt.get_params())
-        elif adapt not in (False, None):
-            raise ValueError(
-                f"adapt must be True, False or an AdaptiveIntervals, got {adapt!r}."
-            )
-        if self.adapter is not None:
-            self.adapter.start(net)
-            self._targets = np.asarray(net.target_indices_)
+        self.adapter = fresh_adapter(adapt, AdaptiveIntervals, "adapt")
+        self.forecast_adapter = fresh_adapter(adapt_forecast, AdaptiveForecast, "adapt_forecast")
+        self._adapters = [a for a in (self.forecast_adapter, self.adapter) if a is not None]
+        for adapter in self._adapters:
+            adapter.start(net)
+        self._targets = np.asarray(net.target_indices_)
         self.reset()
 
     def __repr__(self):
@@ -192,8 +198,8 @@ class OnlinePredictor:
         """Forget the past frames: the next frame starts a new recording."""
         self._stepper.reset()
         self.n_frames = 0
-        if self.adapter is not None:
-            self.adapter.reset()
+        for adapter in self._adapters:
+            adapter.reset()
 
     def step(self, frame):
         """Add the newest frame and forecast the next ``horizon`` frames.
@@ -231,8 +237,12 @@ class OnlinePredictor:
         motion = self._units.to_units(motion[None], weight)[0]
         std = None if variance is None else self._units.std_to_units(variance[None], weight)[0]
         lower = upper = None
-        if self.adapter is not None:
-            lower, upper = self.adapter.step(values[self._targets], motion, std)
+        if self._adapters:
+            truth = values[self._targets]
+            if self.forecast_adapter is not None:
+                motion = self.forecast_adapter.step(truth, motion)
+            if self.adapter is not None:
+                lower, upper = self.adapter.step(truth, motion, std)
         return Forecast(
             action_proba=proba,
             motion=motion,

@@ -1,10 +1,11 @@
-"""AdaptiveIntervals and backtest: intervals that adapt per horizon step as the truth arrives."""
+"""AdaptiveIntervals, AdaptiveForecast and backtest: intervals and forecasts that adapt per horizon
+step as the truth arrives."""
 
 import numpy as np
 import pytest
 from scipy.stats import norm
 
-from sklearn_gmoe.adaptation import AdaptiveIntervals, backtest, interval_coverage
+from sklearn_gmoe.adaptation import AdaptiveForecast, AdaptiveIntervals, backtest, interval_coverage
 from sklearn_gmoe.online import OnlinePredictor
 from sklearn_gmoe.uncertainty import LEVELS, half_width
 
@@ -16,6 +17,7 @@ class NormalModel:
     def __init__(self, horizon=3, n_targets=4):
         quantiles = norm.ppf(0.5 + 0.5 * np.minimum(LEVELS, 1 - 1e-6))
         self.interval_quantiles_ = np.repeat(quantiles[:, None], horizon, axis=1)
+        self.horizon = horizon
         self.target_names_ = np.array([f"target {j}" for j in range(n_targets)])
 
 
@@ -134,12 +136,12 @@ def test_backtest_sees_no_frame_after_its_own(online_models, online_recording):
     before t."""
     X, _ = online_recording
     X = X.iloc[:80]
-    adapter = AdaptiveIntervals(gamma=0.05)
-    first = backtest(online_models["gmoe"], X, adapter=adapter)
+    adapter, forecast_adapter = AdaptiveIntervals(gamma=0.05), AdaptiveForecast(prior=5.0)
+    first = backtest(online_models["gmoe"], X, adapter=adapter, forecast_adapter=forecast_adapter)
     changed = X.copy()
     changed.iloc[41:] = changed.iloc[41:].to_numpy()[::-1] * 3.0
-    second = backtest(online_models["gmoe"], changed, adapter=adapter)
-    for name in ("motion", "std", "lower", "upper", "level"):
+    second = backtest(online_models["gmoe"], changed, adapter=adapter, forecast_adapter=forecast_adapter)
+    for name in ("motion", "static_motion", "std", "lower", "upper", "level"):
         np.testing.assert_array_equal(getattr(first, name)[:41], getattr(second, name)[:41])
         assert not np.array_equal(getattr(first, name)[41:], getattr(second, name)[41:]), name
     assert not np.allclose(first.level[41:], second.level[41:])  # the later truths do count
@@ -152,12 +154,16 @@ def test_backtest_starts_each_recording_afresh_and_keeps_the_calibrated_interval
     model = online_models["gmoe"]
     twice = X.iloc[np.r_[0:60, 0:60]]
     groups = np.repeat([7, 3], 60)
-    result = backtest(model, twice, groups, adapter=AdaptiveIntervals(gamma=0.05))
+    result = backtest(model, twice, groups, adapter=AdaptiveIntervals(gamma=0.05),
+                      forecast_adapter=AdaptiveForecast(prior=5.0))
     assert not np.allclose(result.level[-1], result.level[0])  # the levels moved
-    for name in ("lower", "upper", "level", "truth"):
+    assert not np.allclose(result.motion[59], result.static_motion[59])  # the forecasts too
+    for name in ("motion", "lower", "upper", "level", "truth"):
         np.testing.assert_array_equal(getattr(result, name)[:60], getattr(result, name)[60:])
     np.testing.assert_array_equal(result.recording, groups == 3)
     lower, upper = model.predict_interval(twice, groups, coverage=0.9)
+    np.testing.assert_array_equal(result.static_motion, model.predict(twice, groups))
+    np.testing.assert_allclose(result.motion[[0, 60]], result.static_motion[[0, 60]], rtol=1e-12)  # gain 1
     np.testing.assert_allclose(result.static_lower, lower, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(result.static_upper, upper, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(result.lower[[0, 60]], lower[[0, 60]], rtol=1e-12, atol=1e-12)
@@ -183,9 +189,13 @@ def test_online_adapted_intervals_equal_the_backtest(online_models, online_recor
     estimator = online_models[model]
     X = frames_for(model, online_recording[0])[:70]
     adapter = AdaptiveIntervals(coverage=0.8, gamma=0.05, per_target=True)
-    online = OnlinePredictor(estimator, adapt=adapter)
+    forecast_adapter = AdaptiveForecast(forgetting=0.99)
+    online = OnlinePredictor(estimator, adapt=adapter, adapt_forecast=forecast_adapter)
     forecasts = [online.step(X.iloc[t]) for t in range(len(X))]
-    result = backtest(estimator, X, adapter=adapter)
+    result = backtest(estimator, X, adapter=adapter, forecast_adapter=forecast_adapter)
+    np.testing.assert_allclose(np.stack([f.motion for f in forecasts]), result.motion,
+                               rtol=1e-4, atol=1e-4)
+    assert np.abs(result.motion - result.static_motion).max() > 1e-2  # adapted indeed
     np.testing.assert_allclose(np.stack([f.lower for f in forecasts]), result.lower,
                                rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(np.stack([f.upper for f in forecasts]), result.upper,
@@ -193,6 +203,7 @@ def test_online_adapted_intervals_equal_the_backtest(online_models, online_recor
     np.testing.assert_allclose(online.adapter.state_, 1 - result.level[-1], atol=1e-6)
     assert np.ptp(result.level[:, -1]) > 0.05  # the last step's levels did move
     assert adapter.get_params()["gamma"] == 0.05 and not hasattr(adapter, "state_")  # untouched
+    assert not hasattr(forecast_adapter, "n_frames_")
 
 
 def test_a_model_without_spread_cannot_adapt(online_models, online_recording):
@@ -213,3 +224,100 @@ def test_a_model_without_spread_cannot_adapt(online_models, online_recording):
 def test_parameters_are_checked(params, match):
     with pytest.raises(ValueError, match=match):
         AdaptiveIntervals(**params).start(NormalModel())
+
+
+class ForecastModel:
+    """Stands for a fitted model with ``horizon`` steps and ``n_targets`` targets."""
+
+    def __init__(self, horizon=3, n_targets=2):
+        self.horizon = horizon
+        self.target_names_ = np.array([f"target {j}" for j in range(n_targets)])
+
+
+def overshooting_stream(n_frames, horizon, n_targets, factor=2.0, seed=0):
+    """Random-walk truths (n_frames, n_targets) and forecasts (n_frames, horizon, n_targets)
+    whose change from the last frame is ``factor`` times the true change, exactly (the last
+    forecasts, past the end, forecast no change)."""
+    rng = np.random.default_rng(seed)
+    truth = np.cumsum(rng.standard_normal((n_frames + horizon, n_targets)), axis=0)
+    future = truth[np.arange(n_frames)[:, None] + np.arange(1, horizon + 1)]
+    motion = truth[:n_frames, None] + factor * (future - truth[:n_frames, None])
+    return truth[:n_frames], motion
+
+
+@pytest.mark.parametrize("forgetting", [1.0, 0.9])
+@pytest.mark.parametrize("prior", [0.0, 7.0])
+def test_the_gain_is_the_forgotten_least_squares_fit_shrunk_by_the_prior(forgetting, prior):
+    """Forecast changes twice the true ones: the fit of every step is 1/2, and the gain moves
+    from 1 to 1/2 as the scored forecasts (forgotten) outnumber the prior; the forecast issued
+    is the last frame plus the gain times the model's change."""
+    horizon, n = 4, 30
+    truth, motion = overshooting_stream(n, horizon, n_targets=3)
+    adapter = AdaptiveForecast(forgetting=forgetting, prior=prior).start(ForecastModel(horizon, 3))
+    for t in range(n):
+        adapted = adapter.step(truth[t], motion[t])
+    scored = n - np.arange(1, horizon + 1)  # step k: the forecasts made at 0 ... n - 1 - k
+    np.testing.assert_array_equal(adapter.n_scored_, scored)
+    count = np.array([np.sum(forgetting ** np.arange(s)) for s in scored])[:, None]
+    expected = (count * 0.5 + prior) / (count + prior)
+    np.testing.assert_allclose(adapter.gain_, np.broadcast_to(expected, (horizon, 3)), rtol=1e-12)
+    np.testing.assert_allclose(adapted, truth[-1] + expected * (motion[-1] - truth[-1]), rtol=1e-12)
+
+
+def test_the_gain_of_step_k_moves_k_frames_after_the_first_forecast():
+    """A forecast is scored only when the frame it forecasts arrives: after k frames, the
+    steps 1 ... k - 1 have learned, the others still give the model's forecast."""
+    horizon = 5
+    truth, motion = overshooting_stream(20, horizon, n_targets=2)
+    adapter = AdaptiveForecast(prior=0.0).start(ForecastModel(horizon, 2))
+    for k in range(1, horizon + 1):
+        adapted = adapter.step(truth[k - 1], motion[k - 1])
+        np.testing.assert_allclose(adapter.gain_[: k - 1], 0.5, rtol=1e-12)
+        np.testing.assert_array_equal(adapter.gain_[k - 1 :], 1.0)
+        np.testing.assert_allclose(adapted[k - 1 :], motion[k - 1, k - 1 :], rtol=1e-12)
+    adapter.reset()
+    np.testing.assert_allclose(adapter.step(truth[0], motion[0]), motion[0], rtol=1e-12)
+
+
+def test_a_forecast_that_moves_nothing_keeps_gain_one():
+    """A target whose forecast never changes (S_xx = 0) keeps the model's forecast, gain 1."""
+    truth, motion = overshooting_stream(10, 2, n_targets=2)
+    motion[:, :, 1] = truth[:, None, 1]
+    adapter = AdaptiveForecast(prior=0.0).start(ForecastModel(2, 2))
+    for t in range(10):
+        adapted = adapter.step(truth[t], motion[t])
+    np.testing.assert_array_equal(adapter.gain_[:, 1], 1.0)
+    np.testing.assert_array_equal(adapted[:, 1], truth[-1, 1])
+
+
+def test_backtest_without_intervals_adapts_the_forecasts_of_any_model(online_models,
+                                                                     online_recording):
+    X = online_recording[0].to_numpy()[:80]
+    lstm = online_models["lstm-array"]
+    result = backtest(lstm, X, adapter=False, forecast_adapter=True)
+    assert result.lower is None and result.std is None and result.level is None
+    np.testing.assert_array_equal(result.static_motion, lstm.predict(X))
+    assert not np.allclose(result.motion[40:], result.static_motion[40:])
+    # the errors it reports, per step, over the forecasts whose frame is in the recording
+    for adapted, motion in ((True, result.motion), (False, result.static_motion)):
+        expected = [np.abs(result.truth[k:] - motion[:-k, k - 1]).mean() for k in range(1, lstm.horizon + 1)]
+        np.testing.assert_allclose(result.mae(adapted=adapted), expected, rtol=1e-12)
+        late = [np.abs(result.truth[10 + k:] - motion[10:-k, k - 1]).mean() for k in range(1, lstm.horizon + 1)]
+        np.testing.assert_allclose(result.mae(burn_in=10, adapted=adapted), late, rtol=1e-12)
+
+
+@pytest.mark.parametrize("params, match", [
+    (dict(forgetting=0.0), r"forgetting must be in \(0, 1\], got 0.0"),
+    (dict(forgetting=1.5), r"forgetting must be in \(0, 1\], got 1.5"),
+    (dict(prior=-1.0), "prior must be a number of pseudo-forecasts >= 0, got -1.0"),
+])
+def test_forecast_adaptation_parameters_are_checked(params, match):
+    with pytest.raises(ValueError, match=match):
+        AdaptiveForecast(**params).start(ForecastModel())
+
+
+def test_the_options_of_the_online_predictor_are_checked(online_models):
+    with pytest.raises(ValueError, match="adapt_forecast must be True, False or an AdaptiveForecast, got 'yes'"):
+        OnlinePredictor(online_models["gmoe"], adapt_forecast="yes")
+    with pytest.raises(ValueError, match="forecast_adapter must be True, False or an AdaptiveForecast"):
+        backtest(online_models["gmoe"], np.zeros((5, 3)), forecast_adapter=AdaptiveIntervals())
