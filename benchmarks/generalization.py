@@ -29,13 +29,16 @@ Synthetic recordings last ``--duration`` seconds (120; 30 with ``--quick``), eac
 ``random_state``, so that no test recording repeats a training one's actions.
 
 Columns: the 1 s MAE (mean over the 25 steps), the MAE at 40 ms, 200 ms and 1 s, how many of the
-25 steps are worse than zero velocity (``>zv``), the next frame's action accuracy, the
+25 steps are worse than zero velocity (``>zv``), the 1 s MAE of the forecasts adapted online
+(``adMAE``: ``backtest`` with ``forecast_adapter=True``, on the same frames, from the first frame
+of each test recording), the next frame's action accuracy, the
 anticipation (accuracy at ``t+k`` over the forecasts whose true action at ``t+k`` differs from
 the one at ``t``, mean over ``k``; 0 for "current action continues" by construction), the
 coverage of the 50 % and 90 % intervals of ``predict_interval`` (models with
 ``uncertainty=True``) and, with ``sklearn_gmoe.adaptation`` installed, the coverage of its
-adaptive conformal intervals (``backtest``, after a 10 s burn-in in each test recording, on
-every forecast with its horizon in the recording). Below each table: the models that beat zero
+adaptive conformal intervals around the adapted forecasts (``backtest``, as
+``OnlinePredictor(adapt=True, adapt_forecast=True)``, after a 10 s burn-in in each test
+recording, on every forecast with its horizon in the recording). Below each table: the models that beat zero
 velocity at every step and ridge on the change over 1 s.
 
 Rows (``--models``, substrings): the default ``GMoERegressorClassifier``, the one with
@@ -85,7 +88,7 @@ DEFAULT = NETWORKS["GMoE (default)"](0)
 VALIDATION, MODE = DEFAULT.validation_fraction, getattr(DEFAULT, "validation", "time")
 ADAPTATION = importlib.util.find_spec("sklearn_gmoe.adaptation") is not None
 SETTINGS = ("sessions", "loro", "subjects", "within")
-KEYS = ("mae", "accuracy", "anticipation", "cov50", "cov90", "ad50", "ad90")
+KEYS = ("mae", "admae", "accuracy", "anticipation", "cov50", "cov90", "ad50", "ad90")
 
 
 class Stack:
@@ -136,12 +139,15 @@ class Stack:
         return self.test_stack.samples(None, window)
 
 
-def scores(test, motion=None, actions=None, intervals=None, adapted=None):
+def scores(test, motion=None, actions=None, intervals=None, adapted=None, adapted_motion=None):
     """The columns of one row on ``test`` (samples): ``actions`` (n, horizon) or (n,) codes,
-    ``intervals`` {coverage: (lower, upper)} standardized, ``adapted`` {coverage: value}."""
+    ``intervals`` {coverage: (lower, upper)} standardized, ``adapted`` {coverage: value},
+    ``adapted_motion`` the online-adapted forecasts, standardized."""
     out = dict.fromkeys(KEYS)
     if motion is not None:
         out["mae"] = np.abs(motion - test["motion"]).mean(axis=(0, 2))
+    if adapted_motion is not None:
+        out["admae"] = float(np.abs(adapted_motion - test["motion"]).mean())
     if actions is not None:
         actions = actions if actions.ndim == 2 else actions[:, None]
         out["accuracy"] = float(np.mean(actions[:, 0] == test["actions"][:, 0]))
@@ -191,16 +197,19 @@ def network_rows(label, train, tests, seed, max_epochs):
     test, out = stack.samples(None, 1), {}
     for name, groups in sets.items():
         keep = np.isin(test["group"], groups)
-        adapted = {}
-        if ADAPTATION and intervals:
+        adapted, adapted_motion = {}, None
+        if ADAPTATION and intervals:  # as OnlinePredictor(adapt=..., adapt_forecast=True)
             from sklearn_gmoe.adaptation import AdaptiveIntervals, backtest
-            rows = np.isin(stack.groups, groups)
+            rows = np.flatnonzero(np.isin(stack.groups, groups))
             for c in COVERAGES:
-                result = backtest(est, stack.X[rows], stack.groups[rows], adapter=AdaptiveIntervals(coverage=c))
+                result = backtest(est, stack.X.iloc[rows], stack.groups[rows],
+                                  adapter=AdaptiveIntervals(coverage=c), forecast_adapter=True)
                 covered = result.coverage(BURN_IN)  # NaN: a recording shorter than the burn-in
                 adapted[c] = None if np.isnan(covered).all() else float(np.nanmean(covered))
+            adapted_motion = (result.motion[np.searchsorted(rows, t[keep])] - mean) / scale
         out[name] = scores({k: v[keep] for k, v in test.items()}, motion[keep], codes[keep],
-                           {c: (lo[keep], up[keep]) for c, (lo, up) in intervals.items()}, adapted)
+                           {c: (lo[keep], up[keep]) for c, (lo, up) in intervals.items()}, adapted,
+                           adapted_motion)
     return out, note
 
 
@@ -252,14 +261,15 @@ def evaluate(train_recordings, test_sets, args):
 def print_table(title, rows):
     print(f"\n{title}")
     header = (f"{'model':24s} {'1 s MAE':>7s} " + " ".join(f"{s * 40:>4d}ms" for s in STEPS)
-              + f" {'>zv':>3s} {'acc':>5s} {'antic':>5s} {'cov50':>5s} {'cov90':>5s} {'ad50':>5s} {'ad90':>5s}  note")
+              + f" {'>zv':>3s} {'adMAE':>6s} {'acc':>5s} {'antic':>5s} {'cov50':>5s} {'cov90':>5s} {'ad50':>5s} {'ad90':>5s}  note")
     print(header + "\n" + "-" * len(header))
     zv = rows["zero velocity"][0]["mae"]
     for label, (r, note) in rows.items():
         mae = r["mae"]
         cells = (f"{mae.mean():7.4f} " + " ".join(f"{mae[s - 1]:6.4f}" for s in STEPS) + f" {int((mae > zv).sum()):3d}"
                  if mae is not None else " ".join(f"{'—':>{w}s}" for w in (7, 6, 6, 6, 3)))
-        rest = " ".join(f"{r[k]:5.3f}" if r[k] is not None else f"{'—':>5s}" for k in KEYS[1:])
+        rest = (f"{r['admae']:6.4f} " if r["admae"] is not None else f"{'—':>6s} ") + " ".join(
+            f"{r[k]:5.3f}" if r[k] is not None else f"{'—':>5s}" for k in KEYS[2:])
         print(f"{label:24s} {cells} {rest}  {note}", flush=True)
     if "ridge on the change" in rows:
         bar = rows["ridge on the change"][0]["mae"].mean()
