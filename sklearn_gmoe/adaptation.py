@@ -38,6 +38,13 @@ __all__ = ["AdaptiveForecast", "AdaptiveIntervals", "Backtest", "backtest", "int
 METHODS = ("aci", "quantile")
 
 
+def made_slots(horizon):
+    """Ring buffers of the pending forecasts, one slot per frame made (``frame % horizon``):
+    for the newest frame in slot ``r``, the slots of the forecasts made 1 ... ``horizon``
+    frames before it, ``(r - k) % horizon``."""
+    return [(r - np.arange(1, horizon + 1)) % horizon for r in range(horizon)]
+
+
 class AdaptiveIntervals(BaseEstimator):
     """Prediction intervals whose level adapts, per horizon step, to the misses observed so far.
 
@@ -154,10 +161,7 @@ class AdaptiveIntervals(BaseEstimator):
         self._q0 = q0 if self.per_target else q0[:, None]
         self._static = np.broadcast_to(self._q0, (self.horizon_, self.n_targets_)).copy()
         self.initial_ = np.full(shape, 1.0 - self.coverage) if self.method == "aci" else q0.copy()
-        h = self.horizon_
-        # the ring slot of the forecast made k frames before a frame in slot r: (r - k) % h
-        self._made = [(r - np.arange(1, h + 1)) % h for r in range(h)]
-        self._steps = np.arange(h)
+        self._made, self._steps = made_slots(self.horizon_), np.arange(self.horizon_)
         self.reset()
         return self
 
@@ -319,7 +323,9 @@ class AdaptiveForecast(BaseEstimator):
     Notes
     -----
     Chosen on the shared lifting logs, trained on one and forecasting the other
-    (``benchmarks/generalization.py``): the gain lowered the 1 s MAE by 3 to 5 %. A recursive
+    (``benchmarks/generalization.py``): the gain lowered the 1 s MAE by 4 to 6 % (by 4 % on new
+    synthetic subjects); forgettings of 0.995 to 0.999 and priors of 30 to 300 did as well to
+    within 1 %. A recursive
     least-squares update of the whole linear path (one coefficient per input value) was
     measured too and did worse than no adaptation: a recording of a minute or two is too short
     to fit hundreds of coefficients per target.
@@ -366,10 +372,7 @@ class AdaptiveForecast(BaseEstimator):
         if hasattr(estimator, "steps"):
             estimator = split_pipeline(estimator)[1]
         self.horizon_, self.n_targets_ = int(estimator.horizon), len(estimator.target_names_)
-        h = self.horizon_
-        # the ring slot of the forecast made k frames before a frame in slot r: (r - k) % h
-        self._made = [(r - np.arange(1, h + 1)) % h for r in range(h)]
-        self._steps = np.arange(h)
+        self._made, self._steps = made_slots(self.horizon_), np.arange(self.horizon_)
         self.reset()
         return self
 
@@ -454,7 +457,7 @@ class Backtest(NamedTuple):
     Attributes
     ----------
     motion : ndarray of shape (n_frames, horizon, n_targets)
-        The forecast: adapted with ``forecast``, else ``predict(X)``.
+        The forecast: adapted with ``forecast_adapter``, else ``predict(X)``.
     std : ndarray of shape (n_frames, horizon, n_targets) or None
         Its standard deviation (``predict(X, return_std=True)``); None without intervals.
     lower, upper : ndarray of shape (n_frames, horizon, n_targets) or None
@@ -471,7 +474,7 @@ class Backtest(NamedTuple):
     recording : ndarray of shape (n_frames,)
         Number of each frame's recording (0, 1, ... in order of appearance).
     static_motion : ndarray of shape (n_frames, horizon, n_targets)
-        The model's forecast, ``predict(X)`` (``motion`` itself without ``forecast``).
+        The model's forecast, ``predict(X)`` (``motion`` itself without ``forecast_adapter``).
     """
 
     motion: np.ndarray

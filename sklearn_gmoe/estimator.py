@@ -18,7 +18,7 @@ from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features
 from .preprocessing import forecast_windows
 from .network import GMoENetwork, LSTMNetwork
 from .windows import WindowDataset
-from .uncertainty import calibrate, fit_spread, initialize_spread
+from .uncertainty import SPREAD_LR, calibrate, fit_spread, initialize_spread
 
 __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "LINEAR_WINDOWS"]
 
@@ -243,9 +243,12 @@ class GMoERegressorClassifier(ForecastNet):
         loss as ``train_motion_mae`` (``"mse"``: ``train_motion_mse``, ``"huber"``:
         ``train_motion_huber``); ``evaluate`` reports Table I's ``mse`` whatever the training
         error.
-    gate_lr : float or None, default=1e-3
-        Initial learning rate of the gate; the experts learn at ``lr``. The gate classifies
-        from scratch and needs the larger steps; the experts only correct the linear path. None:
+    gate_lr : float or None, default=3e-4
+        Initial learning rate of the gate's dense layers; the experts learn at ``lr`` (and the
+        spreads, trained after them, at :data:`~sklearn_gmoe.uncertainty.SPREAD_LR`). The dense layers correct the gate's logistic path. The paper's
+        1e-3 classified a new synthetic subject's next action worse (0.92 to 0.98 over seeds
+        0-2, against 0.98 to 0.99 at 3e-4; ``benchmarks/generalization.py``): in the few epochs
+        early stopping allows, the larger steps fit the training subjects' postures. None:
         ``lr`` for all.
     uncertainty : bool, default=True
         The experts also forecast the spread of their forecast (a Laplace scale with
@@ -352,7 +355,7 @@ class GMoERegressorClassifier(ForecastNet):
         Cs=(0.01, 0.1, 1.0),
         mixture="cooperative",
         motion_loss="l1",
-        gate_lr=1e-3,
+        gate_lr=3e-4,
         uncertainty=True,
         scale_floor=0.1,
         refit=True,
@@ -579,7 +582,7 @@ class GMoERegressorClassifier(ForecastNet):
         self.std_scale_ = self.interval_quantiles_ = self.spread_history_ = None
         if self.uncertainty:
             self.spread_history_ = fit_spread(
-                self.module_, train, valid, spread=self._spread(), lr=self.gate_lr or self.lr,
+                self.module_, train, valid, spread=self._spread(), lr=SPREAD_LR,
                 batch_size=self.batch_size, max_epochs=self.max_epochs, patience=self.patience,
                 device=self.device)
             self.std_scale_, self.interval_quantiles_ = calibrate(self.module_, valid, self.device)

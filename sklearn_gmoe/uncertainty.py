@@ -17,10 +17,13 @@ import torch
 from .network import GuidedLoss
 from .windows import PREDICT_CHUNK, forward_chunks
 
-__all__ = ["LEVELS", "has_spread", "initialize_spread", "fit_spread", "calibrate", "half_width"]
+__all__ = ["LEVELS", "SPREAD_LR", "has_spread", "initialize_spread", "fit_spread", "calibrate", "half_width"]
 
 #: Levels of the quantiles kept for prediction intervals (``interval_quantiles_``).
 LEVELS = np.linspace(0.0, 1.0, 101)
+
+#: Initial learning rate of the spreads' training (:func:`fit_spread`).
+SPREAD_LR = 1e-3
 
 
 def has_spread(estimator):
