@@ -244,12 +244,12 @@ class GMoERegressorClassifier(ForecastNet):
         ``train_motion_huber``); ``evaluate`` reports Table I's ``mse`` whatever the training
         error.
     gate_lr : float or None, default=3e-4
-        Initial learning rate of the gate's dense layers; the experts learn at ``lr`` (and the
-        spreads, trained after them, at :data:`~sklearn_gmoe.uncertainty.SPREAD_LR`). The dense layers correct the gate's logistic path. The paper's
-        1e-3 classified a new synthetic subject's next action worse (0.92 to 0.98 over seeds
-        0-2, against 0.98 to 0.99 at 3e-4; ``benchmarks/generalization.py``): in the few epochs
-        early stopping allows, the larger steps fit the training subjects' postures. None:
-        ``lr`` for all.
+        Initial learning rate of the gate's dense layers, which correct its logistic path; the
+        experts learn at ``lr``, and the spreads, trained after them, at
+        :data:`~sklearn_gmoe.uncertainty.SPREAD_LR`. The paper's 1e-3 classified a new
+        synthetic subject's next action worse (0.92 to 0.98 over seeds 0-2, against 0.98 to
+        0.99 at 3e-4; ``benchmarks/generalization.py``): in the few epochs early stopping
+        allows, the larger steps fit the training subjects' postures. None: ``lr`` for all.
     uncertainty : bool, default=True
         The experts also forecast the spread of their forecast (a Laplace scale with
         ``motion_loss="l1"``, a Gaussian one otherwise: the distributions whose likelihood the
