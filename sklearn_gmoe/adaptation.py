@@ -38,14 +38,25 @@ __all__ = ["AdaptiveForecast", "AdaptiveIntervals", "Backtest", "backtest", "int
 METHODS = ("aci", "quantile")
 
 
-def made_slots(horizon):
-    """Ring buffers of the pending forecasts, one slot per frame made (``frame % horizon``):
-    for the newest frame in slot ``r``, the slots of the forecasts made 1 ... ``horizon``
-    frames before it, ``(r - k) % horizon``."""
-    return [(r - np.arange(1, horizon + 1)) % horizon for r in range(horizon)]
+class _PendingForecasts:
+    """The ring of a forecast adaptation's pending forecasts, one slot per frame made
+    (``frame % horizon``), and which of them land on the newest frame."""
+
+    def _start_ring(self):
+        h = self.horizon_
+        # for the newest frame in slot r, the slots of the forecasts made 1 ... h frames before
+        self._made = [(r - np.arange(1, h + 1)) % h for r in range(h)]
+        self._steps = np.arange(h)
+
+    def _landing(self):
+        """``(m, slots)``: the forecasts of steps 1 ... m land on the newest frame, made in
+        these slots (m = 0 on a recording's first frame)."""
+        t, h = self.n_frames_, self.horizon_
+        m = min(t, h)
+        return m, self._made[t % h][:m]
 
 
-class AdaptiveIntervals(BaseEstimator):
+class AdaptiveIntervals(_PendingForecasts, BaseEstimator):
     """Prediction intervals whose level adapts, per horizon step, to the misses observed so far.
 
     Every frame, :meth:`step` takes the truth of the newest frame, scores with it the intervals
@@ -161,7 +172,7 @@ class AdaptiveIntervals(BaseEstimator):
         self._q0 = q0 if self.per_target else q0[:, None]
         self._static = np.broadcast_to(self._q0, (self.horizon_, self.n_targets_)).copy()
         self.initial_ = np.full(shape, 1.0 - self.coverage) if self.method == "aci" else q0.copy()
-        self._made, self._steps = made_slots(self.horizon_), np.arange(self.horizon_)
+        self._start_ring()
         self.reset()
         return self
 
@@ -226,12 +237,11 @@ class AdaptiveIntervals(BaseEstimator):
         truth : ndarray of shape (n_targets,)
             The target channels of the newest frame, in the units of the forecasts.
         """
-        t, h = self.n_frames_, self.horizon_
-        if t == 0:
+        m, made = self._landing()
+        if m == 0:
             return
-        m = min(t, h)
         rows = slice(0, m)  # step k's forecast, made at t - k
-        block = self._pending[self._made[t % h][:m], :, self._steps[:m]]  # (steps, 3, targets)
+        block = self._pending[made, :, self._steps[:m]]  # (steps, 3, targets)
         miss = np.abs(truth - block[:, 0])[:, None] > block[:, 1:]  # (steps, 2, targets)
         missed = miss.sum(axis=2)
         self.n_scored_[rows] += 1
@@ -271,7 +281,7 @@ class AdaptiveIntervals(BaseEstimator):
         return self.issue(motion, std)
 
 
-class AdaptiveForecast(BaseEstimator):
+class AdaptiveForecast(_PendingForecasts, BaseEstimator):
     """Forecasts whose change from the last frame adapts, per horizon step and target, to the
     truths observed so far.
 
@@ -372,7 +382,7 @@ class AdaptiveForecast(BaseEstimator):
         if hasattr(estimator, "steps"):
             estimator = split_pipeline(estimator)[1]
         self.horizon_, self.n_targets_ = int(estimator.horizon), len(estimator.target_names_)
-        self._made, self._steps = made_slots(self.horizon_), np.arange(self.horizon_)
+        self._start_ring()
         self.reset()
         return self
 
@@ -401,11 +411,9 @@ class AdaptiveForecast(BaseEstimator):
         truth : ndarray of shape (n_targets,)
             The target channels of the newest frame, in the units of the forecasts.
         """
-        t, h = self.n_frames_, self.horizon_
-        if t == 0:
+        m, made = self._landing()  # step k's forecast, made at t - k
+        if m == 0:
             return
-        m = min(t, h)  # step k's forecast, made at t - k
-        made = self._made[t % h][:m]
         squares, products = self._pair[:, :m]  # of the forecast change and the true change
         squares[:] = self._changes[made, self._steps[:m]]
         np.subtract(truth, self._last[made], out=products)
