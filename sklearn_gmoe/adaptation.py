@@ -445,8 +445,9 @@ class AdaptiveForecast(_PendingForecasts, BaseEstimator):
         -------
         motion : ndarray of shape (horizon, n_targets)
         """
-        change = np.subtract(motion, last, out=self._changes[self.n_frames_ % self.horizon_])
-        self._last[self.n_frames_ % self.horizon_] = last
+        slot = self.n_frames_ % self.horizon_
+        change = np.subtract(motion, last, out=self._changes[slot])
+        self._last[slot] = last
         self.n_frames_ += 1
         out = np.multiply(self._gain, change)
         out += last
@@ -645,10 +646,9 @@ def backtest(estimator, X, groups=None, *, adapter=None, forecast_adapter=None):
     """
     adapter = fresh_adapter(True if adapter is None else adapter, AdaptiveIntervals, "adapter")
     forecaster = fresh_adapter(forecast_adapter, AdaptiveForecast, "forecast_adapter")
-    if adapter is not None:
-        adapter.start(estimator)
-    if forecaster is not None:
-        forecaster.start(estimator)
+    adapters = [a for a in (forecaster, adapter) if a is not None]
+    for each in adapters:
+        each.start(estimator)
     transformers, net = split_pipeline(estimator)
     Xt = X if transformers is None else transformers.transform(X)
     static, std = net.predict(Xt, groups, return_std=True) if adapter is not None else (net.predict(Xt, groups), None)
@@ -663,9 +663,8 @@ def backtest(estimator, X, groups=None, *, adapter=None, forecast_adapter=None):
         to_level = (lambda s: 1.0 - s) if adapter.method == "aci" else (lambda s: s)
     for t in range(n):
         if position[t] == 0:
-            for each in (adapter, forecaster):
-                if each is not None:
-                    each.reset()
+            for each in adapters:
+                each.reset()
         if forecaster is not None:
             motion[t] = forecaster.step(truth[t], static[t])
         if adapter is not None:
