@@ -6,7 +6,7 @@
     gmoe train LOG [LOG ...] [--mass KG] [--window N] [--horizon N] [--out model.safetensors]
     gmoe evaluate MODEL LOG [LOG ...]
     gmoe predict MODEL LOG [--out predictions.csv] [--steps 1,5,10,15,20,25|all] [--std]
-    gmoe replay MODEL LOG [--rate 25]
+    gmoe replay MODEL LOG [--rate 25] [--adapt] [--adapt-forecast]
 
 Logs are the paper's format (see :func:`sklearn_gmoe.datasets.load_recording`). Errors in the
 input (a missing file, a log in another format, a file that is not a model) print one line
@@ -570,7 +570,8 @@ def _replay(args):
     model = _load_model(args.model)
     X, y, _ = _load_logs([args.log], labels=False)
     try:
-        replay(model, X, y, rate=args.rate, file=sys.stdout)
+        replay(model, X, y, rate=args.rate, file=sys.stdout, adapt=args.adapt,
+               adapt_forecast=args.adapt_forecast)
     except ValueError as error:
         raise UsageError(str(error)) from None
     return 0
@@ -720,6 +721,13 @@ def _parser():
     replay.add_argument("--rate", type=float, default=25.0,
                         help="frames per second (default 25, the logs' rate; 0: as fast as "
                              "possible)")
+    replay.add_argument("--adapt", action="store_true",
+                        help="adapt the 90%% prediction intervals online to the misses so far "
+                             "and report their coverage (a model with uncertainty)")
+    replay.add_argument("--adapt-forecast", action="store_true",
+                        help="adapt the forecasts online: scale each step's change from the "
+                             "last frame by a gain fitted on the truths so far, and report "
+                             "the gains")
     replay.set_defaults(run=_replay)
     return parser
 

@@ -14,7 +14,8 @@ from .validation import check_labels
 __all__ = ["replay"]
 
 
-def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, hold=3, adapt=False):
+def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, hold=3, adapt=False,
+           adapt_forecast=False):
     """Stream a logged recording frame by frame through an :class:`OnlinePredictor`.
 
     As the paper's online pipeline streamed the sensor data to the network, the frames of ``X``
@@ -23,7 +24,8 @@ def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, ho
     the next frame (when ``y`` is given) and the time the step took. So that the terminal stays
     readable a line is printed when the predicted action changes (and has held for ``hold``
     frames), and every ``every`` seconds; a summary of the latencies ends the output, and with
-    ``adapt`` the coverage of the adapted prediction intervals.
+    ``adapt`` the coverage of the adapted prediction intervals, with ``adapt_forecast`` the gains
+    the forecasts' changes ended with.
 
     Parameters
     ----------
@@ -50,6 +52,9 @@ def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, ho
     adapt : bool or AdaptiveIntervals, default=False
         Adapt the prediction intervals online (``OnlinePredictor(estimator, adapt=adapt)``);
         a predictor given as ``estimator`` keeps its own ``adapt``.
+    adapt_forecast : bool or AdaptiveForecast, default=False
+        Adapt the forecasts online (``OnlinePredictor(estimator, adapt_forecast=...)``); a
+        predictor given as ``estimator`` keeps its own.
 
     Returns
     -------
@@ -61,7 +66,9 @@ def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, ho
         adapting predictor, ``adapted_coverage`` and ``calibrated_coverage``: the share of the
         true values (all targets and horizon steps of the forecasts whose truth arrived) inside
         the adapted intervals and inside the calibrated ones of the same coverage, and
-        ``coverage``, the adaptation's target.
+        ``coverage``, the adaptation's target; with a predictor that adapts its forecasts,
+        ``forecast_gain``, the median over the targets of each horizon step's gain at the end
+        (``(horizon,)``; below 1 where the forecast changes were shrunk toward zero velocity).
 
     See Also
     --------
@@ -82,7 +89,7 @@ def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, ho
     if isinstance(estimator, OnlinePredictor):
         predictor = estimator
     else:
-        predictor = OnlinePredictor(estimator, adapt=adapt)
+        predictor = OnlinePredictor(estimator, adapt=adapt, adapt_forecast=adapt_forecast)
     predictor.reset()
     frames, times = _replay_frames(predictor, X)
     n_frames = len(frames)
@@ -161,6 +168,8 @@ def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, ho
         summary["coverage"] = adapter.coverage
         summary["adapted_coverage"] = float(adapter.n_covered_.sum() / values)
         summary["calibrated_coverage"] = float(adapter.n_covered_static_.sum() / values)
+    if predictor.forecast_adapter is not None:
+        summary["forecast_gain"] = np.median(predictor.forecast_adapter.gain_, axis=1)
     line = (
         f"{n_frames} steps: median {summary['median_ms']:.2f} ms, p99 {summary['p99_ms']:.2f} ms, "
         f"max {summary['max_ms']:.2f} ms a step"
@@ -181,6 +190,13 @@ def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, ho
             f"The adapted {100 * summary['coverage']:g}% intervals held "
             f"{100 * summary['adapted_coverage']:.1f}% of the true values (calibrated ones: "
             f"{100 * summary['calibrated_coverage']:.1f}%)."
+        )
+    if "forecast_gain" in summary:
+        gain = summary["forecast_gain"]
+        out(
+            f"The forecast changes from the last frame ended scaled by a median gain of "
+            f"{gain[0]:.2f} at the first step and {gain[-1]:.2f} at the last (1: as the model "
+            f"forecasts; below 1: toward zero velocity)."
         )
     return summary
 

@@ -352,6 +352,22 @@ def test_replay_streams_a_log(model_file, logs, capsys):
     assert printed[-1].startswith("The predicted next action was the measured one at")
 
 
+def test_replay_adapts_when_asked(model_file, logs, capsys):
+    argv = ["replay", str(model_file), str(logs[1]), "--rate", "0", "--quiet"]
+    assert main([*argv, "--adapt", "--adapt-forecast"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    # the summary of replay with both adaptations: interval coverage, then the forecast gains
+    X, y = load_recording(logs[1])
+    expected = io.StringIO()
+    replay(load(model_file), X, y, rate=None, file=expected, adapt=True, adapt_forecast=True)
+    assert printed[-2:] == expected.getvalue().splitlines()[-2:]
+    assert printed[-2].startswith("The adapted 90% intervals held")
+    assert printed[-1].startswith("The forecast changes from the last frame ended scaled")
+    assert main(argv) == 0  # without the options, neither line
+    assert not any(line.startswith(("The adapted", "The forecast changes"))
+                   for line in capsys.readouterr().out.splitlines())
+
+
 def test_missing_files_are_one_line_errors(model_file, logs, capsys, tmp_path):
     for argv in (["evaluate", str(tmp_path / "none.joblib"), str(logs[0])],
                  ["evaluate", str(model_file), str(tmp_path / "none.txt")],

@@ -218,3 +218,27 @@ def test_replay_reports_the_coverage_of_the_adapted_intervals(online_models, onl
         f"values (calibrated ones: {100 * summary['calibrated_coverage']:.1f}%)."
     )
     assert "adapted_coverage" not in replay(estimator, X.iloc[:10], rate=None, file=None)
+
+
+def test_replay_reports_the_gains_of_the_adapted_forecasts(online_models, online_recording):
+    from sklearn_gmoe.adaptation import AdaptiveForecast
+    from sklearn_gmoe.online import OnlinePredictor
+
+    X = online_recording[0].iloc[:120]
+    estimator = online_models["gmoe"]
+    adapter = AdaptiveForecast(prior=5.0)
+    out = io.StringIO()
+    summary = replay(estimator, X, rate=None, file=out, adapt_forecast=adapter)
+    # the gains a predictor adapting the same way ends with, after the same frames
+    online = OnlinePredictor(estimator, adapt_forecast=adapter)
+    for t in range(len(X)):
+        online.step(X.iloc[t])
+    gain = np.median(online.forecast_adapter.gain_, axis=1)
+    assert not np.allclose(gain, 1.0)  # the forecasts did adapt
+    np.testing.assert_allclose(summary["forecast_gain"], gain, rtol=1e-12)
+    assert out.getvalue().splitlines()[-1] == (
+        f"The forecast changes from the last frame ended scaled by a median gain of "
+        f"{gain[0]:.2f} at the first step and {gain[-1]:.2f} at the last (1: as the model "
+        f"forecasts; below 1: toward zero velocity)."
+    )
+    assert "forecast_gain" not in replay(estimator, X.iloc[:10], rate=None, file=None)
