@@ -26,6 +26,10 @@ __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "
 #: when held-out recordings can judge them: up to 0.6 s at 25 Hz.
 LINEAR_WINDOWS = (5, 10, 15)
 
+# ``Cs="auto"``: the gate's inverse penalties tried on one recording's time tail, and the one
+# used with validation by recordings (see the parameter).
+_TIME_CS, _RECORDINGS_CS = (0.01, 0.1, 1.0), (0.1,)
+
 
 _COMMON_PARAMETERS = """
     window : int, default={window}
@@ -229,11 +233,19 @@ class GMoERegressorClassifier(ForecastNet):
         (their last layer starts at zero). "logistic": fitted before the networks train, as a
         multinomial logistic regression of the action at each horizon step on the window, with
         the inverse penalty ``C`` of each step from ``Cs``, chosen by the cross-entropy on the
-        validation part (the middle of ``Cs`` without one); then kept fixed. None: the gate's
-        dense layers alone (the paper).
-    Cs : tuple of float, default=(0.01, 0.1, 1)
+        validation part (the middle of ``Cs`` without one); then kept fixed (``gate_C_``).
+        None: the gate's dense layers alone (the paper).
+    Cs : tuple of float or "auto", default="auto"
         Inverse penalties tried for the gate's linear path, as ``C`` of
-        :class:`~sklearn.linear_model.LogisticRegression`.
+        :class:`~sklearn.linear_model.LogisticRegression`; a single one is used at every step.
+        "auto": with validation by recordings (``validation_ == "recordings"``), 0.1 at every
+        step; otherwise each step's choice of 0.01, 0.1 and 1. Leaving out each synthetic
+        subject in turn, the cross-entropy chose 0.01 from the fifth step on, and the gate's
+        dense layers, left to learn those steps, then told a new person's next action worse:
+        0.884 over four held-out subjects, against 0.985 with 0.1 at every step (a random
+        forest: 0.991). Within one real log the choice by step forecast the motion better (the
+        2022-04-19 log: 1 s MAE 0.267 against 0.271; ``benchmarks/generalization.py``,
+        ``benchmarks/quality.py``).
     mixture : {{"cooperative", "competitive"}}, default="cooperative"
         The motion loss ``L2``: the error of the mixture (the paper's), or each expert's own
         error weighted by its gate probability (see :class:`~sklearn_gmoe.network.GuidedLoss`).
@@ -324,7 +336,7 @@ class GMoERegressorClassifier(ForecastNet):
         "alphas": [tuple, list],
         "linear_window": [Interval(numbers.Integral, 1, None, closed="left"), StrOptions({"auto"})],
         "linear_gate": [StrOptions({"logistic"}), None],
-        "Cs": [tuple, list],
+        "Cs": [tuple, list, StrOptions({"auto"})],
         "mixture": [StrOptions({"cooperative", "competitive"})],
         "motion_loss": [StrOptions({"mse", "l1", "huber"})],
         "gate_lr": [Interval(numbers.Real, 0, None, closed="neither"), None],
@@ -352,7 +364,7 @@ class GMoERegressorClassifier(ForecastNet):
         alphas=(3e3, 1e4, 3e4, 1e5),
         linear_window="auto",
         linear_gate="logistic",
-        Cs=(0.01, 0.1, 1.0),
+        Cs="auto",
         mixture="cooperative",
         motion_loss="l1",
         gate_lr=3e-4,
@@ -535,6 +547,8 @@ class GMoERegressorClassifier(ForecastNet):
         training windows only, so that early stopping still sees new windows); with ``chosen``,
         refitted on ``train`` with the penalties chosen before."""
         alphas, Cs, step_C = self.alphas, self.Cs, None
+        if Cs == "auto":  # see the parameter
+            Cs = _RECORDINGS_CS if by_recording else _TIME_CS
         if chosen:
             alphas, step_C = [self.linear_alpha_], self.gate_C_
         elif self.linear_alpha_ is not None:  # chosen with linear_window_

@@ -140,14 +140,16 @@ def fit_logistic(train, valid, n_classes, Cs, max_iter=40, folds=None, step_C=No
     sample), each step's ``C`` is the one of the best cross-entropy on each fold by the fit on
     the others (leave one fold out), and the regressions are fitted on the samples of
     ``fit_mask`` (all of ``train`` by default). With
-    ``step_C`` (a ``C`` per step), each step is fitted with its own, without a choice.
-    Returns ``(coef (horizon * classes, in), intercept (horizon * classes,), C (horizon,))``,
+    ``step_C`` (a ``C`` per step), or a single ``C`` in ``Cs``, each step is fitted with its
+    own, without a choice. Returns ``(coef (horizon * classes, in), intercept (horizon * classes,), C (horizon,))``,
     with the classes of each step together.
     """
     Cs = sorted(float(c) for c in Cs)
     features, codes = train[0].float(), train[1]
     horizon = codes.shape[1]
-    if folds is not None:
+    if step_C is None and len(Cs) == 1:  # nothing to choose
+        step_C = np.full(horizon, Cs[0])
+    if folds is not None and step_C is None:
         scores = np.zeros((len(Cs), horizon))
         for fold in np.unique(folds):
             held = torch.as_tensor(folds == fold)
@@ -156,8 +158,8 @@ def fit_logistic(train, valid, n_classes, Cs, max_iter=40, folds=None, step_C=No
                 with torch.no_grad():
                     scores[i] += _cross_entropy(features[held], codes[held], weight, bias, n_classes).numpy()
         step_C = np.asarray(Cs)[scores.argmin(axis=0)]
-        if fit_mask is not None:
-            features, codes = features[torch.as_tensor(fit_mask)], codes[torch.as_tensor(fit_mask)]
+    if fit_mask is not None:
+        features, codes = features[torch.as_tensor(fit_mask)], codes[torch.as_tensor(fit_mask)]
     if step_C is not None:
         Cs = sorted(set(float(c) for c in step_C))
     elif valid is None:

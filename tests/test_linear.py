@@ -226,3 +226,37 @@ def test_linear_window_must_be_a_positive_int_or_auto(recording, small):
     for bad in (0, "long", 2.5):
         with pytest.raises(ValueError, match="linear_window"):
             small("gmoe", linear_window=bad).fit(X.iloc[:200], y.iloc[:200])
+
+
+def test_a_single_penalty_of_the_linear_gate_is_every_steps():
+    from sklearn_gmoe.linear import fit_logistic
+
+    generator = torch.Generator().manual_seed(0)
+    features = torch.randn(120, 4, generator=generator)
+    codes = torch.stack([(features[:, 0] > 0).long(), (features[:, 1] > 0).long()], 1)
+    folds = np.repeat([0, 1, 2], 40)
+    mask = folds < 2
+    # one C: no choice, with or without folds, and the fit uses the samples of fit_mask only
+    coef, intercept, C = fit_logistic((features, codes), None, 2, (0.5,), folds=folds,
+                                      fit_mask=mask)
+    np.testing.assert_array_equal(C, [0.5, 0.5])
+    alone = fit_logistic((features[torch.as_tensor(mask)], codes[torch.as_tensor(mask)]), None, 2,
+                         (0.5,))
+    np.testing.assert_array_equal(coef, alone[0])
+    np.testing.assert_array_equal(intercept, alone[1])
+    everything = fit_logistic((features, codes), None, 2, (0.5,))[0]
+    assert not torch.equal(coef, everything)  # the held-out recording was left out
+
+
+def test_the_gates_penalty_follows_the_validation(recording, small):
+    X, y = recording
+    X, y = X.iloc[:900], y.iloc[:900]
+    by_recording = small("gmoe", max_epochs=1).fit(X, y, groups=np.repeat(["a", "b", "c"], 300))
+    # held out whole recordings: 0.1 at every step, nothing chosen
+    np.testing.assert_array_equal(by_recording.gate_C_, [0.1] * by_recording.horizon)
+    # one recording: each step's choice of (0.01, 0.1, 1) on the time tail, as when asked
+    X, y = X.iloc[:300], y.iloc[:300]
+    by_time = small("gmoe", max_epochs=1).fit(X, y)
+    grid = small("gmoe", max_epochs=1, Cs=(1.0, 0.01, 0.1)).fit(X, y)
+    np.testing.assert_array_equal(by_time.gate_C_, grid.gate_C_)
+    assert set(by_time.gate_C_) <= {0.01, 0.1, 1.0} and set(by_time.gate_C_) != {0.1}
