@@ -141,8 +141,8 @@ def fit_logistic(train, valid, n_classes, Cs, max_iter=40, folds=None, step_C=No
     the others (leave one fold out), and the regressions are fitted on the samples of
     ``fit_mask`` (all of ``train`` by default). With
     ``step_C`` (a ``C`` per step), or a single ``C`` in ``Cs``, each step is fitted with its
-    own, without a choice. Returns ``(coef (horizon * classes, in), intercept (horizon * classes,), C (horizon,))``,
-    with the classes of each step together.
+    own, without a choice. Returns ``(coef (horizon * classes, in), intercept (horizon *
+    classes,), C (horizon,))``, with the classes of each step together.
     """
     Cs = sorted(float(c) for c in Cs)
     features, codes = train[0].float(), train[1]
