@@ -228,7 +228,7 @@ def test_linear_window_must_be_a_positive_int_or_auto(recording, small):
             small("gmoe", linear_window=bad).fit(X.iloc[:200], y.iloc[:200])
 
 
-def test_a_single_penalty_of_the_linear_gate_is_every_steps():
+def test_a_single_penalty_of_the_linear_gate_is_used_at_every_step():
     from sklearn_gmoe.linear import fit_logistic
 
     generator = torch.Generator().manual_seed(0)
