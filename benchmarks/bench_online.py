@@ -21,9 +21,16 @@ Prints, each beside its reference:
 
 Wall-clock figures on a shared machine include waits for the CPU; the thread's CPU time
 (``time.thread_time``) is printed beside them and is the figure that other processes disturb
-least.
+least. It is the calling thread's: the linear path's older frames are computed by a worker
+thread between frames (:class:`~sklearn_gmoe.steppers.GMoEStepper`), and the paced runs print
+the whole process's CPU time per frame beside them.
 
-Run: ``python benchmarks/bench_online.py`` (about 3 minutes; ``--steps 20000`` for a quick run).
+The steps are timed back to back, with the weights warm in the caches, and also paced at 25 Hz
+(one frame every 40 ms, ``--paced`` frames), as a control loop that does nothing else calls
+them: between frames the caches go cold, and each step is slower.
+
+Run: ``python benchmarks/bench_online.py`` (about 3.5 minutes; ``--steps 20000 --paced 100`` for
+a quick run).
 """
 
 import argparse
@@ -76,9 +83,27 @@ def stepping(predictor, frames, steps):
     return timed(predictor.step, frames, steps)
 
 
+def paced(predictor, frames, steps, period=BUDGET_MS / 1e3):
+    """:func:`stepping` with one frame every ``period`` seconds, as a 25 Hz loop that does
+    nothing else calls it; also the CPU time of the whole process (the worker thread's older
+    frames included) per frame."""
+    predictor.reset()
+    timed(predictor.step, frames, 50)
+    wall, cpu = np.empty(steps), np.empty(steps)
+    start_process, tick = time.process_time(), time.perf_counter()
+    for t in range(steps):
+        tick += period
+        time.sleep(max(0.0, tick - time.perf_counter()))
+        start_cpu, start = time.thread_time(), time.perf_counter()
+        predictor.step(frames[t % len(frames)])
+        wall[t], cpu[t] = time.perf_counter() - start, time.thread_time() - start_cpu
+    return 1e3 * wall, 1e3 * cpu, 1e3 * (time.process_time() - start_process) / steps
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=100_000, help="steps of the memory run")
+    parser.add_argument("--paced", type=int, default=500, help="steps of the paced runs (40 ms each)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     threadpool_limits(1)
@@ -123,6 +148,11 @@ def main():
     report("GMoE(linear_window=15), both adaptations",
            *stepping(OnlinePredictor(longer, adapt=True, adapt_forecast=True), arrays, 5000),
            "[the window held-out subjects chose]")
+    for name, model in (("default", gmoe), ("linear_window=15", longer)):
+        wall, cpu, process = paced(OnlinePredictor(model, adapt=True, adapt_forecast=True), arrays,
+                                   args.paced)
+        report(f"  paced at 25 Hz, {name}, both adaptations", wall, cpu,
+               f"[process CPU {process:.3f} ms a frame, both threads]")
     adapter = adapting.adapter
     forecast = adapting.step(arrays[0])
     truths = arrays[:, gmoe.target_indices_]

@@ -73,10 +73,13 @@ class OnlinePredictor:
 
     For the GMoE network the predictor computes the network's function with less work per
     frame: each frame's LSTM input projection is computed once when it arrives, the batch
-    normalizations are folded into the dense layers and the buffers are preallocated. A step of
-    the paper's network (2.21 M parameters) takes about half a millisecond on one CPU thread
-    (``benchmarks/bench_online.py``); run ``torch.set_num_threads(1)`` for steady timings.
-    Other networks run as they are, on a ring buffer of standardized frames.
+    normalizations are folded into the dense layers and the buffers are preallocated. Once a
+    forecast is out, a worker thread computes the linear path's products of the frames the next
+    window shares with this one, so that the next step only multiplies the new frame (the
+    numbers do not change). A step of the paper's network (2.21 M parameters) takes about half
+    a millisecond on one CPU thread (``benchmarks/bench_online.py``); run
+    ``torch.set_num_threads(1)`` for steady timings. Other networks run as they are, on a ring
+    buffer of standardized frames.
 
     Parameters
     ----------
@@ -194,6 +197,13 @@ class OnlinePredictor:
             f"horizon={self.horizon}, n_frames={self.n_frames})"
         )
 
+    def __getstate__(self):
+        raise TypeError(
+            "an OnlinePredictor cannot be copied or pickled (its buffers share memory, and a "
+            "worker thread may be filling them): pickle or copy the estimator, and make a new "
+            "OnlinePredictor(estimator) from it."
+        )
+
     def reset(self):
         """Forget the past frames: the next frame starts a new recording."""
         self._stepper.reset()
@@ -243,7 +253,7 @@ class OnlinePredictor:
                 motion = self.forecast_adapter.step(truth, motion)
             if self.adapter is not None:
                 lower, upper = self.adapter.step(truth, motion, std)
-        return Forecast(
+        forecast = Forecast(
             action_proba=proba,
             motion=motion,
             classes=self.classes,
@@ -253,6 +263,8 @@ class OnlinePredictor:
             lower=lower,
             upper=upper,
         )
+        self._stepper.prepare()  # the next frame's work that this one allows, while it comes
+        return forecast
 
     # ------------------------------------------------------------------ frame checks
     def _frame_values(self, frame):

@@ -7,6 +7,9 @@ restates the GMoE network for one window (input projections computed once per fr
 normalizations folded, preallocated buffers).
 """
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import torch
 from torch import nn
@@ -57,6 +60,9 @@ class WindowStepper:
     def _store(self, fill):
         """Per-frame work on the newest frame, ``frames[position]``."""
 
+    def prepare(self):
+        """Work for the next frame that the frames so far allow: none here."""
+
     def _forward(self, start):
         self.module.eval()
         window = self.frames[None, start : start + self.window].to(self.device)
@@ -78,9 +84,14 @@ class GMoEStepper(WindowStepper):
       by 1/2 (exact in floating point), so that one ``tanh`` gives all the gates:
       ``sigmoid(x) = (1 + tanh(x / 2)) / 2``;
     - the outputs go into preallocated buffers;
-    - a residual network adds the last frame's targets, and each linear path (of the experts,
-      of the gate) one product of the window (already contiguous in the ring buffer) with its
-      weights;
+    - a residual network adds the last frame's targets, and the gate's linear path one product
+      of the window (already contiguous in the ring buffer) with its weights;
+    - the experts' linear path is split by frame: the newest frame's product is on the
+      forecast's path; the older frames' (with the bias) are known once the previous forecast is
+      out, and :meth:`prepare` starts them then, in a worker thread, so that they are done
+      while the next frame comes (without it, :meth:`push` computes them itself; the result is
+      the same to the bit). It does so when the path reads more frames than the gate and the
+      experts: over 15 frames, 14/15 of the path's weights are then off the forecast's path;
     - with a spread, the experts' log-scales come from the same product as their forecasts (the
       two heads side by side), and :func:`~sklearn_gmoe.network.spread_variance` and
       :func:`~sklearn_gmoe.network.mixture_moments` are
@@ -103,6 +114,7 @@ class GMoEStepper(WindowStepper):
         self.n_experts, self.hidden = experts, hidden = lstm.n_experts, lstm.hidden_size
         self.horizon, self.n_classes = module.horizon, module.n_classes
         self.gate = gate
+        self._pending = None  # (process, ring end, future) of the worker's products (prepare)
         self.gate_out = [torch.empty(1, bias.shape[0]) for _, bias, _ in gate]
         with torch.no_grad():
             order = [0, 1, 3, 2]  # i, f, g, o -> i, f, o, g
@@ -140,6 +152,16 @@ class GMoEStepper(WindowStepper):
         )
         if self.linear is not None:
             self.shared = torch.empty(1, self.linear[1].shape[0])
+            # The linear path split by frame: the newest frame's product on the forecast's
+            # path, the older frames' (and the bias) computed for the next frame once a forecast
+            # is out, in a worker thread (see prepare).
+            weight, bias = self.linear
+            n_older = (module.linear_window - 1) * n_channels
+            self._older_weight, self._newest_weight = weight[:n_older], weight[n_older:]
+            self._older = bias.clone()[None]  # bias + the older frames' products
+            # Worth a worker only for frames beyond the gate's and the experts' (measured: for 2
+            # older frames of 3 the hand-off costs more than it saves).
+            self._in_worker = module.linear_window > module.window
         if self.linear_gate is not None:
             self.gate_linear_out = torch.empty(1, self.linear_gate[1].shape[0])
         self.projections = torch.zeros(self.window, experts, 1, 4 * hidden)
@@ -167,7 +189,38 @@ class GMoEStepper(WindowStepper):
             return [self.frames[k + window - n : k + window].view(1, -1) for k in range(window + 1)]
 
         self._windows = last(self.net_window)
-        self._linear_windows = last(module.linear_window)
+
+    def reset(self):
+        self._wait()  # the worker reads the ring buffer, which the next frame fills
+        super().reset()
+
+    def prepare(self):
+        """Start, in a worker thread, what the next frame's forecast needs of the frames so far:
+        the linear path's products of its older frames, when it reads more frames than the
+        gate and the experts. Optional: without it :meth:`push` computes them itself."""
+        if self.linear is not None and self._in_worker and self.position >= 0:
+            self._wait()
+            end = self.position + self.window + 1  # after the newest frame
+            self._pending = (os.getpid(), end, _worker().submit(self._older_products, end))
+
+    def _wait(self):
+        """Wait for the worker's products of the older frames, if any (in a process forked
+        since, where no worker runs them, compute them)."""
+        if self._pending is not None:
+            process, end, future = self._pending
+            self._pending = None
+            if process == os.getpid():
+                future.result()
+            else:
+                self._older_products(end)
+
+    def _older_products(self, end):
+        """``_older``: the bias plus the products of the linear path's older frames, the
+        ``linear_window - 1`` frames of the ring buffer before index ``end``."""
+        n = self._older_weight.shape[0] // self.frames.shape[1]
+        if n:
+            older = self.frames[end - n : end].view(1, -1)
+            torch.addmm(self.linear[1], older, self._older_weight, out=self._older)
 
     def _store(self, fill):
         slot = self._slots[self.position]
@@ -224,11 +277,28 @@ class GMoEStepper(WindowStepper):
             deviation *= p
             variance = deviation.sum(0)
         if self.linear is not None:
-            torch.addmm(self.linear[1], self._linear_windows[start], self.linear[0], out=self.shared)
+            newest = start + self.window - 1
+            if self._pending is None:  # not prepared (a recording's first frame, a short path)
+                self._older_products(newest)
+            else:
+                self._wait()
+            torch.addmm(self._older, self._newest[newest % self.window], self._newest_weight,
+                        out=self.shared)
             motion += self.shared.numpy().reshape(self.horizon, -1)
         if self.targets is not None:
             motion += self._frames[start + self.window - 1, self.targets]
         return proba, motion, variance
+
+
+_WORKER = (None, None)  # (process id, executor): a forked process starts its own
+
+
+def _worker():
+    """The thread that computes the linear paths' products of the older frames."""
+    global _WORKER
+    if _WORKER[0] != os.getpid():
+        _WORKER = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="gmoe-stepper"))
+    return _WORKER[1]
 
 
 def _batch_norm_affine(norm):

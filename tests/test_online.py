@@ -1,5 +1,8 @@
 """OnlinePredictor: frame by frame, the same forecasts as the estimator on the recording."""
 
+import pickle
+from copy import deepcopy
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -158,6 +161,24 @@ def test_not_fitted_and_wrong_estimators(models):
         OnlinePredictor(make_pipeline(BodyWeightNormalizer(), LSTMRegressorClassifier()))
     with pytest.raises(TypeError, match="GMoERegressorClassifier or LSTMRegressorClassifier"):
         OnlinePredictor(StandardScaler())
+
+
+def test_a_predictor_cannot_be_copied_and_a_new_one_from_a_copied_estimator_forecasts_the_same(
+        models, recording):
+    """Copies of its buffers would no longer share memory (a copied predictor used to forecast
+    other numbers, silently): the error says what to do instead."""
+    X = recording[0].to_numpy()[:12]
+    estimator = models["gmoe-long-linear"]
+    predictor = OnlinePredictor(estimator)
+    _step_all(predictor, X[:10])
+    for copy in (pickle.dumps, deepcopy):
+        with pytest.raises(TypeError, match=r"make a new OnlinePredictor\(estimator\)"):
+            copy(predictor)
+    again = OnlinePredictor(pickle.loads(pickle.dumps(estimator)))
+    expected = [f.motion for f in _step_all(predictor, X[10:])]
+    _step_all(again, X[:10])
+    np.testing.assert_array_equal(np.stack([f.motion for f in _step_all(again, X[10:])]),
+                                  np.stack(expected))
 
 
 def test_the_predictor_describes_its_model_and_counts_frames(models, recording):

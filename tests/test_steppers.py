@@ -56,6 +56,67 @@ def test_a_stepper_gives_the_forward_pass_of_the_last_window(kind, linear_window
     np.testing.assert_allclose(motion, expected[1][0].numpy(), rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.parametrize("linear_window", [None, 7])
+def test_a_prepared_stepper_forecasts_to_the_bit_what_an_unprepared_one_does(linear_window):
+    """``prepare`` starts the linear path's older frames in a worker thread (when it reads more
+    frames than the experts: 7 of 4); the next push must use exactly those frames, also across a
+    reset while the worker may still run."""
+    gmoe, _ = _networks(linear_window)
+    n = gmoe.input_window
+    prepared, plain = GMoEStepper.build(gmoe, n, 6), GMoEStepper.build(gmoe, n, 6)
+    frames = torch.randn(3 * n + 2, 6).numpy()
+    for t, frame in enumerate(frames):
+        if t == 2 * n:  # a new recording, the worker started on the old one
+            prepared.reset()
+            plain.reset()
+        with torch.inference_mode():
+            expected = plain.push(frame)[1].copy()
+            got = prepared.push(frame)[1].copy()
+            prepared.prepare()
+        np.testing.assert_array_equal(got, expected)
+
+
+def test_a_forked_process_computes_what_its_parents_worker_had_not(tmp_path):
+    """A process forked while the worker's products are pending has no worker to finish them:
+    its next push computes them (before, it would wait forever)."""
+    import os
+    import threading
+    import time
+
+    from sklearn_gmoe.steppers import _worker
+
+    gmoe, _ = _networks(7)
+    stepper, plain = GMoEStepper.build(gmoe, 7, 6), GMoEStepper.build(gmoe, 7, 6)
+    frames = torch.randn(10, 6).numpy()
+    with torch.inference_mode():
+        for frame in frames[:9]:
+            stepper.push(frame)
+            stepper.prepare()
+            plain.push(frame)
+        expected = plain.push(frames[9])[1]
+        hold = threading.Event()
+        _worker().submit(hold.wait)  # the worker busy: the next products stay pending
+        stepper._wait()
+        stepper.prepare()
+        out = tmp_path / "motion.npy"
+        child = os.fork()
+        if child == 0:  # the child: push, save, leave
+            try:
+                np.save(out, stepper.push(frames[9])[1])
+            finally:
+                os._exit(0)
+    deadline, finished = time.monotonic() + 30, False
+    while not finished and time.monotonic() < deadline:
+        finished = os.waitpid(child, os.WNOHANG) != (0, 0)
+        time.sleep(0.01)
+    hold.set()
+    if not finished:
+        os.kill(child, 9)
+        os.waitpid(child, 0)
+    assert finished, "the forked process waited for its parent's worker"
+    np.testing.assert_array_equal(np.load(out), expected)
+
+
 def test_the_gmoe_stepper_is_only_for_the_gmoe_network():
     _, lstm = _networks()
     assert GMoEStepper.build(lstm, 4, 6) is None
