@@ -29,8 +29,8 @@ The steps are timed back to back, with the weights warm in the caches, and also 
 (one frame every 40 ms, ``--paced`` frames), as a control loop that does nothing else calls
 them: between frames the caches go cold, and each step is slower.
 
-Run: ``python benchmarks/bench_online.py`` (about 3.5 minutes; ``--steps 20000 --paced 100`` for
-a quick run).
+Run: ``python benchmarks/bench_online.py`` (about 4 minutes; ``--steps 20000 --paced 100`` for a
+quick run).
 """
 
 import argparse
@@ -58,11 +58,16 @@ def rss_mib():
         return int(statm.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def timed(function, frames, steps):
-    """Wall and thread-CPU milliseconds of ``function(frame)`` over ``steps`` frames (cycled)."""
+def timed(function, frames, steps, period=0.0):
+    """Wall and thread-CPU milliseconds of ``function(frame)`` over ``steps`` frames (cycled),
+    back to back, or with ``period`` one call every ``period`` seconds."""
     wall, cpu = np.empty(steps), np.empty(steps)
+    tick = time.perf_counter()
     for t in range(steps):
         frame = frames[t % len(frames)]
+        if period:
+            tick += period
+            time.sleep(max(0.0, tick - time.perf_counter()))
         start_cpu, start = time.thread_time(), time.perf_counter()
         function(frame)
         wall[t], cpu[t] = time.perf_counter() - start, time.thread_time() - start_cpu
@@ -83,21 +88,14 @@ def stepping(predictor, frames, steps):
     return timed(predictor.step, frames, steps)
 
 
-def paced(predictor, frames, steps, period=BUDGET_MS / 1e3):
-    """:func:`stepping` with one frame every ``period`` seconds, as a 25 Hz loop that does
-    nothing else calls it; also the CPU time of the whole process (the worker thread's older
-    frames included) per frame."""
+def paced(predictor, frames, steps):
+    """:func:`stepping` with one frame every 40 ms, as a 25 Hz loop that does nothing else
+    calls it; also the CPU time of the whole process per frame (the worker thread's included)."""
     predictor.reset()
     timed(predictor.step, frames, 50)
-    wall, cpu = np.empty(steps), np.empty(steps)
-    start_process, tick = time.process_time(), time.perf_counter()
-    for t in range(steps):
-        tick += period
-        time.sleep(max(0.0, tick - time.perf_counter()))
-        start_cpu, start = time.thread_time(), time.perf_counter()
-        predictor.step(frames[t % len(frames)])
-        wall[t], cpu[t] = time.perf_counter() - start, time.thread_time() - start_cpu
-    return 1e3 * wall, 1e3 * cpu, 1e3 * (time.process_time() - start_process) / steps
+    start = time.process_time()
+    wall, cpu = timed(predictor.step, frames, steps, period=BUDGET_MS / 1e3)
+    return wall, cpu, 1e3 * (time.process_time() - start) / steps
 
 
 def main():
@@ -151,8 +149,8 @@ def main():
     for name, model in (("default", gmoe), ("linear_window=15", longer)):
         wall, cpu, process = paced(OnlinePredictor(model, adapt=True, adapt_forecast=True), arrays,
                                    args.paced)
-        report(f"  paced at 25 Hz, {name}, both adaptations", wall, cpu,
-               f"[process CPU {process:.3f} ms a frame, both threads]")
+        report(f"  paced at 25 Hz, {name}", wall, cpu,
+               f"[both adaptations; process CPU {process:.3f} ms a frame, both threads]")
     adapter = adapting.adapter
     forecast = adapting.step(arrays[0])
     truths = arrays[:, gmoe.target_indices_]
