@@ -1,11 +1,15 @@
 """The steppers: a network fed one frame at a time gives its forward pass on the last window."""
 
+import os
+import threading
+import time
+
 import numpy as np
 import pytest
 import torch
 
 from sklearn_gmoe.network import GMoENetwork, LSTMNetwork
-from sklearn_gmoe.steppers import GMoEStepper, WindowStepper
+from sklearn_gmoe.steppers import GMoEStepper, WindowStepper, _worker
 
 
 def _networks(linear_window=None):
@@ -76,15 +80,10 @@ def test_a_prepared_stepper_forecasts_to_the_bit_what_an_unprepared_one_does(lin
         np.testing.assert_array_equal(got, expected)
 
 
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 def test_a_forked_process_computes_what_its_parents_worker_had_not(tmp_path):
     """A process forked while the worker's products are pending has no worker to finish them:
     its next push computes them (before, it would wait forever)."""
-    import os
-    import threading
-    import time
-
-    from sklearn_gmoe.steppers import _worker
-
     gmoe, _ = _networks(7)
     stepper, plain = GMoEStepper.build(gmoe, 7, 6), GMoEStepper.build(gmoe, 7, 6)
     frames = torch.randn(10, 6).numpy()
