@@ -156,8 +156,9 @@ class GMoEStepper(WindowStepper):
             # path, the older frames' (and the bias) computed for the next frame once a forecast
             # is out, in a worker thread (see prepare).
             weight, bias = self.linear
-            n_older = (module.linear_window - 1) * n_channels
-            self._older_weight, self._newest_weight = weight[:n_older], weight[n_older:]
+            self._n_older = module.linear_window - 1  # frames
+            split = self._n_older * n_channels
+            self._older_weight, self._newest_weight = weight[:split], weight[split:]
             self._older = bias.clone()[None]  # bias + the older frames' products
             # Worth a worker only for frames beyond the gate's and the experts' (measured: for 2
             # older frames of 3 the hand-off costs more than it saves).
@@ -217,7 +218,7 @@ class GMoEStepper(WindowStepper):
     def _older_products(self, end):
         """``_older``: the bias plus the products of the linear path's older frames, the
         ``linear_window - 1`` frames of the ring buffer before index ``end``."""
-        n = self._older_weight.shape[0] // self.frames.shape[1]
+        n = self._n_older
         if n:
             older = self.frames[end - n : end].view(1, -1)
             torch.addmm(self.linear[1], older, self._older_weight, out=self._older)
