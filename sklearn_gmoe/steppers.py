@@ -283,7 +283,7 @@ class GMoEStepper(WindowStepper):
                 self._older_products(newest)
             else:
                 self._wait()
-            torch.addmm(self._older, self._newest[newest % self.window], self._newest_weight,
+            torch.addmm(self._older, self._newest[self.position], self._newest_weight,
                         out=self.shared)
             motion += self.shared.numpy().reshape(self.horizon, -1)
         if self.targets is not None:
