@@ -118,7 +118,9 @@ def test_group_k_fold_over_recordings_through_metadata_routing(recording, small)
     X, y = recording
     groups = np.repeat([0, 1, 2], len(X) // 3)
     with sklearn.config_context(enable_metadata_routing=True):
-        est = small("gmoe", max_epochs=1).set_fit_request(groups=True).set_score_request(groups=True)
+        # linear_window=5: the window of the linear path is not chosen by recordings here
+        est = small("gmoe", max_epochs=1, linear_window=5).set_fit_request(
+            groups=True).set_score_request(groups=True)
         result = cross_validate(est, X, y, cv=GroupKFold(3), params={"groups": groups},
                                 return_estimator=True, return_indices=True)
     assert result["test_score"].shape == (3,)
@@ -133,7 +135,9 @@ def test_pipeline_scores_with_groups_through_metadata_routing(recording, small):
     X, y = recording
     groups = np.repeat([0, 1, 2], len(X) // 3)
     with sklearn.config_context(enable_metadata_routing=True):
-        est = small("gmoe", max_epochs=1).set_fit_request(groups=True).set_score_request(groups=True)
+        # linear_window=5: the window of the linear path is not chosen by recordings here
+        est = small("gmoe", max_epochs=1, linear_window=5).set_fit_request(
+            groups=True).set_score_request(groups=True)
         pipe = make_pipeline(BodyWeightNormalizer(), est)
         result = cross_validate(pipe, X, y, cv=GroupKFold(3), params={"groups": groups},
                                 return_estimator=True, return_indices=True)
