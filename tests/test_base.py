@@ -114,13 +114,18 @@ def test_groups_make_each_recording_predicted_on_its_own(recording, fitted):
     assert not np.allclose(fitted.predict(both)[400], fitted.predict(second)[0])
 
 
+def _asks_for_groups(small):
+    """A small GMoE that asks for ``groups`` in fit and score; its linear path's window fixed
+    (the choice by recordings, which groups start, is not what the routing tests test)."""
+    est = small("gmoe", max_epochs=1, linear_window=5)
+    return est.set_fit_request(groups=True).set_score_request(groups=True)
+
+
 def test_group_k_fold_over_recordings_through_metadata_routing(recording, small):
     X, y = recording
     groups = np.repeat([0, 1, 2], len(X) // 3)
     with sklearn.config_context(enable_metadata_routing=True):
-        # linear_window=5: the window of the linear path is not chosen by recordings here
-        est = small("gmoe", max_epochs=1, linear_window=5).set_fit_request(
-            groups=True).set_score_request(groups=True)
+        est = _asks_for_groups(small)
         result = cross_validate(est, X, y, cv=GroupKFold(3), params={"groups": groups},
                                 return_estimator=True, return_indices=True)
     assert result["test_score"].shape == (3,)
@@ -135,9 +140,7 @@ def test_pipeline_scores_with_groups_through_metadata_routing(recording, small):
     X, y = recording
     groups = np.repeat([0, 1, 2], len(X) // 3)
     with sklearn.config_context(enable_metadata_routing=True):
-        # linear_window=5: the window of the linear path is not chosen by recordings here
-        est = small("gmoe", max_epochs=1, linear_window=5).set_fit_request(
-            groups=True).set_score_request(groups=True)
+        est = _asks_for_groups(small)
         pipe = make_pipeline(BodyWeightNormalizer(), est)
         result = cross_validate(pipe, X, y, cv=GroupKFold(3), params={"groups": groups},
                                 return_estimator=True, return_indices=True)
