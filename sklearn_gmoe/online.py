@@ -73,11 +73,13 @@ class OnlinePredictor:
 
     For the GMoE network the predictor computes the network's function with less work per
     frame: each frame's LSTM input projection is computed once when it arrives, the batch
-    normalizations are folded into the dense layers and the buffers are preallocated. Once a
-    forecast is out, a worker thread computes the linear path's products of the frames the next
-    window shares with this one, so that the next step only multiplies the new frame (the
-    numbers do not change). A step of the paper's network (2.21 M parameters) takes about half
-    a millisecond on one CPU thread (``benchmarks/bench_online.py``); run
+    normalizations are folded into the dense layers and the buffers are preallocated. When the
+    linear path reads more frames than the gate and the experts, a worker thread computes, once
+    a forecast is out, its products of the frames the next window shares with this one, so that
+    the next step only multiplies the new frame (the numbers do not change). Back to back on one
+    CPU thread (``benchmarks/bench_online.py``), a step of the paper's network (2.21 M
+    parameters) takes about 0.6 ms, of the default GMoE 0.8 to 0.9 ms, and 1.1 ms with both
+    adaptations; paced at 25 Hz, with the caches cold between frames, 2.5 to 3 ms. Run
     ``torch.set_num_threads(1)`` for steady timings. Other networks run as they are, on a ring
     buffer of standardized frames.
 
