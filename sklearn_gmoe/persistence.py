@@ -4,14 +4,16 @@
 Pipeline of scikit-learn's and this package's transformers ending in one, and :func:`load`
 reads it back. The network's weights (and, if asked, the optimizer's state) are tensors; the
 parameters, the fitted attributes (classes, scaler, channel names, ...) and the training history
-are JSON in the file's header. Loading never unpickles anything, unlike ``joblib.load``, which
-runs whatever code a file holds (use joblib only for files you trust), and builds only the
-classes on an explicit list, ``TRUSTED`` (the estimators of this package, their networks and
-loss, the transformers, optimizers, data loader and dataset they save), each named where it is
-defined; any other class or function a file names is refused unless given to ``trusted=``.
+are JSON in the file's header, with a SHA-256 checksum of both that :func:`load` verifies.
+Loading never unpickles anything, unlike ``joblib.load``, which runs whatever code a file holds
+(use joblib only for files you trust), and builds only the classes on an explicit list,
+``TRUSTED`` (the estimators of this package, their networks and loss, the transformers,
+optimizers, data loader and dataset they save), each named where it is defined; any other
+class or function a file names is refused unless given to ``trusted=``.
 """
 
 import functools
+import hashlib
 import importlib
 import json
 import os
@@ -22,6 +24,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from sklearn.base import BaseEstimator
+from sklearn.exceptions import NotFittedError
 from sklearn.pipeline import Pipeline
 from skorch.history import History
 
@@ -243,16 +246,37 @@ def _encode_transformer(step, name, tensors):
     }
 
 
-# The estimators' fitted attributes besides the network, its optimizer and history (stored on
-# their own) and what skorch's ``initialize`` rebuilds.
-_FITTED = ("n_features_in_", "feature_names_in_", "target_indices_", "target_names_", "classes_",
-           "linear_alpha_", "gate_C_", "interrupted_", "std_scale_", "interval_quantiles_",
-           "spread_history_", "validation_", "frame_rate_", "linear_window_")
+#: skorch's own state, which ``initialize()`` rebuilds on load: its bookkeeping, besides its
+#: components (``module_``, ``criterion_``, ``optimizer_``, ``callbacks_``, ...: one per name
+#: in ``prefixes_``, which lists the first three only once they are built), whose weights and
+#: optimizer state are stored on their own.
+_SKORCH_STATE = ("prefixes_", "cuda_dependent_attributes_", "init_context_", "initialized_",
+                 "virtual_params_")
+#: The estimators' fitted attributes stored in parts of their own in the header.
+_STORED_APART = ("history_", "scaler_", "normalizer_")
+
+
+def _not_fitted_state(est):
+    """The trailing-underscore attributes of ``est`` that are not its fitted state: skorch's,
+    rebuilt on load, and those save stores apart."""
+    prefixes = {*getattr(est, "prefixes_", ()), "module", "criterion", "optimizer"}
+    return {*_SKORCH_STATE, *_STORED_APART, *(f"{prefix}_" for prefix in prefixes)}
+
+
+def _estimator_fitted(est):
+    """The fitted attributes of an estimator that save writes with its parameters: every public
+    name ending in ``_`` (scikit-learn's convention) but skorch's state and the parts stored
+    apart, so that a fitted attribute added to the estimators is saved with no list to keep."""
+    skip = _not_fitted_state(est)
+    return {k: v for k, v in _fitted_attributes(est).items() if k not in skip}
 
 
 def _encode_estimator(est, name, tensors, optimizer):
     if not hasattr(est, "module_"):
-        raise ValueError(f"cannot save step {name!r}: the {type(est).__name__} is not fitted.")
+        what = (f"This {type(est).__name__}" if name == "estimator"
+                else f"The Pipeline's step {name!r}, a {type(est).__name__},")
+        raise NotFittedError(f"{what} is not fitted yet: call fit before save (save writes a "
+                             f"trained model).")
     params = est.get_params(deep=False)
     if params.get("callbacks") is not None:
         raise ValueError(f"cannot save step {name!r}: its callbacks are objects with no safe file "
@@ -264,8 +288,7 @@ def _encode_estimator(est, name, tensors, optimizer):
         "class": _class_name(type(est)),
         "params": _encode_items(((k, v) for k, v in params.items() if not k.startswith("_")),
                                 "parameter", name, tensors),  # without skorch's own
-        "fitted": _encode_items(((k, v) for k, v in vars(est).items() if k in _FITTED),
-                                "attribute", name, tensors),
+        "fitted": _encode_items(_estimator_fitted(est).items(), "attribute", name, tensors),
         "scaler": _encode_transformer(est.scaler_, f"{name}.scaler_", tensors),
         "normalizer": (None if normalizer is None
                        else _encode_transformer(normalizer, f"{name}.normalizer_", tensors)),
@@ -297,9 +320,10 @@ def _decode_transformer(header, tensors, path, names, kind="transformer"):
     cls = _named_class(header["class"], path, names, kind)
     params = {k: _decode(v, tensors, path, names) for k, v in header["params"].items()}
     fitted = {k: _decode(v, tensors, path, names) for k, v in header["fitted"].items()}
-    for key in fitted:  # save writes only fitted attributes (name_), and these of an estimator
-        if not (key in _FITTED if kind == "estimator"
-                else key.endswith("_") and not key.startswith("_")):
+    # save writes only fitted attributes (name_), and of an estimator none of skorch's state
+    not_fitted = _not_fitted_state(cls) if kind == "estimator" else ()
+    for key in fitted:
+        if not key.endswith("_") or key.startswith("_") or key in not_fitted:
             raise ValueError(f"{path}: sets the attribute {key!r} of a {cls.__name__}, which is "
                              f"not a fitted attribute save writes")
     step = cls(**params)
@@ -346,6 +370,42 @@ def _decode_model(header, tensors, path, names):
     return Pipeline(steps, verbose=header["pipeline"]["params"]["verbose"])
 
 
+# ------------------------------------------------------------------------------ file checks
+def _checksum(tensors, model_json):
+    """``"sha256:<hex>"`` of the header's JSON and of every tensor (name, dtype, shape, bytes)."""
+    digest = hashlib.sha256(model_json.encode("utf-8"))
+    for key in sorted(tensors):
+        tensor = tensors[key].detach().cpu().contiguous()
+        digest.update(f"\0{key}\0{tensor.dtype}\0{tuple(tensor.shape)}\0".encode("utf-8"))
+        # the raw bytes, whatever the dtype (numpy has no bfloat16)
+        digest.update(tensor.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return f"sha256:{digest.hexdigest()}"
+
+
+# The first bytes of what joblib.dump writes: a pickle (protocol 2 or later), or one compressed
+# (compress=: zlib, joblib's default, then gzip, bz2, xz, lzma, lz4).
+_PICKLE_STARTS = (b"\x80\x02", b"\x80\x03", b"\x80\x04", b"\x80\x05")
+_COMPRESSED_STARTS = (b"\x78\x01", b"\x78\x5e", b"\x78\x9c", b"\x78\xda", b"\x1f\x8b", b"BZh",
+                      b"\xfd7zXZ\x00", b"\x5d\x00\x00", b"\x04\x22\x4d\x18")
+
+
+def _pickle_kind(path):
+    """What pickle the file at ``path`` is by its first bytes ("a joblib or pickle file", ...),
+    or None. (A safetensors file starts with the 8-byte length of its header, then ``{``.)"""
+    try:
+        with open(path, "rb") as handle:
+            start = handle.read(9)
+    except OSError:
+        return None
+    if start[8:9] == b"{":
+        return None
+    if start.startswith(_PICKLE_STARTS):
+        return "a joblib or pickle file"
+    if start.startswith(_COMPRESSED_STARTS):
+        return "a compressed joblib file (a pickle)"
+    return None
+
+
 # ------------------------------------------------------------------------------ public API
 def save(model, path, *, optimizer=False):
     """Write a fitted model to a ``.safetensors`` file that runs no code when loaded.
@@ -364,16 +424,23 @@ def save(model, path, *, optimizer=False):
 
     Raises
     ------
+    NotFittedError
+        For a model that is not fitted.
+    FileNotFoundError
+        When the folder of ``path`` does not exist.
     ValueError
-        For a model that is not fitted, holds callbacks, or has a step or parameter with no safe
-        file format (it is named).
+        For a model that holds callbacks, or has a step or parameter with no safe file format
+        (it is named).
 
     Notes
     -----
-    Classes are written by their module and qualified name (where they are defined). A model
-    whose steps or parameters use classes outside ``sklearn_gmoe.persistence.TRUSTED`` (a
-    ``FunctionTransformer`` step, ``optimizer=torch.optim.LBFGS``, ...) is written too, but
-    :func:`load` reads it only with those classes in ``trusted=``.
+    Every fitted attribute of the estimator (each public name ending in ``_``, but skorch's own
+    state, which loading rebuilds) is written. The file holds a SHA-256 checksum of its tensors
+    and header, which :func:`load` verifies. Classes are written by their module and qualified
+    name (where they are defined). A model whose steps or parameters use classes outside
+    ``sklearn_gmoe.persistence.TRUSTED`` (a ``FunctionTransformer`` step,
+    ``optimizer=torch.optim.LBFGS``, ...) is written too, but :func:`load` reads it only with
+    those classes in ``trusted=``.
 
     See Also
     --------
@@ -393,6 +460,11 @@ def save(model, path, *, optimizer=False):
     >>> bool((again.predict(X) == est.predict(X)).all())
     True
     """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):  # before the work, and not safetensors' temporary file's error
+        raise FileNotFoundError(f"cannot save to {path}: the folder {folder} does not exist "
+                                f"(create it first).")
     tensors = {}
     if isinstance(model, Pipeline):
         *transformers, (last_name, last) = model.steps
@@ -408,9 +480,11 @@ def save(model, path, *, optimizer=False):
     else:
         raise ValueError(f"cannot save a {type(model).__name__}: save takes an estimator of "
                          f"sklearn-gmoe or a Pipeline ending in one.")
+    model_json = json.dumps(header)
     metadata = {"format": FORMAT, "format_version": FORMAT_VERSION,
-                "sklearn_gmoe_version": __version__, "model": json.dumps(header)}
-    save_file(tensors, os.fspath(path), metadata=metadata)
+                "sklearn_gmoe_version": __version__, "model": model_json,
+                "checksum": _checksum(tensors, model_json)}
+    save_file(tensors, path, metadata=metadata)
 
 
 def load(path, *, trusted=None):
@@ -444,7 +518,9 @@ def load(path, *, trusted=None):
     Raises
     ------
     ValueError
-        Naming the file, when it is not a model file of this package, comes from an incompatible
+        Naming the file, when it is not a model file of this package (a joblib pickle is named
+        as such), is corrupted (its contents do not match the SHA-256 checksum save wrote; files
+        written before the checksum have none, and load unchecked), comes from an incompatible
         version, names a class this installation lacks, or names a class or function that is
         neither on ``sklearn_gmoe.persistence.TRUSTED`` nor in ``trusted`` (it is named, with
         the ``trusted=`` that would accept it).
@@ -493,8 +569,14 @@ def load(path, *, trusted=None):
     except (SafetensorError, OSError, ValueError) as error:
         if isinstance(error, FileNotFoundError):
             raise
-        raise ValueError(f"{path}: not a sklearn-gmoe model file (not a safetensors file: "
-                         f"{error})") from None
+        pickled = _pickle_kind(path)
+        if pickled is not None:
+            raise ValueError(
+                f"{path}: not a sklearn-gmoe model file: it is {pickled}, as joblib.dump (or "
+                f"'gmoe train --out model.joblib') writes. Loading a pickle runs the code it "
+                f"holds: only if you trust the file, load it with joblib.load.") from None
+        raise ValueError(f"{path}: not a sklearn-gmoe model file (not a safetensors file, or a "
+                         f"corrupted one: {error})") from None
     if metadata.get("format") != FORMAT:
         raise ValueError(f"{path}: not a sklearn-gmoe model file (a safetensors file without "
                          f"its header).")
@@ -504,6 +586,11 @@ def load(path, *, trusted=None):
             f"sklearn-gmoe {metadata.get('sklearn_gmoe_version')}; this sklearn-gmoe "
             f"({__version__}) reads format {FORMAT_VERSION!r}."
         )
+    checksum = metadata.get("checksum")  # files of earlier versions have none
+    if checksum is not None and checksum != _checksum(tensors, metadata.get("model", "")):
+        raise ValueError(f"{path}: the file is corrupted: its contents do not match the checksum "
+                         f"written when it was saved (SHA-256 mismatch). Save the model again, "
+                         f"or use another copy of the file.")
     try:
         return _decode_model(json.loads(metadata["model"]), tensors, path, names)
     except ValueError as error:

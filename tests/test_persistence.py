@@ -1,6 +1,7 @@
 """Model files: identical predictions after loading, no code from the file, clear errors."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -94,11 +95,17 @@ def named_classes(value):
 
 
 @pytest.fixture(scope="module")
-def small_file(recording, tmp_path_factory):
-    """A small saved model (its path), to read and to tamper with."""
+def small_model(recording):
+    """A small fitted GMoE, the one in ``small_file``: read it, never change it."""
     X, y = recording
+    return gmoe(max_epochs=1).fit(X, y)
+
+
+@pytest.fixture(scope="module")
+def small_file(small_model, tmp_path_factory):
+    """A small saved model (its path), to read and to tamper with."""
     path = tmp_path_factory.mktemp("saved") / "model.safetensors"
-    save(gmoe(max_epochs=1).fit(X, y), path)
+    save(small_model, path)
     return path
 
 
@@ -110,8 +117,10 @@ def saved_contents(path):
 
 def tampered(small_file, path, edit, tensors=None):
     """A copy of the small model file at ``path`` whose header ``edit(header)`` changed (in
-    place, or returning the new header)."""
+    place, or returning the new header), without a checksum, as earlier versions wrote files
+    (and as anyone may write one)."""
     saved, metadata = saved_contents(small_file)
+    metadata.pop("checksum")
     header = header_of(small_file)
     header = edit(header) or header
     save_file({**saved, **(tensors or {})}, path, metadata={**metadata, "model": json.dumps(header)})
@@ -408,3 +417,126 @@ def test_files_written_before_the_frame_rate_load_at_25_hz(recording, small_file
         np.testing.assert_array_equal(old.predict(X), load(small_file).predict(X))
     with pytest.warns(UserWarning, match="X is sampled at 6.25 Hz, the model was trained at 25 Hz"):
         old.predict(X.iloc[::4])
+
+
+def public_fitted(est):
+    """The names of the public fitted attributes of ``est`` (scikit-learn's ``name_``)."""
+    return {name for name in vars(est) if name.endswith("_") and not name.startswith("_")}
+
+
+def assert_same_value(got, expected, name):
+    if isinstance(expected, np.generic):  # numpy's scalars come back as Python's
+        expected = expected.item()
+    if isinstance(expected, np.ndarray):
+        assert isinstance(got, np.ndarray) and got.dtype == expected.dtype, name
+        np.testing.assert_array_equal(got, expected, err_msg=name)
+    else:
+        assert type(got) is type(expected) and got == expected, name
+
+
+#: What skorch builds again on load (the network, its loss and optimizer, its bookkeeping): the
+#: same objects, not the same values; the weights are the predictions' test.
+REBUILT = {"module_", "criterion_", "optimizer_", "callbacks_", "prefixes_",
+           "cuda_dependent_attributes_", "init_context_", "initialized_", "virtual_params_"}
+
+
+def test_every_fitted_attribute_is_restored_by_load(recording, small_model, tmp_path):
+    X, _ = recording
+    est = small_model
+    # A fitted attribute the package may add in fit one day, under no list of save's.
+    est.added_in_fit_ = np.array([0.5, 2.0])
+    try:
+        save(est, tmp_path / "model.safetensors")
+    finally:
+        del est.added_in_fit_
+    loaded = load(tmp_path / "model.safetensors")
+    assert public_fitted(loaded) == public_fitted(est) | {"added_in_fit_"}
+    np.testing.assert_array_equal(loaded.added_in_fit_, [0.5, 2.0])
+    for name in sorted(public_fitted(est) - REBUILT - {"history_", "scaler_", "normalizer_"}):
+        assert_same_value(getattr(loaded, name), getattr(est, name), name)
+    assert list(loaded.history_) == list(est.history_)
+    for name in ("mean_", "scale_", "var_", "n_samples_seen_"):
+        assert_same_value(getattr(loaded.scaler_, name), getattr(est.scaler_, name), name)
+    assert loaded.normalizer_ is est.normalizer_ is None
+    for name in REBUILT & public_fitted(est):
+        assert type(getattr(loaded, name)) is type(getattr(est, name)), name
+    np.testing.assert_array_equal(loaded.predict(X), est.predict(X))
+
+
+def test_saving_into_a_missing_folder_names_the_folder(small_model, tmp_path):
+    missing = tmp_path / "missing_dir"
+    with pytest.raises(FileNotFoundError, match=rf"the folder {re.escape(str(missing))} does not "
+                                                r"exist"):
+        save(small_model, missing / "m.safetensors")
+    assert not missing.exists()
+
+
+def test_saving_an_unfitted_estimator_says_it_is_not_fitted(recording, tmp_path):
+    from sklearn.exceptions import NotFittedError
+
+    with pytest.raises(NotFittedError, match="This GMoERegressorClassifier is not fitted yet: "
+                                             "call fit before save") as error:
+        save(gmoe(), tmp_path / "m.safetensors")
+    assert "step" not in str(error.value)
+    X, _ = recording
+    scaled = make_pipeline(StandardScaler().fit(X), lstm())
+    with pytest.raises(NotFittedError, match="The Pipeline's step 'lstmregressorclassifier', a "
+                                             "LSTMRegressorClassifier, is not fitted yet"):
+        save(scaled, tmp_path / "m.safetensors")
+    assert not (tmp_path / "m.safetensors").exists()
+
+
+@pytest.mark.parametrize("compress", [0, 3, "gzip"], ids=["plain", "zlib", "gzip"])
+def test_a_joblib_file_is_named_a_pickle_to_load_only_if_trusted(small_model, tmp_path, compress):
+    import joblib
+
+    path = tmp_path / "x.joblib"
+    joblib.dump(small_model, path, compress=compress)
+    with pytest.raises(ValueError, match=r"x.joblib: not a sklearn-gmoe model file: it is a "
+                                         r"(compressed )?joblib .*only if you trust the file, load "
+                                         r"it with joblib.load") as error:
+        load(path)
+    assert "header too large" not in str(error.value)
+
+
+def flip_bit(path, offset, bit=0x01):
+    data = bytearray(path.read_bytes())
+    data[offset] ^= bit
+    path.write_bytes(bytes(data))
+
+
+def header_bounds(path):
+    """``(start, stop)`` bytes of the safetensors header (JSON) of the file at ``path``."""
+    length = int.from_bytes(path.read_bytes()[:8], "little")
+    return 8, 8 + length
+
+
+def test_a_corrupted_file_is_refused_by_its_checksum(recording, small_file, tmp_path):
+    import shutil
+
+    X, _ = recording
+    assert saved_contents(small_file)[1]["checksum"].startswith("sha256:")
+    _, stop = header_bounds(small_file)
+    size = small_file.stat().st_size
+    # one bit in the data of the tensors: the weights' last bytes, a float of one weight
+    weights = tmp_path / "weights.safetensors"
+    shutil.copy(small_file, weights)
+    flip_bit(weights, size - 3)
+    # one bit in the JSON: max_epochs 1 becomes 0, still a valid header
+    header = tmp_path / "header.safetensors"
+    shutil.copy(small_file, header)
+    at = small_file.read_bytes().index(b'max_epochs\\": 1') + len(b'max_epochs\\": ')
+    assert stop > at
+    flip_bit(header, at)
+    assert json.loads(saved_contents(header)[1]["model"])["estimator"]["params"]["max_epochs"] == 0
+    for corrupted in (weights, header):
+        with pytest.raises(ValueError, match=rf"{corrupted.name}: the file is corrupted: its "
+                                             r"contents do not match the checksum .*\(SHA-256 "
+                                             r"mismatch\)"):
+            load(corrupted)
+    # A file written before the checksum, without one, loads as it did.
+    tensors, metadata = saved_contents(small_file)
+    del metadata["checksum"]
+    old = tmp_path / "old.safetensors"
+    save_file(tensors, old, metadata=metadata)
+    np.testing.assert_array_equal(load(old).predict(X), load(small_file).predict(X))
