@@ -24,6 +24,15 @@ from .steppers import GMoEStepper, WindowStepper
 __all__ = ["Forecast", "OnlinePredictor"]
 
 
+def _converts(item):
+    """Whether ``float(item)`` works."""
+    try:
+        float(item)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
 class Forecast(NamedTuple):
     """What :meth:`OnlinePredictor.step` returns for one frame.
 
@@ -282,10 +291,9 @@ class OnlinePredictor:
             values = self._values_by_name(frame)
         else:
             try:
-                values = np.asarray(frame, dtype=np.float64)
-            except (TypeError, ValueError):
-                flat = np.asarray(frame, dtype=object).ravel()
-                self._raise_non_numeric(range(len(flat)), flat)
+                values = np.asarray(frame)
+            except ValueError:  # values that are sequences of several lengths
+                raise ValueError("The frame must be numbers, one per channel.") from None
             if values.ndim == 2 and len(values) == 1:
                 values = values[0]
             if values.shape != (self.n_channels,):
@@ -295,6 +303,7 @@ class OnlinePredictor:
                     + (" (a dict or Series by channel name also works)." if self.channels is not
                        None else ".")
                 )
+            values = self._numbers(range(self.n_channels), values)
         self._check_finite(values, self.channels, "frame")
         return values
 
@@ -308,7 +317,7 @@ class OnlinePredictor:
             if frame.index.has_duplicates:
                 twice = frame.index[frame.index.duplicated()].unique().tolist()
                 raise ValueError(f"The frame lists channels more than once: {twice[:5]}.")
-            keys, items = frame.index.tolist(), frame.tolist()
+            keys, items = frame.index.tolist(), frame.to_numpy()
         else:
             keys, items = list(frame.keys()), list(frame.values())
         positions = [self._positions.get(key, -1) for key in keys]
@@ -325,22 +334,33 @@ class OnlinePredictor:
                 f"{self.n_channels} channels of `channels`, by name in any order."
             )
         values = np.empty(self.n_channels)
-        try:
-            values[positions] = items
-        except (TypeError, ValueError):
-            self._raise_non_numeric(keys, items)
+        values[positions] = self._numbers(keys, items)
         return values
 
-    def _raise_non_numeric(self, keys, items):
-        for key, item in zip(keys, items):
-            try:
-                float(item)
-            except (TypeError, ValueError):
+    def _numbers(self, keys, items):
+        """The frame's values ``items`` (an array or list, of the channels ``keys``) as float64,
+        None as NaN (refused by the finite check), or an error naming the first value that is
+        not a number. Text is refused even where it reads as one ("1.5", which numpy would
+        convert without a word), as predict refuses text. Numbers pass on their dtype alone,
+        which keeps a step cheap."""
+        try:
+            array = np.asarray(items)
+        except ValueError:  # a value that is a sequence
+            array = None
+        if array is not None and array.dtype.kind in "biuf":
+            return array.astype(np.float64, copy=False)
+        for key, item in zip(keys, items if isinstance(items, list) else array.tolist()):
+            if isinstance(item, (str, bytes)) or not (item is None or _converts(item)):
                 where = key if isinstance(key, str) else self._channel_name(self.channels, key)
-                raise ValueError(
-                    f"The frame has the non-numeric value {item!r} in channel {where!r}."
-                ) from None
-        raise ValueError("The frame must be numbers, one per channel.")
+                if isinstance(item, np.generic):  # 'a', not np.str_('a')
+                    item = item.item()
+                raise ValueError(f"The frame has the non-numeric value {item!r} in channel "
+                                 f"{where!r}: each channel takes one number (not text, even "
+                                 f"the text of a number).")
+        try:
+            return np.asarray(items, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError("The frame must be numbers, one per channel.") from None
 
     @staticmethod
     def _channel_name(names, position):

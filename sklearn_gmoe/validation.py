@@ -192,6 +192,8 @@ def check_frames(estimator, X, reset):
             duplicated = list(dict.fromkeys(X.columns[X.columns.duplicated()]))
             raise ValueError(f"X has duplicate channel names {duplicated[:5]}: each channel "
                              f"needs a name of its own.")
+    elif isinstance(X, np.ndarray):
+        _check_not_text(X)
     if reset:
         values = validate_data(estimator, X, reset=True, dtype=np.float64, ensure_all_finite=False)
     else:
@@ -207,7 +209,7 @@ def check_frames(estimator, X, reset):
         row, col = np.argwhere(bad)[0]
         fitted_names = getattr(estimator, "feature_names_in_", None)
         column = fitted_names[col] if fitted_names is not None else f"column {col}"
-        label = f"row {row}" + (f" (index {X.index[row]!r})" if names is not None else "")
+        label = f"row {row}" + (f" (index {_label(X.index[row])})" if names is not None else "")
         value = "NaN" if np.isnan(values[row, col]) else values[row, col]
         raise ValueError(
             f"X contains {value} in channel {column!r} at {label}; "
@@ -215,6 +217,32 @@ def check_frames(estimator, X, reset):
             f"drop them first."
         )
     return values
+
+
+def _check_not_text(values):
+    """Refuse an array holding text, as the checks of a DataFrame's columns do: numpy reads text
+    such as ``"1.5"`` as a number without a word. Numbers pass on their dtype alone."""
+    kind = values.dtype.kind
+    if kind not in "SUO":
+        return
+    text = (np.ones(values.shape, dtype=bool) if kind in "SU"
+            else np.vectorize(lambda v: isinstance(v, (str, bytes)), otypes=[bool])(values))
+    if values.size and text.any():
+        first = np.argwhere(text)[0]
+        where = f" at row {first[0]}, column {first[1]}" if values.ndim == 2 else ""
+        raise ValueError(
+            f"X holds text, not numbers ({_label(values[tuple(first)])}{where}): every channel "
+            f"must be numeric (encode the action labels in y, not in X)."
+        )
+
+
+def _label(value):
+    """An index label for a message: numbers plain (``2.4``, not ``np.float64(2.4)``), text
+    quoted."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    return repr(value) if isinstance(value, str) else str(value)
+
 
 def check_channels(estimator, names, n_channels):
     """The channels of X at prediction time (``names`` or None, ``n_channels``) must be those

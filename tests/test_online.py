@@ -252,3 +252,19 @@ def test_reset_and_bad_frames_leave_the_adaptation_as_a_fresh_one(models, record
     for a, b in zip(got, fresh):
         np.testing.assert_array_equal(a.lower, b.lower)
         np.testing.assert_array_equal(a.upper, b.upper)
+
+
+@pytest.mark.parametrize("make_frame, channel", [
+    (lambda f: f.to_numpy().astype(str), "jL5S1_rotx_val"),  # numpy reads these as numbers
+    (lambda f: f.astype(str), "jL5S1_rotx_val"),
+    (lambda f: _with(f, l_shoe_fz="1.5"), "l_shoe_fz"),
+    (lambda f: np.where(f.index == "r_shoe_tx", "2", f.to_numpy().astype(object)), "r_shoe_tx"),
+], ids=["array", "series", "dict", "object-array"])
+def test_text_of_numbers_is_refused_as_predict_refuses_it(models, recording, make_frame, channel):
+    X = recording[0]
+    predictor = OnlinePredictor(models["gmoe"])
+    with pytest.raises(ValueError, match=rf"non-numeric value '[-0-9.e]+' in channel '{channel}'"):
+        predictor.step(make_frame(X.iloc[1]))
+    assert predictor.n_frames == 0
+    with pytest.raises(ValueError, match="non-numeric|text"):
+        models["gmoe"].predict(X.iloc[:3].astype(str))

@@ -215,3 +215,35 @@ def test_frame_rate_parameter_is_validated(recording, small):
     for bad in (0, -25.0, "25"):
         with pytest.raises(ValueError, match="frame_rate"):
             small("gmoe", frame_rate=bad).fit(X.iloc[:200], y.iloc[:200])
+
+
+def test_messages_give_times_as_plain_numbers(recording, fitted, tmp_path):
+    from sklearn_gmoe.datasets import load_recording
+
+    X, _ = recording
+    X = X.copy()
+    X.iloc[60, 2] = np.nan  # at 2.4 s
+    with pytest.raises(ValueError, match=rf"channel '{X.columns[2]}' at row 60 \(index 2\.4\d*\)") \
+            as error:
+        fitted.predict(X)
+    assert "np.float64" not in str(error.value)
+    # a log whose time goes back, from 102.36 s to 2.4 s
+    log = X.iloc[:5].fillna(0.0).reset_index()
+    log["time"] = [100.0, 101.0, 102.36, 2.4, 103.0]
+    log.to_csv(tmp_path / "log.txt", sep=" ", index=False)
+    with pytest.raises(ValueError, match=r"time does not strictly increase: 2\.4 at data row 4 "
+                                         r"\(line 5 of the file\) follows 102\.36") as error:
+        load_recording(tmp_path / "log.txt")
+    assert "np.float64" not in str(error.value)
+
+
+def test_an_array_of_text_is_refused_as_a_dataframe_of_text_is(recording, fitted, small):
+    X, y = recording
+    numbers_as_text = X.iloc[:20].to_numpy().astype(str)  # numpy would read them as numbers
+    with pytest.raises(ValueError, match=r"X holds text, not numbers \('[-0-9.e]+' at row 0, "
+                                         r"column 0\): every channel must be numeric"):
+        fitted.predict(numbers_as_text)
+    with pytest.raises(ValueError, match=r"X holds text, not numbers \('1.5' at row 3, column 7\)"):
+        frames = X.iloc[:20].to_numpy().astype(object)
+        frames[3, 7] = "1.5"
+        small("gmoe").fit(frames, y.iloc[:20])

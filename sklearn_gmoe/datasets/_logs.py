@@ -170,8 +170,8 @@ def load_recording(path, *, fs=None, wrap_angles=True, return_segments=False):
     bad = np.flatnonzero(step <= 0)
     if bad.size:
         i = bad[0] + 1
-        raise ValueError(f"{where}time does not strictly increase: {time[i]!r} "
-                         f"{_where_row(i, name)} follows {time[i - 1]!r}")
+        raise ValueError(f"{where}time does not strictly increase: {float(time[i])} "
+                         f"{_where_row(i, name)} follows {float(time[i - 1])}")
     start = float(time[0])
     time = time - start
 
