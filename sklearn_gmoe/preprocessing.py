@@ -488,7 +488,8 @@ def resolve_channels(selection, names, n_channels, what, default_names=None):
         elif isinstance(item, (int, np.integer)) and -n_channels <= item < n_channels:
             positions.append(int(item) % n_channels)
         else:
-            raise ValueError(f"{what} has {item!r}, not a channel name or an index < {n_channels}.")
+            shown = item.item() if isinstance(item, np.generic) else item  # 200, not np.int64(200)
+            raise ValueError(f"{what} has {shown!r}, not a channel name or an index < {n_channels}.")
     if unknown:
         where = "the columns of X" if names is not None else "X (an array without column names)"
         raise ValueError(f"{what} names channels that are not in {where}: {unknown}.")

@@ -107,3 +107,12 @@ def test_body_weight_needs_to_know_the_wrench_channels():
         BodyWeightNormalizer(columns=["l_shoe_fq"]).fit(_frames())
     with pytest.raises(ValueError, match="mass"):
         BodyWeightNormalizer(mass=-1.0).fit(_frames())
+
+
+def test_a_channel_index_out_of_range_is_shown_as_a_plain_number():
+    from sklearn_gmoe.preprocessing import resolve_channels
+
+    with pytest.raises(ValueError, match=r"targets has 200, not a channel name or an index < 10") \
+            as error:
+        resolve_channels(np.array([1, 200]), None, 10, "targets")
+    assert "np.int64" not in str(error.value)
