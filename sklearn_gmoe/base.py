@@ -584,6 +584,21 @@ class ForecastNet(NeuralNet):
         half = half_width(std, coverage, self.interval_quantiles_, horizon_steps(steps, self.horizon))
         return motion - half, motion + half
 
+    def _target_positions(self, targets):
+        """Positions in ``target_names_`` of the forecast channels ``targets`` of predict (None:
+        all), or an error that tells a channel of X that is no target from one X lacks."""
+        names = np.asarray(self.target_names_, dtype=object)
+        if targets is not None and not isinstance(targets, str):
+            inputs = set(getattr(self, "feature_names_in_", ())) - set(names.tolist())
+            not_targets = [name for name in targets if isinstance(name, str) and name in inputs]
+            if not_targets:
+                shown = ", ".join(map(repr, names[:5].tolist())) + (", ..." * (len(names) > 5))
+                raise ValueError(
+                    f"{not_targets[0]!r} is a column of X but not a forecast target of this "
+                    f"model; its {len(names)} targets are: {shown} (target_names_)."
+                )
+        return resolve_channels(targets, names, len(self.target_indices_), "targets")
+
     def _predict(self, X, groups, steps, targets, spread):
         """``predict``: the motion, and with ``spread`` its standard deviation, in units."""
         check_is_fitted(self)
@@ -594,8 +609,7 @@ class ForecastNet(NeuralNet):
             )
         Xs, units, weight, rows = self._frames(X, groups)
         step_index = horizon_steps(steps, self.horizon)
-        target_index = resolve_channels(targets, np.asarray(self.target_names_, dtype=object),
-                                         len(self.target_indices_), "targets")
+        target_index = self._target_positions(targets)
         out = np.empty((len(rows), len(step_index), len(target_index)))
         std = np.empty_like(out) if spread else None
         for part, _, motion, variance in forward_chunks(self.module_, Xs, rows, device=self.device):

@@ -78,3 +78,15 @@ def test_sklearn_common_checks(kind):
     est = (GMoERegressorClassifier(gate_hidden=(4,), expert_hidden=2, **tiny) if kind == "gmoe"
            else LSTMRegressorClassifier(action_hidden=(4,), motion_hidden=(4,), **tiny))
     check_estimator(est, expected_failed_checks=EXPECTED_FAILED_CHECKS)
+
+
+def test_predict_tells_a_column_of_x_that_is_not_a_target_from_a_missing_one(recording, fitted):
+    X, _ = recording
+    assert "jRightKnee_roty_vel" in X.columns and "jRightKnee_roty_vel" not in fitted.target_names_
+    with pytest.raises(ValueError, match=r"'jRightKnee_roty_vel' is a column of X but not a "
+                                         r"forecast target of this model; its 4 targets are: "
+                                         r"'jRightKnee_roty_val', 'jLeftHip_roty_val', "
+                                         r"'l_shoe_fz', 'r_shoe_fz'"):
+        fitted.predict(X.iloc[:20], targets=["l_shoe_fz", "jRightKnee_roty_vel"])
+    with pytest.raises(ValueError, match=r"not in the columns of X: \['no_such_channel'\]"):
+        fitted.predict(X.iloc[:20], targets=["no_such_channel"])
