@@ -7,8 +7,8 @@ rows. The models fit as a user would fit them: the networks (``targets=PAPER_TAR
 when ``fit`` gets several, else the last 20 % of the frames; for early stopping, the closed-form
 penalties and, with ``uncertainty=True``, the interval calibration), the references choosing
 their window and penalty on that same part (``quality.ridge_reference``,
-``quality.action_references``). Everything is scored in the units of a ``StandardScaler`` fitted
-on the other training frames (those of the networks' ``scaler_``), on every test frame with a full window of 10 frames and the 25-frame horizon inside its
+``quality.action_references``). Everything is scored in one unit, a ``StandardScaler`` fitted
+on all the training frames (the networks' ``error_scale_``), on every test frame with a full window of 10 frames and the 25-frame horizon inside its
 recording, for the paper's 78 targets.
 
 Settings (``--settings``):
@@ -97,7 +97,7 @@ class Stack:
 
     Training stacks (``scaler=None``) hold out what the networks hold out (``validation="auto"``:
     the last recording when there are several, else the last ``VALIDATION`` of the rows) and fit
-    the scaler on the rest; test stacks take the training stack's scaler and
+    the scaler on all their frames; test stacks take the training stack's scaler and
     actions. Samples are the frames with ``max(WINDOWS)`` frames of history and the horizon in
     their recording (and part).
     """
@@ -111,7 +111,9 @@ class Stack:
         whole = MODE == "recordings" or (MODE == "auto" and len(recordings) > 1)  # as the networks
         valid = (self.groups == self.groups[-1]) if whole else np.arange(n) >= round(n * (1 - VALIDATION))
         valid &= scaler is None
-        self.scaler = scaler or StandardScaler().fit(values[~valid])
+        # the unit of every error: all the frames of the training stack, those the networks'
+        # fit gets (the unit of their evaluate, error_scale_)
+        self.scaler = scaler or StandardScaler().fit(values)
         self.Z = self.scaler.transform(values)
         self.targets = np.array([columns.get_loc(c) for c in PAPER_TARGETS])
         self.classes = np.unique(self.labels) if classes is None else classes
@@ -183,10 +185,10 @@ def network_rows(label, train, tests, seed, max_epochs):
     est.fit(train.X, train.labels, groups=train.groups)
     epoch = np.mean(est.history_[:, "dur"])
     note = f"{len(est.history_)} epochs ({epoch:.1f} s each), fit {time.perf_counter() - tic:.0f} s"
-    if not np.allclose(est.scaler_.mean_, train.scaler.mean_):  # another validation part
-        print(f"note: {label} standardized other frames than the references' training part")
     t = stack.frames()
     mean, scale = train.scaler.mean_[train.targets], train.scaler.scale_[train.targets]
+    if not np.allclose(est.error_scale_, scale):  # the frames given to fit are not the stack
+        print(f"note: {label} reports its errors in another unit than this table")
     motion = (est.predict(stack.X, stack.groups)[t] - mean) / scale
     codes = action_codes(train.classes, est.classes_[est.predict_action_proba(stack.X, stack.groups).argmax(-1)])[t]
     intervals = {}

@@ -5,8 +5,9 @@ embedded synthetic recording), split in time 70/20/10 as the paper does: the net
 the first 70 % and stop early on the next 20 %; the references fit on the 70 % and choose their
 window and penalty on the 20 %; all are scored on the last 10 %. Every model forecasts from the
 same test frames (each frame ``t`` of the test part with its whole horizon ``t+1 .. t+25`` in the
-test part; a window may reach back before it), in the standardized units of the training part,
-for the paper's 78 targets (66 joint angles, 12 shoe wrenches).
+test part; a window may reach back before it), in one unit: each channel standardized by the
+first 90 % of the frames, all that the networks' ``fit`` gets (the unit of their ``evaluate``,
+``error_scale_``), for the paper's 78 targets (66 joint angles, 12 shoe wrenches).
 
 Printed per recording: the 1 s MAE (mean over the 25 steps), the MAE at 40 / 200 / 400 /
 1000 ms, how many of the 25 steps are worse than zero velocity, and the accuracy of the next
@@ -24,7 +25,7 @@ frame's action. The references:
 
 Across logs (both shared logs present): each model fitted as above on the first 90 % of one log
 forecasts every frame of the other (with a full window of 10 frames behind it and its horizon),
-in the standardized units of the training log, next to zero velocity and the ridge references
+in the unit of the training log (its first 90 %), next to zero velocity and the ridge references
 (window and alpha chosen on the training log's validation part).
 
 Note on the real logs (their README): each action is one block in a fixed order, so the test
@@ -87,7 +88,8 @@ class Split:
         self.X, self.labels = X, np.asarray(y)
         self.parts = split_in_time(len(X))
         values = X.to_numpy(np.float64)
-        scaler = StandardScaler().fit(values[self.parts[0]])
+        # the unit of every error: the frames the networks' fit gets (train and validation)
+        scaler = StandardScaler().fit(values[: self.parts[1].stop])
         self.mean, self.scale = scaler.mean_, scaler.scale_
         self.Z = scaler.transform(values)
         self.targets = np.array([X.columns.get_loc(c) for c in PAPER_TARGETS])
@@ -121,7 +123,7 @@ class Split:
 
     def other(self, X, window):
         """The samples of every frame of another recording ``X`` (from its 10th frame on), in
-        this split's standardized units."""
+        this split's unit."""
         values = X[self.X.columns].to_numpy(np.float64)
         other = Split.__new__(Split)
         other.X, other.targets = X, self.targets
@@ -199,8 +201,8 @@ def fit_network(make, split, seed, max_epochs):
 
 
 def standardized_motion(est, split, X):
-    train = split.X.iloc[split.parts[0]].to_numpy(np.float64)[:, split.targets]
-    return (est.predict(X) - train.mean(axis=0)) / train.std(axis=0)
+    """The network's forecasts of X in the split's unit (that of its ``error_scale_``)."""
+    return (est.predict(X) - split.mean[split.targets]) / split.scale[split.targets]
 
 
 def across_logs(splits, wanted, max_epochs):

@@ -15,8 +15,9 @@ Prints, beside the targets of the issue:
 - whether the width means something: the mean absolute error of the forecasts whose predicted
   standard deviation is in its top decile over that of the bottom decile, within each horizon
   step and target channel (median over them; target >= 1.5), and pooled over steps and
-  channels in standardized units;
-- the motion MAE of ``predict`` (1 s horizon, standardized units), which is that of
+  channels in the unit of ``evaluate`` (``error_scale_``: each target's standard deviation over
+  the frames given to ``fit``);
+- the motion MAE of ``predict`` (1 s horizon, in that unit), which is that of
   ``uncertainty=False`` by construction (checked here on the first log).
 
 Run: ``python benchmarks/uncertainty.py`` (about 10 minutes on 2 cores).
@@ -63,10 +64,7 @@ def scores(est, X):
     frames, actual = truth(est, X)
     mean, std = est.predict(X, return_std=True)
     mean, std = mean[frames], std[frames]
-    scale = est.scaler_.scale_[est.target_indices_]
-    if est.normalizer_ is not None:  # standardized units of the network (one subject here)
-        scale = scale * np.where(np.isin(est.target_indices_, est.normalizer_.columns_),
-                                 est.normalizer_.mass * est.normalizer_.g, 1.0)
+    scale = est.error_scale_  # the unit of evaluate's errors
     error = np.abs(actual - mean)
     out = {"mae": float((error / scale).mean()), "n": len(frames), "targets": error.shape[2]}
     for coverage in COVERAGES:
@@ -98,7 +96,7 @@ def _ratio(std, error):
 
 
 def report(name, out):
-    print(f"  {name}: 1 s MAE {out['mae']:.4f} (standardized)")
+    print(f"  {name}: 1 s MAE {out['mae']:.4f} (SDs of the fit frames)")
     for coverage in COVERAGES:
         for kind in ("", "raw "):
             values = out[f"{kind}{coverage}" if kind else coverage]
@@ -107,7 +105,7 @@ def report(name, out):
             print(f"    {coverage:.0%} interval, {label:12s} coverage at steps 1/5/10/25: {steps} | "
                   f"horizon {values.mean():.3f}   [target {TARGET[coverage]}]")
     print(f"    mean |error| where the std is in its top decile / bottom decile   [target >= 1.5]:"
-          f" all forecasts {out['ratio pooled']:.2f} (standardized units)")
+          f" all forecasts {out['ratio pooled']:.2f}")
     for label, ratios in (("within each step, channels pooled", out["ratio per step"]),
                           ("within each step and channel (median over channels)",
                            np.median(out["ratio per step and channel"], axis=1))):

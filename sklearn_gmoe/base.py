@@ -27,7 +27,7 @@ from .metrics import INTERVAL_METRICS, MOTION_ERRORS, action_codes, add_sums, st
 from .network import GuidedLoss
 from .preprocessing import BodyWeightNormalizer, SlidingWindows, forecast_windows, resolve_channels, resolve_targets
 from .uncertainty import half_width, has_spread
-from .units import FrameUnits, floored_scale
+from .units import FrameUnits, error_scale, floored_scale
 from .validation import check_frames, check_groups, check_labels, recordings_frame_rate
 from .windows import NoSingletonBatches, WindowDataset, forward_chunks, horizon_steps
 
@@ -313,7 +313,7 @@ class ForecastNet(NeuralNet):
 
     def _units(self):
         return FrameUnits(self.scaler_, self.target_indices_, self.normalizer_,
-                          getattr(self, "std_scale_", None))
+                          getattr(self, "std_scale_", None), getattr(self, "error_scale_", None))
 
     def _targets(self, Xs, codes, future_rows, samples):
         rows = future_rows[samples]
@@ -379,6 +379,7 @@ class ForecastNet(NeuralNet):
         segments = 2 * recording + validation
         if not warm:
             self._fit_scaler(values, ~validation)
+            self.error_scale_ = error_scale(values[:, self.target_indices_])
         Xs, _ = self._units().to_inputs(values)
         if not warm:
             self._choose_window(Xs, segments, validation)
@@ -672,7 +673,7 @@ class ForecastNet(NeuralNet):
         """
         return self.classes_[self._action_log_proba(X, groups).argmax(-1)]
 
-    def evaluate(self, X, y, groups=None, per_step=False):
+    def evaluate(self, X, y, groups=None, per_step=False, per_target=False):
         """The paper's test metrics (Table I) on labelled frames.
 
         Computed on every frame with a full window of history and a full horizon of future
@@ -688,6 +689,10 @@ class ForecastNet(NeuralNet):
             Recording of each frame.
         per_step : bool, default=False
             Return each metric per horizon step, arrays of shape (horizon,), instead of the mean.
+        per_target : bool, default=False
+            Return ``mae`` and ``mse`` per target too, as arrays with a last axis of length
+            ``n_targets`` (shape ``(horizon, n_targets)`` with ``per_step``): ``mae *
+            error_scale_`` is then the MAE of each target in the units of X.
 
         Returns
         -------
@@ -696,13 +701,20 @@ class ForecastNet(NeuralNet):
             as the paper reports it), ``action_loss`` (cross-entropy), ``mse`` (the motion
             loss of Table I, whatever error the network trained on),
             ``accuracy`` (of the actions over the horizon steps) and ``mae`` (over targets and
-            horizon steps), the errors in standardized units; then the scores of the forecast's
-            distribution (NaN for a model without a spread): ``coverage`` (the share of true
-            values inside the 90 % interval of :meth:`predict_interval`), ``interval_score``
-            (its Winkler score) and ``crps`` (:func:`~sklearn_gmoe.metrics.table_i`).
+            horizon steps); then the scores of the forecast's distribution (NaN for a model
+            without a spread): ``coverage`` (the share of true values inside the 90 % interval
+            of :meth:`predict_interval`), ``interval_score`` (its Winkler score) and ``crps``
+            (:func:`~sklearn_gmoe.metrics.table_i`). Every error is in the unit of
+            ``error_scale_``: each target's standard deviation over all the frames given to
+            :meth:`fit`, whatever the model's own standardization, so that two models fitted
+            on the same frames compare in the same unit.
         """
         self._check_frame_rate(X)
-        Xs, _ = self.units_.to_inputs(check_frames(self, X, reset=False))
+        values = check_frames(self, X, reset=False)
+        units = self.units_
+        Xs, weight = units.to_inputs(values)
+        # the true future motion, in the unit of every reported error
+        truth = units.to_error_units(values[:, self.target_indices_])
         labels = check_labels(y, len(Xs))
         groups = check_groups(groups, len(Xs))
         codes = action_codes(self.classes_, labels)  # -1, which no prediction matches
@@ -721,14 +733,18 @@ class ForecastNet(NeuralNet):
         spread = has_spread(self)
         for part, log_proba, predicted, variance in forward_chunks(self.module_, Xs, past_rows[frames],
                                                                    device=self.device):
-            actions, motion = self._targets(Xs, codes, future_rows, frames[part])
-            std = np.sqrt(variance, dtype=np.float64) * self.std_scale_[None, :, None] if spread else None
-            sums = add_sums(sums, step_sums(actions, log_proba=log_proba, predicted=predicted,
-                                            motion=motion, std=std,
+            made = frames[part]  # the frame each forecast is made at, whose body weight it takes
+            chunk_weight = None if weight is None else weight[made]
+            rows = future_rows[made]
+            predicted = units.to_error_units(units.to_units(predicted, chunk_weight))
+            std = units.to_error_units(units.std_to_units(variance, chunk_weight)) if spread else None
+            sums = add_sums(sums, step_sums(codes[rows], log_proba=log_proba, predicted=predicted,
+                                            motion=truth[rows], std=std,
                                             quantiles=self.interval_quantiles_ if spread else None))
         with torch.no_grad():
             penalty = float(self._penalty())
-        metrics = table_i(sums, b1=self.b1, b2=self.b2, penalty=penalty, per_step=per_step)
+        metrics = table_i(sums, b1=self.b1, b2=self.b2, penalty=penalty, per_step=per_step,
+                          per_target=per_target)
         nan = np.full(self.horizon, np.nan) if per_step else np.nan
         return {**{name: nan for name in INTERVAL_METRICS}, **metrics}
 

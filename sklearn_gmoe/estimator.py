@@ -142,6 +142,13 @@ _ATTRIBUTES = """
         Names of the forecast channels (``x<i>`` without column names).
     scaler_ : sklearn.preprocessing.StandardScaler
         Standardization of the channels, fitted on the training frames.
+    error_scale_ : ndarray of shape (n_targets,)
+        The unit of every error that :meth:`evaluate`, the scorers and the reports give: each
+        target's standard deviation over all the frames given to :meth:`fit` (the validation
+        part included, no floor, in the units of X), whatever the network's own
+        standardization, so that models fitted on the same frames compare. An error of target
+        ``j`` times ``error_scale_[j]`` is in its units (rad, rad/s, N, N m):
+        ``evaluate(X, y, per_target=True)["mae"] * error_scale_``.
     module_ : torch.nn.Module
         The trained network.
     history_ : skorch.History

@@ -3,8 +3,9 @@
 :func:`run_experiment` splits a recording in time as the paper does (the first 70 % of the
 frames to train, the next 20 % to stop early, the last 10 % to test), trains the networks over
 several seeds and scores them on the test part, next to the references of
-:mod:`sklearn_gmoe.references` computed on the same test windows and in the same standardized
-units. The metrics are those of :mod:`sklearn_gmoe.metrics`; :mod:`sklearn_gmoe.reporting`
+:mod:`sklearn_gmoe.references` computed on the same test windows and in the same unit: each
+target's standard deviation over the first 90 % of the frames, all that the networks' ``fit``
+gets (their ``error_scale_``). The metrics are those of :mod:`sklearn_gmoe.metrics`; :mod:`sklearn_gmoe.reporting`
 formats the results.
 """
 
@@ -114,8 +115,9 @@ def run_experiment(
     ...: on the first 90 % of the frames with ``validation_fraction=2/9``, so that it trains on
     the first 70 % and stops early on the next 20 %; then it is scored with its ``evaluate`` on
     the last 10 %. The references (see the module's description) are computed once, on the same
-    windows of the same parts, in the same standardized units (channels standardized with the
-    statistics of the training part, as the networks do); they do not depend on the seed.
+    windows of the same parts, in the same unit (channels standardized with the statistics of
+    the first 90 %, the unit of the networks' errors, ``error_scale_``); they do not depend on
+    the seed.
 
     Parameters
     ----------
@@ -248,7 +250,8 @@ def run_experiment(
     if references:
         bars.status("references")
         values = X.to_numpy(dtype=np.float64)
-        Z = StandardScaler().fit(values[train]).transform(values)
+        # one unit for every row: the standardization of all the frames the networks' fit gets
+        Z = StandardScaler().fit(values[:fit_end]).transform(values)
         # Small problems: one thread is faster than two fighting over a busy machine.
         with threadpool_limits(limits=1):
             references_scored = reference_scores(

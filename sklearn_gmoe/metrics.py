@@ -4,7 +4,9 @@ Each scorer is called as ``scorer(estimator, X, y, groups=None)`` where ``estima
 fitted :class:`~sklearn_gmoe.GMoERegressorClassifier`,
 :class:`~sklearn_gmoe.LSTMRegressorClassifier` or a Pipeline ending in one; the metrics are
 those of the estimator's ``evaluate`` (the columns of the paper's Table I), on the same windows
-(``groups``: the recording of each frame, so that no window straddles two). Greater is better
+(``groups``: the recording of each frame, so that no window straddles two), with errors in the
+unit of the estimator's ``error_scale_`` (each target's standard deviation over all the frames
+given to its ``fit``): models fitted on the same frames compare. Greater is better
 for every scorer, so errors are negated. With ``sklearn.set_config(enable_metadata_routing=True)``
 the scorers request ``groups``: ``cross_validate(..., params={"groups": groups})`` and
 ``GridSearchCV(...).fit(X, y, groups=groups)`` pass each test fold's groups to them.
@@ -49,7 +51,7 @@ INTERVAL_COVERAGE = 0.9
 _CRPS_LEVELS = (np.arange(20) + 0.5) / 20
 
 
-def evaluate(model, X, y, groups=None, per_step=False):
+def evaluate(model, X, y, groups=None, per_step=False, per_target=False):
     """The Table I metrics of an estimator, or of a Pipeline ending in one.
 
     Parameters
@@ -66,16 +68,20 @@ def evaluate(model, X, y, groups=None, per_step=False):
         Recording of each frame.
     per_step : bool, default=False
         Metrics per horizon step, arrays of shape (horizon,).
+    per_target : bool, default=False
+        ``mae`` and ``mse`` per target too (a last axis of length ``n_targets``).
 
     Returns
     -------
     metrics : dict
-        As :meth:`~sklearn_gmoe.GMoERegressorClassifier.evaluate` returns them.
+        As :meth:`~sklearn_gmoe.GMoERegressorClassifier.evaluate` returns them: errors in the
+        unit of the estimator's ``error_scale_``, the standard deviation of each target over
+        all the frames given to its ``fit``.
     """
     transformers, estimator = split_pipeline(model)
     if transformers is not None:
         X = transformers.transform(X)
-    return estimator.evaluate(X, y, groups=groups, per_step=per_step)
+    return estimator.evaluate(X, y, groups=groups, per_step=per_step, per_target=per_target)
 
 
 def action_codes(classes, labels):
@@ -121,7 +127,7 @@ def step_sums(actions, *, log_proba=None, labels=None, predicted=None, motion=No
     labels : ndarray of int, shape (n, horizon), default=None
         Forecast action codes, for a model without probabilities.
     predicted, motion : ndarray of shape (n, horizon, n_targets), default=None
-        Forecast and true motion, in the same (standardized) units.
+        Forecast and true motion, in the same units (each target divided by its scale).
     std : ndarray of shape (n, horizon, n_targets), default=None
         The forecast's calibrated standard deviation, in those units (for the interval
         metrics, with ``quantiles``).
@@ -149,8 +155,10 @@ def step_sums(actions, *, log_proba=None, labels=None, predicted=None, motion=No
         sums["seen"] = seen.sum(axis=0)
     if predicted is not None:
         error = predicted.astype(np.float64) - motion
-        sums["squared"] = np.square(error).sum(axis=(0, 2))
-        sums["absolute"] = np.abs(error).sum(axis=(0, 2))
+        sums["squared_targets"] = np.square(error).sum(axis=0)  # (horizon, targets)
+        sums["absolute_targets"] = np.abs(error).sum(axis=0)
+        sums["squared"] = sums["squared_targets"].sum(axis=1)
+        sums["absolute"] = sums["absolute_targets"].sum(axis=1)
     if std is not None:
         sums.update(_interval_sums(motion - predicted.astype(np.float64), std, quantiles))
     return sums
@@ -187,7 +195,7 @@ def add_sums(total, sums):
     return {key: value if key in shape else total[key] + value for key, value in sums.items()}
 
 
-def table_i(sums, *, b1, b2, penalty=0.0, per_step=False):
+def table_i(sums, *, b1, b2, penalty=0.0, per_step=False, per_target=False):
     """The Table I metrics from :func:`step_sums`: over all horizon steps, or per step.
 
     ``total_loss`` is ``b1 * action_loss + b2 * mse + penalty``; ``action_loss`` the
@@ -198,7 +206,8 @@ def table_i(sums, *, b1, b2, penalty=0.0, per_step=False):
     ``coverage``, ``interval_score`` (the Winkler score of the :data:`INTERVAL_COVERAGE`
     interval, its width plus ``2 / (1 - coverage)`` times any miss) and ``crps`` (the
     continuous ranked probability score of the forecast distribution, from 20 of its
-    quantiles), averaged over targets.
+    quantiles), averaged over targets. With ``per_target``, ``mae`` and ``mse`` are per target
+    instead: arrays of shape ``(n_targets,)``, or ``(horizon, n_targets)`` with ``per_step``.
 
     Returns
     -------
@@ -229,8 +238,14 @@ def table_i(sums, *, b1, b2, penalty=0.0, per_step=False):
         metrics.update(coverage=ratio("covered", count), interval_score=ratio("winkler", count),
                        crps=ratio("crps", count))
     if per_step:
-        return {name: np.asarray(value, dtype=np.float64) for name, value in metrics.items()}
-    return {name: float(value) for name, value in metrics.items()}
+        metrics = {name: np.asarray(value, dtype=np.float64) for name, value in metrics.items()}
+    else:
+        metrics = {name: float(value) for name, value in metrics.items()}
+    if per_target and "absolute_targets" in sums:
+        count = sums["forecasts"] if per_step else sums["forecasts"] * horizon
+        for name, key in (("mae", "absolute_targets"), ("mse", "squared_targets")):
+            metrics[name] = (sums[key] if per_step else sums[key].sum(axis=0)) / count
+    return metrics
 
 
 class _TableIScorer(_BaseScorer):
@@ -270,7 +285,8 @@ class _TableIScorer(_BaseScorer):
 #: ``accuracy_scorer(estimator, X, y, groups=None)``.
 accuracy_scorer = _TableIScorer("accuracy", 1)
 
-#: Negated motion MAE in standardized units over targets and horizon (the paper's *mae*).
+#: Negated motion MAE over targets and horizon (the paper's *mae*), in the unit of the
+#: estimator's ``error_scale_``.
 neg_mae_scorer = _TableIScorer("mae", -1)
 
 #: Negated total loss ``b1 L1 + b2 L2`` plus penalties (the paper's *total loss*); not

@@ -1,4 +1,4 @@
-"""Non-neural references, scored as the networks are (Table I metrics, standardized units).
+"""Non-neural references, scored as the networks are (Table I metrics, in the networks' unit).
 
 What a forecast has to beat, fitted and scored on the same windows of the same parts as the
 networks of :func:`~sklearn_gmoe.experiment.run_experiment`:
@@ -72,7 +72,8 @@ def persistence_scores(Z, codes, groups, *, window, horizon, target_indices):
     Parameters
     ----------
     Z : ndarray of shape (n_frames, n_channels)
-        Standardized frames (the estimator's ``scaler_``).
+        Frames in the unit of the errors to report (the target channels divided by an
+        estimator's ``error_scale_``, say).
     codes : ndarray of shape (n_frames,)
         Action of each frame as an index into the model's classes
         (:func:`~sklearn_gmoe.metrics.action_codes`).
@@ -120,7 +121,7 @@ def reference_scores(Z, codes, n_classes, groups, parts, window, horizon, target
     """Fit the references on the training part (choices on the validation part) and score them
     on the test part: ``{name: (per-step scores, parameters, fit time, note)}``.
 
-    ``Z`` are the standardized frames, ``codes`` the action of each frame (:func:`action_codes`),
+    ``Z`` are the standardized frames (the errors are in their unit), ``codes`` the action of each frame (:func:`action_codes`),
     ``parts`` the (train, validation, test) slices of :func:`~sklearn_gmoe.experiment.split_in_time`.
     """
     # float32 as the networks: the same solutions, at half the cost.
@@ -155,13 +156,14 @@ def reference_scores(Z, codes, n_classes, groups, parts, window, horizon, target
     out["zero velocity"] = (no_fit["zero velocity"], 0, 0.0, "")
     out["current action continues"] = (no_fit["current action continues"], 0, 0.0, "")
 
-    # The mean of the targets (0 in standardized units) and the actions' training frequencies.
+    # The mean of the targets over the training part and the actions' training frequencies.
     train_codes = codes[parts[0]]
+    train_mean = Z[parts[0]][:, target_indices].mean(axis=0)
     counts = np.bincount(train_codes[train_codes >= 0], minlength=n_classes) + 1.0  # no log(0)
     prior = np.broadcast_to(counts / counts.sum(), (*test.actions.shape, n_classes))
     out["mean + class prior"] = (
         _scores(b1, b2, test.actions, test.motion, proba=prior,
-                predicted=np.zeros_like(test.motion)),
+                predicted=np.broadcast_to(train_mean, test.motion.shape)),
         n_classes + len(target_indices),
         0.0,
         "",

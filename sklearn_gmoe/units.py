@@ -8,9 +8,10 @@ conversion each way, used by ``predict``, the online predictor, the reports and,
 
 import numpy as np
 import torch
+from sklearn.preprocessing import StandardScaler
 from torch import nn
 
-__all__ = ["FrameUnits", "TorchFrameUnits", "floored_scale"]
+__all__ = ["FrameUnits", "TorchFrameUnits", "error_scale", "floored_scale"]
 
 
 class FrameUnits:
@@ -27,6 +28,9 @@ class FrameUnits:
     std_scale : ndarray of shape (horizon,) or None, default=None
         Calibration factor of the forecast's standard deviation at each horizon step
         (needed by :meth:`std_to_units` only).
+    error_scale : ndarray of shape (n_targets,) or None, default=None
+        The unit of the reported errors (:func:`error_scale`, an estimator's
+        ``error_scale_``); None: the standardization's scale of the targets.
 
     Examples
     --------
@@ -43,11 +47,12 @@ class FrameUnits:
     array([[[25.]]])
     """
 
-    def __init__(self, scaler, target_indices, normalizer=None, std_scale=None):
+    def __init__(self, scaler, target_indices, normalizer=None, std_scale=None, error_scale=None):
         self.scaler = scaler
         self.target_indices = np.asarray(target_indices)
         self.normalizer = normalizer
         self.std_scale = std_scale
+        self.error_scale = error_scale
         self.wrench = None
         if normalizer is not None:
             self.wrench = np.zeros(len(scaler.mean_), dtype=bool)
@@ -88,6 +93,15 @@ class FrameUnits:
         std = np.sqrt(variance, dtype=np.float64)
         std *= self.std_scale[steps][None, :, None]
         return self.to_units(std, weight, out=out, targets=targets, shift=False)
+
+    def to_error_units(self, motion):
+        """Motion in the units of X ``(..., targets)`` in the unit of the reported errors: each
+        target divided by its ``error_scale``. A model saved without one (None) reports in
+        its standardization's scale."""
+        scale = self.error_scale
+        if scale is None:
+            scale = self.scaler.scale_[self.target_indices]
+        return motion / scale
 
     def torch(self):
         """The same conversions as a torch module (:class:`TorchFrameUnits`), for export."""
@@ -155,6 +169,35 @@ class TorchFrameUnits(nn.Module):
     def std_to_units(self, variance, weight=None):
         """The network's variance as the calibrated standard deviation in the units of X."""
         return self._weighted(variance.sqrt() * self.std_scale * self.target_scale, weight)
+
+
+def error_scale(targets):
+    """The unit of every reported error: each target's standard deviation over the frames.
+
+    An estimator keeps it as ``error_scale_``, over all the frames given to ``fit``: the errors
+    of two models fitted on the same frames then compare, whatever each one's own
+    standardization (its validation part, ``scale_floor``, body-mass normalization). The
+    scale of a constant target is 1, as in :class:`~sklearn.preprocessing.StandardScaler`.
+
+    Parameters
+    ----------
+    targets : ndarray of shape (n_frames, n_targets)
+        The target channels of the frames, in the units of X.
+
+    Returns
+    -------
+    scale : ndarray of shape (n_targets,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_gmoe.units import error_scale
+    >>> error_scale(np.array([[0.0, 5.0], [2.0, 5.0]]))
+    array([1., 1.])
+    >>> error_scale(np.array([[0.0], [4.0], [8.0]])).round(3)
+    array([3.266])
+    """
+    return StandardScaler().fit(targets).scale_
 
 
 def floored_scale(scale, groups, floor):

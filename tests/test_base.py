@@ -239,10 +239,17 @@ def test_evaluate_matches_a_hand_computed_accuracy_and_mae(recording, fitted, sm
     future = frames[:, None] + np.arange(1, 6)
     hand_accuracy = (actions[frames] == y.to_numpy()[future]).mean(axis=0)
     np.testing.assert_allclose(metrics["accuracy"], hand_accuracy)
-    scale = fitted.scaler_.scale_[fitted.target_indices_]
-    truth = X[small.targets].to_numpy()[future]
-    hand_mae = (np.abs(motion[frames] - truth) / scale).mean(axis=(0, 2))
+    # the unit of every error: each target's standard deviation over all the frames of fit
+    targets = X[small.targets].to_numpy()
+    scale = targets.std(axis=0)
+    np.testing.assert_allclose(fitted.error_scale_, scale)
+    truth = targets[future]
+    error = np.abs(motion[frames] - truth)
+    hand_mae = (error / scale).mean(axis=(0, 2))
     np.testing.assert_allclose(metrics["mae"], hand_mae, rtol=1e-4)
+    # per target, times the unit: the MAE in the units of X
+    per_target = fitted.evaluate(X, y, per_target=True)["mae"]
+    np.testing.assert_allclose(per_target * fitted.error_scale_, error.mean(axis=(0, 1)), rtol=1e-4)
     assert fitted.score(X, y) == pytest.approx(hand_accuracy[0])
     overall = fitted.evaluate(X, y)
     assert overall["accuracy"] == pytest.approx(hand_accuracy.mean())
@@ -263,7 +270,7 @@ def test_history_and_evaluate_name_each_loss_by_its_error(recording, fitted, sma
     assert "mse" in metrics and "motion_loss" not in metrics
     frames = np.arange(4, len(X) - 5)
     future = frames[:, None] + np.arange(1, 6)
-    scale = fitted.scaler_.scale_[fitted.target_indices_]
+    scale = X[small.targets].to_numpy().std(axis=0)
     errors = (fitted.predict(X)[frames] - X[small.targets].to_numpy()[future]) / scale
     assert metrics["mse"] == pytest.approx(np.square(errors).mean(), rel=1e-4)
 
@@ -384,3 +391,19 @@ def test_recordings_one_after_the_other_keep_their_rate(fitted, recording):
         fitted.predict(X.iloc[[0] * fitted.window])  # one frame, repeated
     with pytest.warns(UserWarning, match="sampled at 6.25 Hz"):
         fitted.predict(pd.concat([X.iloc[:400:4], X.iloc[:400:4]]), groups=np.repeat([0, 1], 100))
+
+
+def test_evaluate_reports_errors_in_one_unit_whatever_the_model_standardizes_by(recording, small):
+    # A floor under the standardization's scales, another validation part or the wrenches
+    # divided by the body weight change the model's own units, not those of its errors.
+    X, y = recording
+    targets = X[small.targets].to_numpy()
+    for params in ({"scale_floor": 0.0, "validation_fraction": 0.2},
+                   {"scale_floor": 50.0, "validation_fraction": 0.4}, {"body_mass": 75.0}):
+        model = small("gmoe", **params).fit(X, y)
+        assert not np.allclose(model.scaler_.scale_[model.target_indices_], targets.std(axis=0))
+        motion = model.predict(X)
+        frames = np.arange(4, len(X) - 5)
+        error = np.abs(motion[frames] - targets[frames[:, None] + np.arange(1, 6)])
+        expected = (error / targets.std(axis=0)).mean()
+        assert model.evaluate(X, y)["mae"] == pytest.approx(expected, rel=1e-4)

@@ -123,8 +123,8 @@ def test_networks_fit_on_the_training_part_and_stop_on_the_validation_part(resul
 def _by_hand(X, y, part, targets):
     """Zero-velocity MAE and current-action accuracy on the complete windows of one part."""
     values = X.to_numpy()
-    train = split_in_time(len(X))[0]
-    mean, std = values[train].mean(axis=0), values[train].std(axis=0)
+    fit_end = split_in_time(len(X))[1].stop  # the unit: all the frames the networks' fit gets
+    mean, std = values[:fit_end].mean(axis=0), values[:fit_end].std(axis=0)
     Z = (values - mean) / std
     cols = [X.columns.get_loc(c) for c in targets]
     labels = np.asarray(y)
@@ -155,13 +155,13 @@ def test_the_class_prior_reference_uses_the_training_frequencies(result, recordi
               for k in range(1, HORIZON + 1)]
     accuracy = np.mean(np.array(future) == classes[prior.argmax()])
     action_loss = -np.mean([np.log(prior[list(classes).index(a)]) for a in future])
-    # the mean of the training part is 0 in standardized units: the MAE is the mean |Z|
-    values = X.to_numpy()
-    Z = StandardScaler().fit(values[train]).transform(values)[:, [X.columns.get_loc(c)
-                                                                    for c in PAPER_TARGETS]]
+    # the training part's mean forecast, in the unit of the fit frames (the first 90 %)
+    values = X.to_numpy()[:, [X.columns.get_loc(c) for c in PAPER_TARGETS]]
+    scale = values[: result.splits[1].stop].std(axis=0)
     rows = [t + k for t in range(test.start + WINDOW - 1, test.stop - HORIZON)
             for k in range(1, HORIZON + 1)]
-    mae, mse = np.abs(Z[rows]).mean(), np.square(Z[rows]).mean()
+    error = (values[rows] - values[train].mean(axis=0)) / scale
+    mae, mse = np.abs(error).mean(), np.square(error).mean()
     row = result.table.loc["mean + class prior"]
     assert row["accuracy"] == pytest.approx(accuracy)
     assert row["mae"] == pytest.approx(mae, rel=1e-5)
@@ -237,3 +237,19 @@ def test_an_array_is_read_at_25_hz_not_1_hz(recording, tiny_networks):
 def test_the_time_index_gives_the_rate(result):
     assert result.config["fs"] == 25.0
     assert all(model.frame_rate_ == 25.0 for model in result.models.values())
+
+
+def test_networks_and_references_are_scored_in_one_unit(result, recording):
+    # the unit of every row: each target's standard deviation over the first 90 %, all the
+    # frames the networks' fit gets, whatever a network standardizes its inputs by
+    X, y = recording
+    _, valid, test = result.splits
+    model = result.models["GMoE"]
+    targets = X[list(model.target_names_)].to_numpy()
+    scale = targets[: valid.stop].std(axis=0)
+    np.testing.assert_allclose(model.error_scale_, scale)
+    frames = np.arange(test.start + WINDOW - 1, test.stop - HORIZON)
+    motion = model.predict(X.iloc[test.start:])[frames - test.start]
+    error = np.abs(motion - targets[frames[:, None] + np.arange(1, HORIZON + 1)]) / scale
+    assert result.trials.query("model == 'GMoE' and trial == 0")["mae"].item() == pytest.approx(
+        error.mean(), rel=1e-4)

@@ -124,7 +124,7 @@ class FakeForecaster(BaseEstimator):
 
     predict = predict_action_proba  # (scikit-learn's multi-metric scoring looks for it)
 
-    def evaluate(self, X, y, groups=None, per_step=False):
+    def evaluate(self, X, y, groups=None, per_step=False, per_target=False):
         X = np.asarray(X, dtype=float)
         self.seen_ = (X, np.asarray(y), None if groups is None else np.asarray(groups), per_step)
         return {"total_loss": float(X.sum()), "action_loss": 0.0, "mse": 0.0,

@@ -79,13 +79,12 @@ def test_the_class_prior_is_the_training_frequencies_plus_one(sine_scores):
     np.testing.assert_allclose(metrics["accuracy"], 1 - ones / 16)
     expected_loss = -(np.log(prior[0]) * (16 - ones) + np.log(prior[1]) * ones) / 16
     np.testing.assert_allclose(metrics["action_loss"], expected_loss, rtol=1e-6)
-    # the mean motion is 0 (standardized units): the error is the motion itself
-    np.testing.assert_allclose(metrics["mae"], np.abs(Z[future, 0]).mean(axis=0), rtol=1e-5)
-    np.testing.assert_allclose(metrics["mse"], np.square(Z[future, 0]).mean(axis=0),
-                               rtol=1e-5)
+    # the forecast is the mean of the training part's 140 frames
+    error = Z[future, 0] - Z[:140, 0].mean()
+    np.testing.assert_allclose(metrics["mae"], np.abs(error).mean(axis=0), rtol=1e-5)
+    np.testing.assert_allclose(metrics["mse"], np.square(error).mean(axis=0), rtol=1e-5)
     np.testing.assert_allclose(metrics["total_loss"],
-                               expected_loss + 0.2 * np.square(Z[future, 0]).mean(axis=0),
-                               rtol=1e-5)
+                               expected_loss + 0.2 * np.square(error).mean(axis=0), rtol=1e-5)
     assert (n_parameters, fit_time, note) == (2 + 1, 0.0, "")
 
 
