@@ -70,7 +70,7 @@ class ForecastNet(NeuralNet):
 
     #: The frame rate (Hz) of a model without ``frame_rate_`` (one saved before it): the paper's.
     DEFAULT_FRAME_RATE = 25.0
-    #: Prefixes of the names of the network's parameters that ``ema_decay`` leaves raw.
+    #: The parts of the network (its attributes) whose parameters ``ema_decay`` leaves raw.
     NOT_AVERAGED = ()
     #: How far (relative) the rate of X at prediction may be from ``frame_rate_`` unwarned.
     FRAME_RATE_TOLERANCE = 0.05
@@ -212,8 +212,8 @@ class ForecastNet(NeuralNet):
             batch = {
                 "action_loss": action_loss,
                 self.motion_metric(): motion_loss,
-                "accuracy": (y_pred[0].argmax(-1) == actions).float().mean(),
-                "mae": (y_pred[1] - motion).abs().mean(),
+                "accuracy": (y_pred.log_proba.argmax(-1) == actions).float().mean(),
+                "mae": (y_pred.motion - motion).abs().mean(),
             }
         for name, value in batch.items():
             self.history.record_batch(f"{prefix}_{name}", value.item())
@@ -520,7 +520,7 @@ class ForecastNet(NeuralNet):
 
     def _action_log_proba(self, X, groups=None):
         Xs, _, _, rows = self._frames(X, groups)
-        return np.concatenate([log_proba for _, log_proba, *_ in
+        return np.concatenate([chunk.log_proba for _, chunk in
                                forward_chunks(self.module_, Xs, rows, motion=False, device=self.device)])
 
     def predict(self, X, groups=None, *, steps=None, targets=None, return_std=False):
@@ -613,7 +613,8 @@ class ForecastNet(NeuralNet):
         target_index = self._target_positions(targets)
         out = np.empty((len(rows), len(step_index), len(target_index)))
         std = np.empty_like(out) if spread else None
-        for part, _, motion, variance in forward_chunks(self.module_, Xs, rows, device=self.device):
+        for part, chunk in forward_chunks(self.module_, Xs, rows, device=self.device):
+            motion, variance = chunk.motion, chunk.variance
             chunk_weight = None if weight is None else weight[part]
             units.to_units(motion[:, step_index][:, :, target_index], chunk_weight, out=out[part],
                            targets=target_index)
@@ -731,8 +732,8 @@ class ForecastNet(NeuralNet):
         sums = None
         frames = np.flatnonzero(samples)
         spread = has_spread(self)
-        for part, log_proba, predicted, variance in forward_chunks(self.module_, Xs, past_rows[frames],
-                                                                   device=self.device):
+        for part, chunk in forward_chunks(self.module_, Xs, past_rows[frames], device=self.device):
+            log_proba, predicted, variance = chunk.log_proba, chunk.motion, chunk.variance
             made = frames[part]  # the frame each forecast is made at, whose body weight it takes
             chunk_weight = None if weight is None else weight[made]
             rows = future_rows[made]

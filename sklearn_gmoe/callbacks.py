@@ -19,7 +19,7 @@ class WeightAveraging(Callback):
 
     After every training batch, ``average = decay * average + (1 - decay) * weights``
     (:func:`torch.optim.swa_utils.get_ema_multi_avg_fn`), for the parameters that train (those
-    with a gradient after the first batch) and whose names do not start with one of
+    with a gradient after the first batch) outside the parts of the network named in
     ``exclude``. Before each epoch's validation the averaged weights are put in the network
     (the raw ones set aside), so that the validation scores, the checkpoints of early stopping
     and the weights it restores are the average's; the next epoch trains on from the raw
@@ -33,7 +33,8 @@ class WeightAveraging(Callback):
     decay : float
         Weight of the average at each step, in [0, 1): 0.995 averages over about 200 steps.
     exclude : tuple of str, default=()
-        Prefixes of the names of parameters left raw (``("gate.",)``: the gate's).
+        The parts of the network (its attributes) whose parameters are left raw (``("gate",)``:
+        the gate's).
 
     Attributes
     ----------
@@ -48,7 +49,7 @@ class WeightAveraging(Callback):
     >>> from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier
     >>> averaging = dict(GMoERegressorClassifier().get_default_callbacks())["weight_averaging"]
     >>> averaging.decay, averaging.exclude
-    (0.995, ('gate.',))
+    (0.995, ('gate',))
     >>> "weight_averaging" in dict(GMoERegressorClassifier(**PAPER_GMOE).get_default_callbacks())
     False
     """
@@ -80,8 +81,10 @@ class WeightAveraging(Callback):
             return
         with torch.no_grad():
             if self.average_ is None:
-                self._params = [param for name, param in net.module_.named_parameters()
-                                if param.grad is not None and not name.startswith(tuple(self.exclude))]
+                raw = {id(param) for part in self.exclude
+                       for param in getattr(net.module_, part).parameters()}
+                self._params = [param for param in net.module_.parameters()
+                                if param.grad is not None and id(param) not in raw]
                 self.average_ = [param.detach().clone() for param in self._params]
             else:
                 self._update(self.average_, [param.detach() for param in self._params], None)
@@ -146,8 +149,7 @@ class ExpertShrinkageEarlyStopping(EarlyStopping):
         loss = net.history_[-1].get("valid_action_loss")
         if loss is not None and loss < self._gate_loss:  # the gate of the best actions so far
             self._gate_loss, self.gate_epoch_ = loss, net.history_[-1]["epoch"]
-            self._gate = {k: v.detach().clone() for k, v in net.module_.state_dict().items()
-                          if k.startswith("gate.")}
+            self._gate = {k: v.detach().clone() for k, v in net.module_.gate.state_dict().items()}
         super().on_epoch_end(net, **kwargs)
 
     def on_train_end(self, net, **kwargs):
@@ -157,7 +159,7 @@ class ExpertShrinkageEarlyStopping(EarlyStopping):
         if valid is None:
             return
         if gate is not None:
-            net.module_.load_state_dict(gate, strict=False)
+            net.module_.gate.load_state_dict(gate)
         self.expert_scale_ = best_expert_scales(net, valid)
         net.module_.scale_experts(self.expert_scale_)
         off, kept = int((self.expert_scale_ == 0).sum()), int((self.expert_scale_ == 1).sum())
@@ -174,7 +176,7 @@ def best_expert_scales(net, dataset):
     errors = 0.0
     for batch in net.get_iterator(dataset, training=False):
         x, (_, motion) = batch
-        forecast = net.evaluation_step(batch, training=False)[1]
+        forecast = net.evaluation_step(batch, training=False).motion
         with torch.no_grad():
             shared = net.module_.shared_forecast(x.to(forecast.device))
             shared, forecast, motion = (t.double().cpu() for t in (shared, forecast, motion))

@@ -351,7 +351,7 @@ class GMoERegressorClassifier(ForecastNet):
         "refit": ["boolean"],
     }
 
-    NOT_AVERAGED = ("gate.",)  # ema_decay averages the experts, not the gate
+    NOT_AVERAGED = ("gate",)  # ema_decay averages the experts, not the gate
 
     def __init__(
         self,
@@ -521,7 +521,7 @@ class GMoERegressorClassifier(ForecastNet):
         args, kwargs = super().get_params_for_optimizer(prefix, named)
         if prefix != "optimizer" or self.gate_lr is None:
             return args, kwargs
-        gate = {id(param) for name, param in named if name.startswith("gate.")}
+        gate = {id(param) for param in self.module_.gate.dense.parameters()}
         groups = []
         for group in args[0]:
             rest = [param for param in group["params"] if id(param) not in gate]
@@ -576,7 +576,7 @@ class GMoERegressorClassifier(ForecastNet):
                                                              step_C=step_C)
             # The experts of an action share its logit: their summed weight is its probability.
             shape = (self.horizon, len(self.classes_), 1, -1)
-            self._freeze(self.module_.linear_gate,
+            self._freeze(self.module_.gate.linear,
                          coef.reshape(shape).expand(-1, -1, self.experts_per_action, -1).flatten(0, 2),
                          intercept.reshape(shape[:-1]).expand(-1, -1, self.experts_per_action).flatten())
         if self.linear_path is not None:

@@ -32,11 +32,11 @@ class _DeployedNetwork(nn.Module):
 
     def forward(self, frames):
         inputs, weight = self.units.to_inputs(frames)
-        log_proba, motion, *variance = self.network(inputs)
-        motion = self.units.to_units(motion, weight)
+        out = self.network(inputs)
+        motion = self.units.to_units(out.motion, weight)
         if not self.spread:
-            return log_proba.exp(), motion
-        return log_proba.exp(), motion, self.units.std_to_units(variance[0], weight)
+            return out.log_proba.exp(), motion
+        return out.log_proba.exp(), motion, self.units.std_to_units(out.variance, weight)
 
 
 def export_onnx(estimator, path, *, opset=17):

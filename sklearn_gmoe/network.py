@@ -1,9 +1,11 @@
 """PyTorch networks of the paper: the Guided Mixture of Experts and the LSTM baseline.
 
-Both networks map a window of standardized frames ``(batch, window, channels)`` to
-
-- action log-probabilities ``(batch, horizon, n_classes)``, and
-- a motion forecast ``(batch, horizon, n_targets)`` in standardized units.
+Both networks map a window of standardized frames ``(batch, window, channels)`` to a
+:class:`Forecast`: action log-probabilities ``(batch, horizon, n_classes)``, a motion forecast
+``(batch, horizon, n_targets)`` in standardized units, and the fields a network computes only
+when asked (None otherwise). The GMoE network is made of parts (:class:`Gate`,
+:class:`Experts`, :class:`LinearPath`), each with its forward pass and its folded form for
+inference.
 
 Both also have ``action_log_proba(x)``, the action output alone (the gate, for the GMoE), which
 is all that ``predict_proba`` needs. :mod:`~sklearn_gmoe.steppers` evaluates a fitted network
@@ -12,11 +14,14 @@ one new frame at a time, as the online predictor needs. This module depends on `
 """
 
 import math
+import re
+from typing import NamedTuple, Optional
 
 import torch
 from torch import nn
 
-__all__ = ["GMoENetwork", "LSTMNetwork", "GuidedLoss", "mixture_moments", "spread_variance"]
+__all__ = ["GMoENetwork", "Gate", "Experts", "LinearPath", "Forecast", "LSTMNetwork", "GuidedLoss",
+           "mixture_moments", "spread_variance"]
 
 
 class _LSTM(nn.Module):
@@ -110,13 +115,274 @@ def _dense(in_features, out_features):
     return layer
 
 
+class Forecast(NamedTuple):
+    """What a network's forward pass returns; the fields not asked for are None.
+
+    Every caller reads the fields by name: a new field (or a network that fills fewer of them)
+    changes no caller.
+
+    Attributes
+    ----------
+    log_proba : Tensor of shape (batch, horizon, n_classes)
+        Action log-probabilities.
+    motion : Tensor of shape (batch, horizon, n_targets) or None
+        The motion forecast, standardized (None where only the actions were computed).
+    variance : Tensor of shape (batch, horizon, n_targets) or None
+        The mixture's variance (a GMoE with a spread, unless ``return_spread=False``).
+    log_weights : Tensor of shape (batch, horizon, n_experts) or None
+        The gate's log-weights of the experts (``return_experts``).
+    experts : Tensor of shape (n_experts, batch, horizon, n_targets) or None
+        Each expert's forecast, shared part included (``return_experts``).
+    log_scales : Tensor of shape (n_experts, batch, horizon, n_targets) or None
+        Each expert's log-scale (``return_experts`` with a spread).
+    """
+
+    log_proba: torch.Tensor
+    motion: Optional[torch.Tensor]
+    variance: Optional[torch.Tensor] = None
+    log_weights: Optional[torch.Tensor] = None
+    experts: Optional[torch.Tensor] = None
+    log_scales: Optional[torch.Tensor] = None
+
+
+def _batch_norm_affine(norm):
+    """``(scale, shift)`` of a BatchNorm layer at inference: ``norm(x) = x * scale + shift``."""
+    with torch.no_grad():
+        scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)
+        return scale.cpu(), (norm.bias - norm.running_mean * scale).cpu()
+
+
+def _transposed(layer):
+    """``(weight (in, out), bias (out,))`` of a linear layer, copies for inference."""
+    return layer.weight.detach().cpu().T.contiguous(), layer.bias.detach().cpu().clone()
+
+
+class Gate(nn.Module):
+    """The action model of a :class:`GMoENetwork`: the log-weights of the experts at each
+    horizon step, from the last ``window`` frames.
+
+    Dense layers (each ReLU, BatchNorm, Dropout), and with ``linear`` a linear map of the
+    flattened window besides them (fitted by the estimator as a logistic regression), to which
+    the dense layers, their last layer started at zero, add corrections.
+
+    Parameters
+    ----------
+    n_channels, window, horizon, n_experts : int
+        As in :class:`GMoENetwork`.
+    hidden : sequence of int
+        Units of the dense layers.
+    dropout : float
+        Dropout rate of the dense layers.
+    linear : bool
+        Add the linear path, started at zero.
+    """
+
+    def __init__(self, n_channels, window, horizon, n_experts, hidden, dropout, linear):
+        super().__init__()
+        self.window, self.horizon, self.n_experts = window, horizon, n_experts
+        layers = [nn.Flatten()]
+        width = window * n_channels
+        for units in hidden:
+            layers += [_dense(width, units), nn.ReLU(), nn.BatchNorm1d(units), nn.Dropout(dropout)]
+            width = units
+        layers.append(_dense(width, horizon * n_experts))
+        #: The layers that train by gradient (the estimator's ``gate_lr``).
+        self.dense = nn.Sequential(*layers)
+        self.linear = None
+        if linear:  # the dense layers correct the linear gate, from zero
+            self.linear = nn.Linear(window * n_channels, horizon * n_experts)
+            for param in (*self.linear.parameters(), layers[-1].weight):
+                nn.init.zeros_(param)
+
+    def forward(self, x):
+        """Log-weights of the experts ``(batch, horizon, experts)`` from the windows ``x``,
+        ``(batch, frames, channels)``, of which the gate reads the last ``window`` frames."""
+        x = x[:, -self.window :]
+        logits = self.dense(x)  # (batch, horizon * experts)
+        if self.linear is not None:
+            logits = logits + self.linear(x.flatten(1))
+        logits = logits.reshape(x.shape[0], self.horizon, self.n_experts)
+        return torch.log_softmax(logits, dim=-1)
+
+    def fold(self):
+        """The gate at inference, for one window at a time: ``(layers, linear)``, ``layers``
+        the dense layers as ``[(weight (in, out), bias (out,), relu)]`` with the batch
+        normalizations folded in and dropout left out, ``linear`` the linear path's
+        ``(weight (in, out), bias)`` or None; their logits are ``(horizon * experts,)``.
+
+        Returns None for a layer it does not know (the network then runs as it is).
+        """
+        layers, pending = [], None
+        for layer in self.dense:
+            if isinstance(layer, nn.Linear):
+                weight, bias = layer.weight.detach().cpu().T, layer.bias.detach().cpu()
+                if pending is not None:  # (x * scale + shift) @ W + b
+                    scale, shift = pending
+                    bias, weight, pending = bias + shift @ weight, scale[:, None] * weight, None
+                layers.append([weight.contiguous(), bias.clone(), False])
+            elif isinstance(layer, nn.ReLU) and layers and pending is None:
+                layers[-1][2] = True
+            elif isinstance(layer, nn.BatchNorm1d) and pending is None:
+                pending = _batch_norm_affine(layer)
+            elif not isinstance(layer, (nn.Dropout, nn.Flatten)):
+                return None
+        if pending is not None or not layers:
+            return None
+        return [tuple(layer) for layer in layers], None if self.linear is None else _transposed(self.linear)
+
+
+class Experts(nn.Module):
+    """The experts of a :class:`GMoENetwork`: one LSTM each over the last ``window`` frames,
+    whose last state (batch normalized) feeds a dense head to the forecast of every horizon
+    step, and with ``spread`` a second head to its log-scales.
+
+    The spread head reads the state with its gradient stopped and starts at zero (drawing
+    nothing at random, so that training draws what it would without it).
+
+    Parameters
+    ----------
+    n_channels, window, horizon, n_experts, n_targets : int
+        As in :class:`GMoENetwork`.
+    hidden : int
+        LSTM units of each expert.
+    zero : bool
+        Start the forecast head's weights at zero (a residual network's experts then forecast
+        no change).
+    spread : bool
+        Add the spread head.
+    """
+
+    def __init__(self, n_channels, window, horizon, n_experts, n_targets, hidden, zero, spread):
+        super().__init__()
+        self.window = window
+        self.shape = (n_experts, horizon, n_targets)
+        self.lstm = _LSTM(n_channels, hidden, n_experts)
+        self.norm = _ExpertBatchNorm(n_experts, hidden)
+        self.head = _ExpertLinear(n_experts, hidden, horizon * n_targets)
+        if zero:
+            nn.init.zeros_(self.head.weight)
+        self.spread = _ExpertLinear(n_experts, hidden, horizon * n_targets, zero=True) if spread else None
+
+    def states(self, x):
+        """The normalized last LSTM states ``(experts, batch, hidden)`` of the windows ``x``,
+        ``(batch, frames, channels)``, of which the experts read the last ``window`` frames."""
+        return self.norm(self.lstm(x[:, -self.window :])[:, :, -1])
+
+    def _reshape(self, out):  # (experts, batch, horizon * targets) -> (experts, batch, horizon, targets)
+        experts, horizon, targets = self.shape
+        return out.reshape(experts, out.shape[1], horizon, targets)
+
+    def forward(self, states):
+        """Each expert's forecast ``(experts, batch, horizon, targets)`` from its state."""
+        return self._reshape(self.head(states))
+
+    def log_scales(self, states):
+        """Each expert's log-scales, shaped as its forecast, from its state (no gradient to
+        the state)."""
+        return self._reshape(self.spread(states.detach()))
+
+    def scale(self, factors):
+        """Multiply the forecasts at each horizon step by its factor, ``(horizon,)``."""
+        factors = torch.as_tensor(factors, dtype=self.head.weight.dtype)
+        columns = factors.repeat_interleave(self.shape[2])  # (horizon * targets,), steps first
+        with torch.no_grad():
+            self.head.weight.mul_(columns)
+            self.head.bias.mul_(columns)
+
+    def fold(self):
+        """The experts at inference, for one window at a time, as a dict of tensors:
+
+        - ``w_ih`` ``(channels, experts * 4 * hidden)``, ``bias`` ``(experts * 4 * hidden,)``
+          and ``w_hh`` ``(experts, hidden, 4 * hidden)``: the LSTMs with their gates reordered
+          to (input, forget, output, cell) and the first three scaled by 1/2 (exact in floating
+          point), so that one ``tanh`` gives all the gates, ``sigmoid(x) = (1 + tanh(x / 2)) / 2``;
+        - ``head_weight`` ``(experts, hidden, outputs)`` and ``head_bias`` ``(experts, 1,
+          outputs)``: the heads on the raw last state, the batch normalization folded in;
+          ``outputs`` is ``horizon * targets``, twice that with a spread (the log-scales'
+          head beside the forecast's).
+        """
+        lstm = self.lstm
+        experts, hidden = lstm.n_experts, lstm.hidden_size
+        with torch.no_grad():
+            order = [0, 1, 3, 2]  # i, f, g, o -> i, f, o, g
+            halve = torch.tensor([0.5, 0.5, 0.5, 1.0])[:, None]
+
+            def gates_last(weight):  # (..., experts * 4 * hidden) reordered and scaled
+                blocks = weight.detach().cpu().reshape(*weight.shape[:-1], 4, hidden)
+                return (blocks[..., order, :] * halve).reshape(weight.shape).contiguous()
+
+            folded = {
+                "w_ih": gates_last(lstm.weight_ih.reshape(-1, experts, 4 * hidden)).reshape(
+                    -1, experts * 4 * hidden),
+                "bias": gates_last(lstm.bias).reshape(-1),
+                "w_hh": gates_last(lstm.weight_hh),
+            }
+            scale, shift = _batch_norm_affine(self.norm.norm)
+            weights, biases = [], []
+            for head in (self.head, self.spread):
+                if head is None:
+                    continue
+                weight = head.weight.detach().cpu()
+                bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
+                bias += head.bias.detach().cpu()[:, None]
+                weights.append(scale.reshape(experts, hidden, 1) * weight)
+                biases.append(bias)
+            folded["head_weight"] = torch.cat(weights, dim=-1).contiguous()
+            folded["head_bias"] = torch.cat(biases, dim=-1)
+        return folded
+
+
+class LinearPath(nn.Linear):
+    """The linear path shared by the experts of a :class:`GMoENetwork`: a linear map of the
+    last ``window`` frames, flattened, to the change of the targets at every horizon step
+    (the estimator fits it in closed form, as a ridge regression, and keeps it fixed).
+
+    It starts at zero. As an :class:`~torch.nn.Linear`, it maps flattened windows
+    ``(batch, window * channels)`` to ``(batch, horizon * targets)``; :meth:`forecast` takes
+    the windows as they are.
+    """
+
+    def __init__(self, n_channels, window, horizon, n_targets):
+        super().__init__(window * n_channels, horizon * n_targets)
+        self.window, self.horizon, self.n_targets = window, horizon, n_targets
+        nn.init.zeros_(self.weight)
+        nn.init.zeros_(self.bias)
+
+    def forecast(self, x):
+        """The path's change ``(batch, horizon, targets)`` from the windows ``x``, ``(batch,
+        frames, channels)``, of which it reads the last ``window`` frames, in the dtype of
+        ``x`` (float64 where the estimator computes in it)."""
+        flat = x[:, -self.window :].flatten(1)
+        if x.dtype == self.weight.dtype:
+            out = self(flat)
+        else:
+            out = flat @ self.weight.to(x.dtype).T + self.bias.to(x.dtype)
+        return out.reshape(x.shape[0], self.horizon, self.n_targets)
+
+    def fold(self):
+        """The path at inference: ``(weight (in, out), bias (out,))``, rows of ``weight`` frame
+        by frame, oldest first."""
+        return _transposed(self)
+
+
+#: How the parameters of a GMoENetwork were named before the parts (model files saved then).
+_LEGACY_NAMES = ((re.compile(r"^gate\.(\d+\.)"), r"gate.dense.\1"),
+                 (re.compile(r"^linear_gate\."), "gate.linear."),
+                 (re.compile(r"^expert_(lstm|norm|head|spread)\."), r"experts.\1."))
+
+
 class GMoENetwork(nn.Module):
     """Guided Mixture of Experts (the paper's Fig. 2).
 
     The gate classifies the future actions; each expert forecasts the motion of one action;
     the forecast is the gate-weighted sum of the experts, ``y = sum_i P(a_i | X) y_i``
-    (the paper's Eq. 8). Two options, off in the paper's network, start the forecast from the
-    present instead of from scratch:
+    (the paper's Eq. 8). The network is three parts, each with its forward pass and its form
+    for one window at a time (``fold``, which :mod:`~sklearn_gmoe.steppers` runs frame by
+    frame): :attr:`gate` (:class:`Gate`), :attr:`experts` (:class:`Experts`) and, with
+    ``linear``, :attr:`linear` (:class:`LinearPath`).
+
+    Two options, off in the paper's network, start the forecast from the present instead of
+    from scratch:
 
     - ``residual``: each expert forecasts the *change* of the target channels from the last
       frame of the window, ``y_i = x_last + d_i``; the experts' output layers start at zero, so
@@ -209,55 +475,37 @@ class GMoENetwork(nn.Module):
             if target_indices is None or len(target_indices) != n_targets:
                 raise ValueError("a residual GMoENetwork needs the n_targets target_indices")
             self.register_buffer("target_indices", torch.as_tensor(target_indices, dtype=torch.int64))
-
-        layers = [nn.Flatten()]
-        width = window * n_channels
-        for units in gate_hidden:
-            layers += [_dense(width, units), nn.ReLU(), nn.BatchNorm1d(units), nn.Dropout(dropout)]
-            width = units
-        layers.append(_dense(width, horizon * n_experts))
-        self.gate = nn.Sequential(*layers)
-        self.linear_gate = None
-        if linear_gate:  # the dense layers correct the linear gate, from zero
-            self.linear_gate = nn.Linear(window * n_channels, horizon * n_experts)
-            for param in (*self.linear_gate.parameters(), layers[-1].weight):
-                nn.init.zeros_(param)
-
-        self.expert_lstm = _LSTM(n_channels, expert_hidden, n_experts)
-        self.expert_norm = _ExpertBatchNorm(n_experts, expert_hidden)
-        self.expert_head = _ExpertLinear(n_experts, expert_hidden, horizon * n_targets)
-        if residual:  # an untrained residual network forecasts zero velocity
-            nn.init.zeros_(self.expert_head.weight)
-        self.linear = None
-        if linear:
-            self.linear = nn.Linear(self.linear_window * n_channels, horizon * n_targets)
-            nn.init.zeros_(self.linear.weight)
-            nn.init.zeros_(self.linear.bias)
-        # Drawing nothing at random, so that training draws what it would without it.
+        # Built in this order, the parts draw their initial weights as the network always has.
+        self.gate = Gate(n_channels, window, horizon, n_experts, gate_hidden, dropout, linear_gate)
+        # An untrained residual network forecasts zero velocity.
+        self.experts = Experts(n_channels, window, horizon, n_experts, n_targets, expert_hidden,
+                               zero=residual, spread=spread is not None)
+        self.linear = LinearPath(n_channels, self.linear_window, horizon, n_targets) if linear else None
         self.spread = spread
-        self.expert_spread = None
-        if spread is not None:  # log-scales; the estimator sets the bias from the data
-            self.expert_spread = _ExpertLinear(n_experts, expert_hidden, horizon * n_targets, zero=True)
+
+    @staticmethod
+    def parameter_name(name):
+        """The name of a parameter or buffer of this network from its name in a network saved
+        before the parts (``gate.1.weight``: ``gate.dense.1.weight``, ``linear_gate.``:
+        ``gate.linear.``, ``expert_lstm.``: ``experts.lstm.``, ...); other names unchanged."""
+        for pattern, replacement in _LEGACY_NAMES:
+            name = pattern.sub(replacement, name)
+        return name
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # The weights of a network saved before the parts load under their names of now.
+        for key in [key for key in state_dict if key.startswith(prefix)]:
+            name = prefix + self.parameter_name(key[len(prefix) :])
+            if name != key:
+                state_dict[name] = state_dict.pop(key)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def scale_experts(self, factors):
         """Multiply the experts' outputs at each horizon step by its factor, ``(horizon,)``: a
         residual network then forecasts its shared part (the last frame, plus the linear path)
         plus that share of the experts' corrections; at 0 the shared part alone, whatever the
         gate says."""
-        factors = torch.as_tensor(factors, dtype=self.expert_head.weight.dtype)
-        columns = factors.repeat_interleave(self.n_targets)  # (horizon * targets,), steps first
-        with torch.no_grad():
-            self.expert_head.weight.mul_(columns)
-            self.expert_head.bias.mul_(columns)
-
-    def gate_log_weights(self, x):
-        """Log of the gate's weights of the experts, ``(batch, horizon, experts)``."""
-        x = x[:, -self.window :]
-        logits = self.gate(x)
-        if self.linear_gate is not None:
-            logits = logits + self.linear_gate(x.flatten(1))
-        logits = logits.reshape(x.shape[0], self.horizon, self.n_experts)
-        return torch.log_softmax(logits, dim=-1)
+        self.experts.scale(factors)
 
     def _action_log_proba(self, log_weights):
         # log P(action) = log of the summed weights of its experts
@@ -266,43 +514,39 @@ class GMoENetwork(nn.Module):
 
     def action_log_proba(self, x):
         """The gate alone: action log-probabilities ``(batch, horizon, n_classes)``."""
-        return self._action_log_proba(self.gate_log_weights(x))
+        return self._action_log_proba(self.gate(x))
 
     def shared_forecast(self, x):
-        """What every expert's forecast starts from, ``(batch, horizon, targets)``, or 0."""
+        """What every expert's forecast starts from, ``(batch, horizon, targets)``, or 0, in the
+        dtype of ``x``."""
         shared = 0.0
         if self.residual:
             shared = x[:, -1, self.target_indices][:, None, :]
         if self.linear is not None:
-            linear = self.linear(x[:, -self.linear_window :].flatten(1))
-            linear = linear.reshape(x.shape[0], self.horizon, self.n_targets)
-            shared = shared + linear
+            shared = shared + self.linear.forecast(x)
         return shared
 
     def forward(self, x, return_experts=False, return_spread=True):
-        """``(action log-probabilities, forecast)``, then with ``return_experts`` the experts'
-        log-weights ``(batch, horizon, experts)`` and forecasts ``(experts, batch, horizon,
-        targets)``, then with ``spread`` (and ``return_spread``, which training steps turn off:
-        their loss has no use for it) the mixture's variance ``(batch, horizon, targets)`` (and
-        with ``return_experts`` the experts' log-scales, shaped as their forecasts)."""
-        log_weights = self.gate_log_weights(x)
-        states = self.expert_lstm(x[:, -self.window :])
-        last_state = self.expert_norm(states[:, :, -1])  # (experts, batch, hidden)
-        shape = (self.n_experts, x.shape[0], self.horizon, self.n_targets)
-        experts = self.expert_head(last_state).reshape(shape)
+        """The :class:`Forecast` of the windows ``x``, ``(batch, input_window, channels)``:
+        action log-probabilities and motion; with ``return_experts`` the experts' log-weights
+        and forecasts; with ``spread`` (and ``return_spread``, which training steps turn off:
+        their loss has no use for it) the mixture's variance, and with ``return_experts`` the
+        experts' log-scales."""
+        log_weights = self.gate(x)  # (batch, horizon, experts)
+        states = self.experts.states(x)  # (experts, batch, hidden)
+        experts = self.experts(states)  # (experts, batch, horizon, targets)
         shared = self.shared_forecast(x)
         weights = log_weights.exp().permute(2, 0, 1).unsqueeze(-1)  # (experts, batch, horizon, 1)
         change = (weights * experts).sum(dim=0)
         motion = change + shared  # the weights sum to 1
-        log_proba = self._action_log_proba(log_weights)
-        out = (log_proba, motion)
+        out = Forecast(self._action_log_proba(log_weights), motion)
         if return_experts:
-            out = (*out, log_weights, experts + shared)
+            out = out._replace(log_weights=log_weights, experts=experts + shared)
         if self.spread is not None and return_spread:
-            log_scales = self.expert_spread(last_state.detach()).reshape(shape)
+            log_scales = self.experts.log_scales(states)
             variance = mixture_moments(weights, experts, spread_variance(log_scales, self.spread),
                                        mean=change)[1]
-            out = (*out, variance, log_scales) if return_experts else (*out, variance)
+            out = out._replace(variance=variance, log_scales=log_scales if return_experts else None)
         return out
 
 
@@ -397,9 +641,10 @@ class LSTMNetwork(nn.Module):
         return torch.log_softmax(logits, dim=-1)
 
     def forward(self, x):
+        """The :class:`Forecast` of the windows ``x``: action log-probabilities and motion."""
         motion = self._run(self.motion_stack, x).flatten(1)
         motion = self.motion_head(motion).reshape(x.shape[0], self.horizon, self.n_targets)
-        return self.action_log_proba(x), motion
+        return Forecast(self.action_log_proba(x), motion)
 
 
 class _SequenceBatchNorm(nn.Module):
@@ -434,7 +679,7 @@ class GuidedLoss(nn.Module):
         Gain of the motion loss.
     mixture : {"cooperative", "competitive"}, default="cooperative"
         Which motion error (see above); "competitive" needs the experts' forecasts in the
-        network output (``GMoENetwork(x, return_experts=True)``).
+        network's output (``GMoENetwork(x, return_experts=True)``).
     motion_loss : {"mse", "l1", "huber"}, default="mse"
         Squared error (the paper's), absolute error, or Huber loss with delta 1 (standardized
         units).
@@ -459,22 +704,20 @@ class GuidedLoss(nn.Module):
     def forward(self, y_pred, y_true):
         """Return ``(total, action_loss, motion_loss)``.
 
-        ``y_pred`` is the network output ``(action_log_proba, motion)``, followed for the
-        competitive loss by ``(expert_log_weights, expert_motion)``; ``y_true`` is
-        ``(actions, motion)`` with actions as class indices ``(batch, horizon)``.
+        ``y_pred`` is the network's :class:`Forecast`, for the competitive loss with the experts'
+        log-weights and forecasts (``return_experts``); ``y_true`` is ``(actions, motion)`` with
+        actions as class indices ``(batch, horizon)``.
         """
-        action_log_proba, motion = y_pred[:2]
         actions, motion_true = y_true
-        action_loss = nn.functional.nll_loss(action_log_proba.flatten(0, 1), actions.flatten())
+        action_loss = nn.functional.nll_loss(y_pred.log_proba.flatten(0, 1), actions.flatten())
         if self.mixture == "cooperative":
-            motion_loss = self._error(motion - motion_true).mean()
+            motion_loss = self._error(y_pred.motion - motion_true).mean()
         elif self.mixture == "competitive":
-            if len(y_pred) < 4:
+            if y_pred.experts is None:
                 raise ValueError("the competitive loss needs the experts' forecasts")
-            log_weights, experts = y_pred[2:4]
             # (experts, batch, horizon): each expert's own error, weighted by its probability
-            errors = self._error(experts - motion_true).mean(dim=-1)
-            motion_loss = (log_weights.exp().permute(2, 0, 1) * errors).sum(dim=0).mean()
+            errors = self._error(y_pred.experts - motion_true).mean(dim=-1)
+            motion_loss = (y_pred.log_weights.exp().permute(2, 0, 1) * errors).sum(dim=0).mean()
         else:
             raise ValueError(f"mixture must be 'cooperative' or 'competitive', got {self.mixture!r}")
         return self.b1 * action_loss + self.b2 * motion_loss, action_loss, motion_loss

@@ -348,7 +348,9 @@ def _decode_estimator(header, name, tensors, path, names):
     except RuntimeError as error:
         raise ValueError(f"{path}: the network's weights do not fit its parameters "
                          f"({str(error).splitlines()[0]})") from None
-    frozen = set(header["frozen"])
+    # the names of now of a file saved before the GMoE network's parts (load_state_dict renames)
+    rename = getattr(est.module_, "parameter_name", lambda key: key)
+    frozen = {rename(key) for key in header["frozen"]}
     for key, param in est.module_.named_parameters():
         param.requires_grad_(key not in frozen)
     est.history = History(header["history"])

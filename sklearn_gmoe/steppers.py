@@ -12,7 +12,6 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
-from torch import nn
 
 from .network import GMoENetwork
 
@@ -66,9 +65,9 @@ class WindowStepper:
     def _forward(self, start):
         self.module.eval()
         window = self.frames[None, start : start + self.window].to(self.device)
-        log_proba, motion, *variance = self.module(window)
-        variance = variance[0][0].cpu().numpy() if variance else None
-        return log_proba[0].exp().cpu().numpy(), motion[0].cpu().numpy(), variance
+        out = self.module(window)
+        variance = None if out.variance is None else out.variance[0].cpu().numpy()
+        return out.log_proba[0].exp().cpu().numpy(), out.motion[0].cpu().numpy(), variance
 
 
 class GMoEStepper(WindowStepper):
@@ -105,51 +104,23 @@ class GMoEStepper(WindowStepper):
     def build(cls, module, window, n_channels):
         if type(module) is not GMoENetwork:
             return None
-        gate = _fold_dense_layers(module.gate)
+        gate = module.gate.fold()
         return None if gate is None else cls(module, window, n_channels, gate)
 
     def __init__(self, module, window, n_channels, gate):
         super().__init__(module, window, n_channels)
-        lstm = module.expert_lstm
-        self.n_experts, self.hidden = experts, hidden = lstm.n_experts, lstm.hidden_size
+        # Each part's folded form (GMoENetwork's parts' fold), run below one frame at a time.
+        self.gate, self.linear_gate = gate
+        folded = module.experts.fold()
+        self.w_ih, self.bias, self.w_hh = folded["w_ih"], folded["bias"], folded["w_hh"]
+        self.head_weight, self.head_bias = folded["head_weight"], folded["head_bias"]
+        self.n_experts, self.hidden = experts, hidden = module.n_experts, self.w_hh.shape[1]
         self.horizon, self.n_classes = module.horizon, module.n_classes
-        self.gate = gate
+        self.spread = module.spread
         self._pending = None  # (process, ring end, future) of the worker's products (prepare)
-        self.gate_out = [torch.empty(1, bias.shape[0]) for _, bias, _ in gate]
-        with torch.no_grad():
-            order = [0, 1, 3, 2]  # i, f, g, o -> i, f, o, g
-            halve = torch.tensor([0.5, 0.5, 0.5, 1.0])[:, None]
-
-            def gates_last(weight):  # (..., experts * 4 * hidden) reordered and scaled
-                blocks = weight.detach().cpu().reshape(*weight.shape[:-1], 4, hidden)
-                return (blocks[..., order, :] * halve).reshape(weight.shape).contiguous()
-
-            self.w_ih = gates_last(lstm.weight_ih.reshape(-1, experts, 4 * hidden)).reshape(
-                -1, experts * 4 * hidden
-            )
-            self.bias = gates_last(lstm.bias).reshape(-1)
-            self.w_hh = gates_last(lstm.weight_hh)
-            # The expert batch norm folded into each expert's dense head.
-            scale, shift = _batch_norm_affine(module.expert_norm.norm)
-            weight = module.expert_head.weight.detach().cpu()
-            self.head_weight = (scale.reshape(experts, hidden, 1) * weight).contiguous()
-            self.head_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
-            self.head_bias += module.expert_head.bias.detach().cpu()[:, None]
-            self.spread = module.spread
-            if module.spread is not None:  # the same folding for the spread head, side by side
-                weight = module.expert_spread.weight.detach().cpu()
-                spread_bias = torch.bmm(shift.reshape(experts, 1, hidden), weight)
-                spread_bias += module.expert_spread.bias.detach().cpu()[:, None]
-                self.head_weight = torch.cat(
-                    [self.head_weight, scale.reshape(experts, hidden, 1) * weight], dim=-1
-                ).contiguous()
-                self.head_bias = torch.cat([self.head_bias, spread_bias], dim=-1)
+        self.gate_out = [torch.empty(1, bias.shape[0]) for _, bias, _ in self.gate]
         self.targets = module.target_indices.cpu().numpy() if module.residual else None
-        self.linear, self.linear_gate = (
-            None if layer is None
-            else (layer.weight.detach().cpu().T.contiguous(), layer.bias.detach().cpu().clone())
-            for layer in (module.linear, module.linear_gate)
-        )
+        self.linear = None if module.linear is None else module.linear.fold()
         if self.linear is not None:
             self.shared = torch.empty(1, self.linear[1].shape[0])
             # The linear path split by frame: the newest frame's product on the forecast's
@@ -300,34 +271,3 @@ def _worker():
     if _WORKER[0] != os.getpid():
         _WORKER = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="gmoe-stepper"))
     return _WORKER[1]
-
-
-def _batch_norm_affine(norm):
-    """``(scale, shift)`` of a BatchNorm layer at inference: ``norm(x) = x * scale + shift``."""
-    with torch.no_grad():
-        scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)
-        return scale.cpu(), (norm.bias - norm.running_mean * scale).cpu()
-
-
-def _fold_dense_layers(gate):
-    """The gate as ``[(weight (in, out), bias (out,), relu)]``, batch norms folded in.
-
-    Returns None for a layer it does not know (the predictor then runs the network itself).
-    """
-    layers, pending = [], None
-    for layer in gate:
-        if isinstance(layer, nn.Linear):
-            weight, bias = layer.weight.detach().cpu().T, layer.bias.detach().cpu()
-            if pending is not None:  # (x * scale + shift) @ W + b
-                scale, shift = pending
-                bias, weight, pending = bias + shift @ weight, scale[:, None] * weight, None
-            layers.append([weight.contiguous(), bias.clone(), False])
-        elif isinstance(layer, nn.ReLU) and layers and pending is None:
-            layers[-1][2] = True
-        elif isinstance(layer, nn.BatchNorm1d) and pending is None:
-            pending = _batch_norm_affine(layer)
-        elif not isinstance(layer, (nn.Dropout, nn.Flatten)):
-            return None
-    if pending is not None or not layers:
-        return None
-    return [tuple(layer) for layer in layers]

@@ -39,22 +39,16 @@ def initialize_spread(module, train, spread, target_indices):
     ``train`` is a :class:`~sklearn_gmoe.windows.WindowDataset`, ``spread`` ``"laplace"`` or
     ``"gaussian"``; a network without a spread is left as it is.
     """
-    if module.expert_spread is None:
+    if module.experts.spread is None:
         return
-    windows = train.windows.numpy().astype(np.float64)
-    shape = (len(windows), module.horizon, len(target_indices))
-    forecast = np.zeros(shape)
-    if module.residual:
-        forecast += windows[:, -1:, target_indices]
-    if module.linear is not None:
-        weight, bias = (p.detach().cpu().numpy().astype(np.float64) for p in module.linear.parameters())
-        linear = windows[:, -module.linear_window :].reshape(len(windows), -1)
-        forecast += (linear @ weight.T + bias).reshape(shape)
-    error = train.motion.numpy() - forecast
+    with torch.no_grad():  # in float64, the shared forecast as the network makes it (or 0)
+        forecast = module.shared_forecast(train.windows.double().to(next(module.parameters()).device))
+    forecast = forecast.cpu().numpy() if torch.is_tensor(forecast) else forecast
+    error = train.motion.numpy().astype(np.float64) - forecast
     scale = (np.abs(error).mean(axis=0) if spread == "laplace"
              else np.sqrt(np.square(error).mean(axis=0)))
     with torch.no_grad():
-        module.expert_spread.bias.copy_(torch.as_tensor(np.log(np.maximum(scale, 1e-3))).reshape(1, -1))
+        module.experts.spread.bias.copy_(torch.as_tensor(np.log(np.maximum(scale, 1e-3))).reshape(1, -1))
 
 
 def _spread_inputs(module, dataset, device):
@@ -66,8 +60,10 @@ def _spread_inputs(module, dataset, device):
     with torch.no_grad():
         for start in range(0, len(dataset), PREDICT_CHUNK):
             x = dataset.windows[start : start + PREDICT_CHUNK].to(device)
-            states.append(module.expert_norm(module.expert_lstm(x)[:, :, -1]))
-            log_weights.append(module.gate_log_weights(x))
+            # TEMPORARY (the old behaviour, to check the refactor bit for bit): the LSTMs over
+            # the whole input window, not the experts' window the network reads.
+            states.append(module.experts.norm(module.experts.lstm(x)[:, :, -1]))
+            log_weights.append(module.gate(x))
     return torch.cat(states, dim=1), torch.cat(log_weights)
 
 
@@ -80,15 +76,14 @@ def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, pati
     Returns the mean negative log-likelihood after each epoch, on the validation windows (the
     training windows without them).
     """
-    horizon, n_targets = module.horizon, module.n_targets
-    shape = (module.n_experts, -1, horizon, n_targets)
+    experts, heads = module.experts, module.experts.spread
 
     def nll(dataset, states, log_weights, rows):
         x = dataset.windows[rows].to(device)
         with torch.no_grad():  # the experts' forecasts, as the network makes them
-            experts = module.expert_head(states[:, rows]).reshape(shape) + module.shared_forecast(x)
-        log_scales = module.expert_spread(states[:, rows]).reshape(experts.shape)
-        return GuidedLoss.spread_nll(log_weights[rows], experts, log_scales,
+            forecasts = experts(states[:, rows]) + module.shared_forecast(x)
+        log_scales = experts.log_scales(states[:, rows])
+        return GuidedLoss.spread_nll(log_weights[rows], forecasts, log_scales,
                                      dataset.motion[rows].to(device), spread)
 
     def mean_nll(dataset, inputs):
@@ -97,12 +92,12 @@ def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, pati
             return float(sum(len(rows) * nll(dataset, *inputs, rows) for rows in chunks)) / len(dataset)
 
     def weights():
-        return {k: v.clone() for k, v in module.expert_spread.state_dict().items()}
+        return {k: v.clone() for k, v in heads.state_dict().items()}
 
     monitored = valid if valid is not None and len(valid) else None
     train_inputs = _spread_inputs(module, train, device)
     valid_inputs = None if monitored is None else _spread_inputs(module, monitored, device)
-    optimizer = torch.optim.Adam(module.expert_spread.parameters(), lr=lr)
+    optimizer = torch.optim.Adam(heads.parameters(), lr=lr)
     best = (np.inf if monitored is None else mean_nll(monitored, valid_inputs), weights())
     history, misses = [], 0
     for _ in range(max_epochs):
@@ -121,7 +116,7 @@ def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, pati
             if misses >= patience:
                 break
     if monitored is not None:
-        module.expert_spread.load_state_dict(best[1])
+        heads.load_state_dict(best[1])
     return np.asarray(history)
 
 
@@ -144,9 +139,8 @@ def calibrate(module, valid, device="cpu"):
     window = windows.shape[1]
     rows = np.arange(len(windows))[:, None] * window + np.arange(window)
     errors = []
-    for part, _, motion, variance in forward_chunks(module, windows.reshape(-1, windows.shape[-1]),
-                                                    rows, device=device):
-        errors.append((valid.motion.numpy()[part] - motion) / np.sqrt(variance))
+    for part, out in forward_chunks(module, windows.reshape(-1, windows.shape[-1]), rows, device=device):
+        errors.append((valid.motion.numpy()[part] - out.motion) / np.sqrt(out.variance))
     errors = np.concatenate(errors).astype(np.float64)  # (windows, horizon, targets)
     std_scale = np.sqrt(np.square(errors).mean(axis=(0, 2)))
     scaled = np.abs(errors) / std_scale[None, :, None]

@@ -4,6 +4,8 @@ passes over the windows of a recording, chunk by chunk."""
 import numpy as np
 import torch
 
+from .network import Forecast
+
 __all__ = ["PREDICT_CHUNK", "WindowDataset", "NoSingletonBatches", "forward_chunks",
            "horizon_steps"]
 
@@ -84,17 +86,18 @@ def forward_chunks(module, Xs, rows, motion=True, device="cpu"):
     """The network on the windows ``Xs[rows]``, :data:`PREDICT_CHUNK` windows at a time, in
     inference mode (memory bounded by a chunk besides what the caller keeps).
 
-    Yields ``(rows slice, action log-probabilities, standardized motion or None, its variance
-    or None)``. Without ``motion`` only the action part runs (the gate); the variance comes
-    from a network with a spread.
+    Yields ``(rows slice, forecast)``, ``forecast`` the network's
+    :class:`~sklearn_gmoe.network.Forecast` with numpy arrays for tensors (its variance from a
+    network with a spread). Without ``motion`` only the action part runs (the gate): the
+    forecast's ``motion`` is None.
     """
     module.eval()
     for start in range(0, len(rows), PREDICT_CHUNK):
         with torch.inference_mode():
             batch = torch.from_numpy(Xs[rows[start : start + PREDICT_CHUNK]]).to(device)
-            out = module(batch) if motion else (module.action_log_proba(batch),)
-            out = [part.cpu().numpy() for part in out] + [None, None]
-        yield slice(start, start + len(batch)), out[0], out[1], out[2]
+            out = module(batch) if motion else Forecast(module.action_log_proba(batch), None)
+            out = Forecast(*(None if part is None else part.cpu().numpy() for part in out))
+        yield slice(start, start + len(batch)), out
 
 
 def horizon_steps(steps, horizon):

@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 import torch
+from torch import nn
 from skorch.callbacks import Callback
 
 
@@ -32,7 +33,7 @@ def test_experts_that_never_help_are_switched_off(recording, small):
     est = small("gmoe", window=3, max_epochs=3, lr=10.0).fit(X, y)
     stopping = dict(est.callbacks_)["early_stopping"]
     assert len(stopping.expert_scale_) == est.horizon and np.all(stopping.expert_scale_ == 0)
-    head = est.module_.expert_head
+    head = est.module_.experts.head
     assert torch.all(head.weight == 0) and torch.all(head.bias == 0)
     # The forecast is then the last frame plus the linear path, whatever the gate says.
     Z = torch.as_tensor(est.units_.to_inputs(X.to_numpy())[0])
@@ -61,7 +62,7 @@ def test_the_experts_keep_at_each_step_the_share_of_their_correction_that_foreca
     truth = Z[t[:, None] + np.arange(1, 6)][:, :, targets]
     with torch.no_grad():
         module = est.module_.eval()
-        forecast, shared = module(x)[1].double().numpy(), module.shared_forecast(x).double().numpy()
+        forecast, shared = module(x).motion.double().numpy(), module.shared_forecast(x).double().numpy()
     for step in np.flatnonzero(scale > 0):
         correction = (forecast[:, step] - shared[:, step]) / scale[step]
         errors = [np.abs(shared[:, step] + s * correction - truth[:, step]).mean() for s in EXPERT_SCALES]
@@ -79,7 +80,7 @@ class _GateAtEachEpoch(Callback):
         self.gates = []
 
     def on_epoch_end(self, net, **kwargs):
-        self.gates.append({k: v.clone() for k, v in net.module_.state_dict().items() if k.startswith("gate.")})
+        self.gates.append({k: v.clone() for k, v in net.module_.gate.dense.state_dict().items()})
 
 
 def test_the_gate_is_that_of_the_epoch_of_the_best_validation_actions(recording, small):
@@ -92,7 +93,7 @@ def test_the_gate_is_that_of_the_epoch_of_the_best_validation_actions(recording,
     stopping = dict(est.callbacks_)["early_stopping"]
     action_loss = est.history_[:, "valid_action_loss"]
     assert stopping.gate_epoch_ == 1 + int(np.argmin(action_loss)) != est.best_epoch()
-    kept = est.module_.state_dict()
+    kept = est.module_.gate.dense.state_dict()  # (the linear path refitted after training)
     for key, value in gates.gates[stopping.gate_epoch_ - 1].items():
         torch.testing.assert_close(kept[key], value, rtol=0, atol=0)
     assert any(not torch.equal(kept[key], value) for key, value in gates.gates[est.best_epoch() - 1].items())
@@ -147,10 +148,10 @@ class _Weights:
     @staticmethod
     def copy(net):
         """The parameters outside the gate and the gate's, each flattened."""
+        gate = {id(p) for p in getattr(net.module_, "gate", nn.Module()).parameters()}
         return {part: torch.cat([torch.zeros(0, dtype=torch.float64)]
-                                + [p.detach().flatten().double()
-                                   for name, p in net.module_.named_parameters()
-                                   if name.startswith("gate.") == (part == "gate")])
+                                + [p.detach().flatten().double() for p in net.module_.parameters()
+                                   if (id(p) in gate) == (part == "gate")])
                 for part in ("experts", "gate")}
 
 

@@ -32,7 +32,7 @@ def test_the_gate_learns_at_its_own_rate(recording, small):
     X, y = recording
     est = small("gmoe", max_epochs=1, lr=1e-4, gate_lr=1e-3).fit(X, y)
     groups = est.optimizer_.param_groups
-    gate = {id(p) for p in est.module_.gate.parameters()}
+    gate = {id(p) for p in est.module_.gate.dense.parameters()}  # its linear path is fixed
     assert [g["lr"] for g in groups] == [1e-4, 1e-3]
     assert {id(p) for p in groups[1]["params"]} == gate
     assert not gate & {id(p) for p in groups[0]["params"]}
@@ -49,7 +49,7 @@ def test_experts_per_action_multiplies_the_experts(recording, small):
     Z = torch.as_tensor(two.units_.to_inputs(X.to_numpy())[0])
     windows = Z[np.arange(100, 110)[:, None] + np.arange(-4, 1)]
     with torch.no_grad():
-        weights = two.module_.eval().gate_log_weights(windows).exp().numpy()  # (10, 5, 8)
+        weights = two.module_.eval().gate(windows).exp().numpy()  # (10, 5, 8)
     pairs = weights.reshape(10, 5, len(two.classes_), 2).sum(axis=-1)
     np.testing.assert_allclose(two.predict_action_proba(X)[100:110], pairs, rtol=1e-5, atol=1e-7)
 

@@ -39,7 +39,7 @@ def test_the_linear_gate_is_a_logistic_regression_of_the_actions(recording, smal
     windows = Z[t[:, None] + np.arange(-1, 1)].reshape(len(t), -1)
     codes = np.searchsorted(est.classes_, np.asarray(y)[t + 1])
     logistic = LogisticRegression(C=0.01, max_iter=1000, tol=1e-8).fit(windows, codes)
-    gate = est.module_.linear_gate
+    gate = est.module_.gate.linear
     with torch.no_grad():
         logits = gate(torch.as_tensor(windows, dtype=torch.float32)).numpy().astype(np.float64)
     # Both experts of an action carry its logit: summed, their weights are its probability.
@@ -204,7 +204,7 @@ def test_linear_window_auto_is_chosen_by_held_out_recordings_only():
     assert by_recording.linear_window_ in (10, 15) and {10, 15} <= set(LINEAR_WINDOWS)
     assert by_recording.input_window_ == by_recording.linear_window_
     assert by_recording.module_.linear.in_features == by_recording.linear_window_ * 4
-    assert by_recording.module_.gate[1].in_features == 3 * 4  # the gate reads the window
+    assert by_recording.module_.gate.dense[1].in_features == 3 * 4  # the gate reads the window
     in_time = GMoERegressorClassifier(**params, validation="time").fit(X, y, groups=groups)
     assert in_time.linear_window_ == in_time.input_window_ == 3
     given = GMoERegressorClassifier(**params, linear_window=6).fit(X, y, groups=groups)

@@ -47,17 +47,17 @@ def test_a_stepper_gives_the_forward_pass_of_the_last_window(kind, linear_window
         with torch.inference_mode():  # as the online predictor runs it
             proba, motion, variance = stepper.push(frames[t].numpy())
             expected = module(padded[None, t : t + n])
-        np.testing.assert_allclose(proba, expected[0][0].exp().numpy(), rtol=1e-4, atol=1e-6)
-        np.testing.assert_allclose(motion, expected[1][0].numpy(), rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(proba, expected.log_proba[0].exp().numpy(), rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose(motion, expected.motion[0].numpy(), rtol=1e-4, atol=1e-5)
         if kind == "gmoe":
-            np.testing.assert_allclose(variance, expected[2][0].numpy(), rtol=1e-4, atol=1e-6)
+            np.testing.assert_allclose(variance, expected.variance[0].numpy(), rtol=1e-4, atol=1e-6)
         else:
             assert variance is None
     stepper.reset()  # a new recording: its first frame fills the window
     with torch.inference_mode():
         proba, motion, _ = stepper.push(frames[5].numpy())
         expected = module(frames[5].repeat(n, 1)[None])
-    np.testing.assert_allclose(motion, expected[1][0].numpy(), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(motion, expected.motion[0].numpy(), rtol=1e-4, atol=1e-5)
 
 
 @pytest.mark.parametrize("linear_window", [None, 7])

@@ -50,17 +50,19 @@ def test_the_network_variance_is_that_of_its_experts_mixture():
                       gate_hidden=(4,), expert_hidden=5, experts_per_action=2, spread="laplace",
                       target_indices=[0, 1], residual=True)
     with torch.no_grad():
-        net.expert_spread.weight.normal_()
-        net.expert_head.weight.normal_()
+        net.experts.spread.weight.normal_()
+        net.experts.head.weight.normal_()
     net.eval()
     x = torch.randn(6, 2, 3)
-    _, motion, log_weights, experts, variance, log_scales = net(x, return_experts=True)
+    out = net(x, return_experts=True)
+    motion, log_weights, experts, variance, log_scales = (
+        out.motion, out.log_weights, out.experts, out.variance, out.log_scales)
     p = log_weights.exp().permute(2, 0, 1).unsqueeze(-1)
     expected_mean = (p * experts).sum(0)
     second_moment = (p * (2 * torch.exp(2 * log_scales) + experts.square())).sum(0)
     torch.testing.assert_close(motion, expected_mean)
     torch.testing.assert_close(variance, second_moment - expected_mean.square(), atol=1e-5, rtol=1e-4)
-    assert net(x)[2].shape == (6, 3, 2)  # (batch, horizon, targets)
+    assert net(x).variance.shape == (6, 3, 2)  # (batch, horizon, targets)
 
 
 def test_uncertainty_leaves_the_forecast_as_it_is():
@@ -79,7 +81,7 @@ def test_uncertainty_leaves_the_forecast_as_it_is():
 def test_training_steps_do_not_compute_the_spread(fitted):
     # the loss of a training or validation step has no use for the spread: its head is not run
     calls = []
-    hook = fitted.module_.expert_spread.register_forward_hook(lambda *args: calls.append(1))
+    hook = fitted.module_.experts.spread.register_forward_hook(lambda *args: calls.append(1))
     try:
         X, y = make_recording(duration=10.0, random_state=1)
         batch = next(iter(fitted.get_iterator(_batch_dataset(fitted, X, y), training=True)))
@@ -160,7 +162,7 @@ def test_uncertainty_errors_are_clear():
     with pytest.raises(ValueError, match=r"coverage must be a probability in \(0, 1\)"):
         est.predict_interval(X, coverage=90)
     paper = GMoERegressorClassifier(**{**PAPER_GMOE, **SMALL}).fit(X, y)
-    assert paper.module_.expert_spread is None
+    assert paper.module_.experts.spread is None
     with pytest.raises(ValueError, match="forecasts no spread: .*uncertainty=True"):
         paper.predict(X, return_std=True)
     lstm = LSTMRegressorClassifier(window=3, horizon=4, targets=TARGETS, action_hidden=(8,),

@@ -75,14 +75,14 @@ def test_forward_chunks_are_one_forward_pass_cut_in_chunks(fitted, recording, mo
     whole = list(windows.forward_chunks(fitted.module_, Xs, rows))
     monkeypatch.setattr(windows, "PREDICT_CHUNK", 20)
     chunks = list(windows.forward_chunks(fitted.module_, Xs, rows))
-    assert [part for part, *_ in chunks] == [slice(0, 20), slice(20, 40), slice(40, 46)]
-    for i in (1, 2, 3):  # log-probabilities, motion, variance
-        np.testing.assert_allclose(np.concatenate([chunk[i] for chunk in chunks]), whole[0][i],
-                                   rtol=1e-5, atol=1e-6)
+    assert [part for part, _ in chunks] == [slice(0, 20), slice(20, 40), slice(40, 46)]
+    for field in ("log_proba", "motion", "variance"):
+        np.testing.assert_allclose(np.concatenate([getattr(out, field) for _, out in chunks]),
+                                   getattr(whole[0][1], field), rtol=1e-5, atol=1e-6)
     gate_only = list(windows.forward_chunks(fitted.module_, Xs, rows, motion=False))
-    assert gate_only[-1][2] is None
-    np.testing.assert_allclose(np.concatenate([chunk[1] for chunk in gate_only]), whole[0][1],
-                               rtol=1e-5, atol=1e-6)
+    assert gate_only[-1][1].motion is None
+    np.testing.assert_allclose(np.concatenate([out.log_proba for _, out in gate_only]),
+                               whole[0][1].log_proba, rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("steps", [[0], [6], [1.0], [], [[1, 2]]])
