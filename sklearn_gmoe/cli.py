@@ -89,20 +89,30 @@ def _check_file(path):
         raise UsageError(f"{path}: is a directory, not a file")
 
 
-def _load_logs(paths, *, labels):
-    """Stack the logs: (X, y or None, groups); each log and each gap-free segment is a group."""
+def _load_logs(paths, *, labels, split=True):
+    """Stack the logs: (X, y or None, groups); each log and each gap-free segment is a group.
+    A log's gaps are warned of in the command's terms, not with load_recording's advice to
+    Python users (``split``: whether the command takes the groups; ``gmoe replay`` streams
+    every frame as one recording)."""
     import numpy as np
     import pandas as pd
 
-    from .datasets import load_recording
+    from .datasets import RecordingGapWarning, load_recording
 
     frames, targets, groups = [], [], []
     for number, path in enumerate(paths):
         _check_file(path)
         try:
-            X, y, segments = load_recording(path, return_segments=True)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")  # every warning of each log, said again below
+                X, y, segments = load_recording(path, return_segments=True)
         except (ValueError, UnicodeDecodeError) as error:
             raise UsageError(str(error) if path in str(error) else f"{path}: {error}") from None
+        for warning in caught:
+            message = warning.message
+            if isinstance(message, RecordingGapWarning):
+                message = _gap_warning(path, message.gaps, split)
+            warnings.warn(message, stacklevel=2)
         if labels and y is None:
             raise UsageError(f"{path}: the log has no 'label' column; this command needs the "
                              f"action of every frame")
@@ -113,6 +123,22 @@ def _load_logs(paths, *, labels):
     y = None if any(t is None for t in targets) else (
         pd.concat(targets) if len(targets) > 1 else targets[0])
     return X, y, np.concatenate(groups)
+
+
+def _gap_warning(path, gaps, split):
+    """The warning of a log with ``gaps`` ((start, end) seconds), in the command's terms."""
+    from .datasets import RecordingGapWarning
+
+    start, end = max(gaps, key=lambda gap: gap[1] - gap[0])
+    found = (f"{path}: {len(gaps)} gap(s) in time, the longest {end - start:.3f} s (from "
+             f"{start:.3f} s to {end:.3f} s after the first frame)")
+    if split:
+        advice = (f"gmoe takes each of the {len(gaps) + 1} gap-free parts of the log as a "
+                  f"recording of its own, so that no window or forecast crosses a gap.")
+    else:
+        advice = ("gmoe replay streams the frames on both sides of a gap as one recording, as a "
+                  "live model would get them (the other commands split the log at its gaps).")
+    return RecordingGapWarning(f"{found}: {advice}", gaps)
 
 
 # Model files by these extensions are joblib pickles: loading one runs the code it holds.
@@ -172,12 +198,21 @@ def _positive_int(text):
     return value
 
 
-def _int_list(text):
+def _whole_numbers(text):
+    """The whole numbers of ``text``, separated by commas, or None."""
     try:
-        return tuple(_positive_int(part) for part in text.split(","))
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(
-            f"expected whole numbers separated by commas, got {text!r}") from None
+        return tuple(int(part) for part in text.split(","))
+    except ValueError:
+        return None
+
+
+def _int_list(text):
+    values = _whole_numbers(text)
+    if values is None:
+        raise argparse.ArgumentTypeError(f"expected whole numbers separated by commas, got {text!r}")
+    if min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected whole numbers of at least 1, got {text!r}")
+    return values
 
 
 def _positive_float(text):
@@ -242,7 +277,7 @@ def _demo(args):
          if trials > 1 else f"Networks: one trial (seed {config['seeds'][0]}; --trials for more), ")
         + f"max_epochs {max_epochs} for each ({cap}), early stopping patience 5."
         + (" QUICK: tiny networks, a smoke test, not results." if args.quick else ""),
-        "Test-set scores (last 10 %), standardized units"
+        "Test-set scores (last 10 %), errors in SDs of the fit frames"
         + ("; mean ± std over trials " if trials > 1 else " ")
         + "(references: computed once, they do not depend on the seed):",
         "",
@@ -381,7 +416,7 @@ def _train(args):
                 else f"the last {100 * estimator.validation_fraction:g} % of the frames")
         motion = estimator.motion_metric()
         loss = MOTION_ERROR_NAMES[motion[len("motion_"):]]
-        scores = {"valid_mae": f"MAE {row.get('valid_mae', float('nan')):.3f} (standardized)",
+        scores = {"valid_mae": f"MAE {row.get('valid_mae', float('nan')):.3f} (training units)",
                   "valid_accuracy": f"accuracy {row.get('valid_accuracy', float('nan')):.3f}",
                   "valid_loss": f"total loss {row.get('valid_loss', float('nan')):.3f} (the "
                                 f"loss it trains on, b1 x cross-entropy + b2 x {loss}; gmoe "
@@ -412,20 +447,19 @@ def _evaluate(args):
         metrics = evaluate(model, X, y, groups=groups)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    frames = np.asarray(X if transformers is None else transformers.transform(X), dtype=np.float64)
-    # the references in the unit of the model's errors
-    Z = estimator.units_.to_error_units(frames[:, estimator.target_indices_])
+    Z, _ = estimator.units_.to_inputs(np.asarray(X if transformers is None else transformers.transform(X),
+                                        dtype=np.float64))
     codes = action_codes(estimator.classes_, y)
     references = persistence_scores(Z, codes, groups, window=estimator.input_window_,
                                     horizon=estimator.horizon,
-                                    target_indices=np.arange(Z.shape[1]))
+                                    target_indices=estimator.target_indices_)
     rows = {type(estimator).__name__.replace("RegressorClassifier", ""): {
         **metrics, "parameters": estimator.n_parameters_}}
     for name, scores in references.items():
         rows[name] = {m: float(np.mean(v)) for m, v in scores.items()} | {"parameters": 0}
     table = pd.DataFrame.from_dict(rows, orient="index")
     print(f"{args.model} on {', '.join(args.logs)} ({len(X)} frames; scored on frames with a full "
-          f"window and horizon), standardized units:")
+          f"window and horizon), errors in SDs of the fit frames:")
     print(format_table(table))
     print("current action continues reads the current label, which the model never sees.")
     return 0
@@ -452,8 +486,17 @@ in .parquet (the forecasts and probabilities as float32, the times as float64)."
 
 
 def _predict_steps(text):
-    """``--steps``: ``all``, or whole numbers separated by commas."""
-    return "all" if text.strip().lower() == "all" else _int_list(text)
+    """``--steps``: ``all``, or horizon steps (from 1, the next frame) separated by commas."""
+    if text.strip().lower() == "all":
+        return "all"
+    steps = _whole_numbers(text)
+    if steps is None:
+        raise argparse.ArgumentTypeError(f"expected 'all' or horizon steps separated by commas "
+                                         f"(1,5,25), got {text!r}")
+    if min(steps) < 1:
+        raise argparse.ArgumentTypeError(f"horizon steps count from 1 (the next frame) to the "
+                                         f"model's horizon, got {min(steps)}")
+    return steps
 
 
 def _default_predict_steps(horizon):
@@ -569,7 +612,7 @@ def _replay(args):
     from .replay import replay
 
     model = _load_model(args.model)
-    X, y, _ = _load_logs([args.log], labels=False)
+    X, y, _ = _load_logs([args.log], labels=False, split=False)
     try:
         replay(model, X, y, rate=args.rate, file=sys.stdout, adapt=args.adapt,
                adapt_forecast=args.adapt_forecast)
@@ -675,8 +718,8 @@ def _parser():
 
     evaluate = commands.add_parser(
         "evaluate", parents=[common], help="Table I metrics of a model on labelled logs",
-        description="Total loss, accuracy and MAE (standardized units, on the frames with a "
-                    "full window and horizon) of a model on labelled logs, next to the "
+        description="Total loss, accuracy and MAE (errors in SDs of the fit frames, on the "
+                    "frames with a full window and horizon) of a model on labelled logs, next to the "
                     "zero-velocity and current-action references. The total loss is b1 x "
                     "cross-entropy + b2 x MSE whatever error the model trained on (the default "
                     "GMoE trains on the absolute error: its training loss, which 'gmoe train' "

@@ -67,6 +67,7 @@ def test_demo_quick_prints_the_table_and_writes_results(tmp_path, capsys):
                 "current action continues", "mean + class prior"):
         assert any(line.startswith(row) for line in printed.splitlines()), row
     assert "max_epochs 2 for each" in printed
+    assert "Test-set scores (last 10 %), errors in SDs of the fit frames" in printed
     table = pd.read_csv(out / "results.csv", index_col="model")
     assert table.loc[["GMoE", "GMoE (paper)", "LSTM"], "max_epochs"].tolist() == [2, 2, 2]
     assert table.loc[["GMoE", "GMoE (paper)", "LSTM"], "trials"].tolist() == [2, 2, 2]
@@ -522,3 +523,40 @@ def test_every_command_runs_on_the_threads_asked_for(tmp_path, capsys):
     finally:
         torch.set_num_threads(1)
     assert "missing.safetensors" in capsys.readouterr().err
+
+
+def test_predict_steps_count_from_one(capsys):
+    for steps in ("0", "1,0,5"):
+        with pytest.raises(SystemExit) as exit_info:
+            main(["predict", "model.safetensors", "log.txt", "--steps", steps])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err
+        assert "horizon steps count from 1 (the next frame) to the model's horizon, got 0" in err
+        assert "whole numbers" not in err
+
+
+def test_a_log_with_a_gap_is_warned_of_in_the_commands_terms(model_file, logs, tmp_path, capsys):
+    log = pd.read_csv(logs[0], sep=" ", dtype={"label": str}, keep_default_na=False)
+    gap = tmp_path / "gap.txt"
+    log.drop(index=range(200, 250)).to_csv(gap, sep=" ", index=False)  # 2 s missing
+    assert main(["predict", str(model_file), str(gap), "--out", str(tmp_path / "p.csv"),
+                 "--steps", "1", "--quiet"]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if "gap" in line]
+    assert len(warned) == 1 and warned[0].startswith(f"gmoe: warning: {gap}: 1 gap(s) in time")
+    assert "gmoe takes each of the 2 gap-free parts of the log as a recording of its own" in warned[0]
+    assert "return_segments" not in warned[0]
+    assert main(["replay", str(model_file), str(gap), "--rate", "0", "--quiet"]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if "gap" in line]
+    assert len(warned) == 1 and "return_segments" not in warned[0]
+    assert "gmoe replay streams the frames on both sides of a gap as one recording" in warned[0]
+
+
+def test_scores_say_their_units(model_file, logs, capsys):
+    kept = next(line for line in (model_file.parent / "train.out").read_text().splitlines()
+                if line.startswith("Kept epoch"))
+    assert re.search(r"MAE \d\.\d{3} \(training units\)", kept)
+    assert main(["evaluate", str(model_file), str(logs[1])]) == 0
+    assert "errors in SDs of the fit frames:" in capsys.readouterr().out.splitlines()[0]
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    assert "errors in SDs of the fit frames" in " ".join(capsys.readouterr().out.split())
