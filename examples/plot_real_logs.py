@@ -78,18 +78,24 @@ print("first row:", first[:3], "...", first[-3:])
 # :data:`~sklearn_gmoe.channels.CHANNELS`, indexed by seconds from the first frame, and the
 # labels as strings: the label ``None`` (other actions) is a class, kept as ``"None"``.
 recordings = {path.stem: load_recording(path) for path in logs}
-if synthetic is not None:
-    synthetic.cleanup()
 
 # %%
 # Joint angles from the inverse kinematics can come out shifted by a full turn: in the longer
 # lifting log, two axes of the left knee sit near -2 pi and +2 pi rad instead of near 0. The
-# model would see them as huge excursions in another session, so wrap every angle to
-# (-pi, pi], which leaves the angles of human joints unchanged otherwise.
-for name, (X, _) in recordings.items():
-    beyond = int((X[list(ANGLES)].abs() > np.pi).to_numpy().sum())
-    print(f"{name}: {beyond} angle values beyond pi")
-    X[list(ANGLES)] = np.angle(np.exp(1j * X[list(ANGLES)].to_numpy()))
+# model would see them as huge excursions in another session, so ``load_recording`` brings
+# every angle channel to one turn (``wrap_angles=True``, the default): the medians of the
+# channels it shifted, in the file and as loaded.
+for path in logs:
+    raw, _ = load_recording(path, wrap_angles=False)
+    X = recordings[path.stem][0]
+    shifted = [c for c in ANGLES if abs(raw[c].median() - X[c].median()) > np.pi]
+    print(f"{path.stem}: {len(shifted)} angle channel(s) a turn off in the file")
+    for c in shifted:
+        print(f"  {c}: median {raw[c].median():+.2f} rad in the file, "
+              f"{X[c].median():+.2f} rad as loaded")
+
+if synthetic is not None:
+    synthetic.cleanup()
 
 # %%
 # The sessions:
@@ -141,9 +147,9 @@ plt.show()
 # Forecasting another session
 # ---------------------------
 # Train on the longest session and forecast the motion of the other one. The motion errors of
-# ``evaluate`` are in standardized units, per channel of the training session. The small
-# network, trained for a few epochs on 97 s, only roughly follows the knee; the paper trains
-# the full network on 8 minutes.
+# ``evaluate`` are in standard deviations of each channel over the frames given to ``fit``
+# (those of the training session). The small network, trained for a few epochs on 97 s, only
+# roughly follows the knee; the paper trains the full network on 8 minutes.
 others = [key for key in recordings if key != name]
 X_other, y_other = recordings[others[0]]
 
@@ -158,7 +164,7 @@ est = GMoERegressorClassifier(
 est.fit(X, y)
 per_step = est.evaluate(X_other, y_other, per_step=True)
 print(f"trained on {name}, forecasting {others[0]}")
-print("motion MAE (standardized) 0.2 s ahead: %.3f, 1 s ahead: %.3f"
+print("motion MAE (SDs of the fit frames) 0.2 s ahead: %.3f, 1 s ahead: %.3f"
       % (per_step["mae"][4], per_step["mae"][-1]))
 
 # %%
