@@ -21,8 +21,12 @@ PAPER_COLORS = {"none": "black", "rotating": "tab:blue", "standing": "tab:red",
 #: Color of the forecast marks, used by no action.
 FORECAST_COLOR = "tab:purple"
 
-_OTHER_COLORS = ("tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
-                 "tab:gray", "gold", "navy", "teal", "maroon", "lime")
+#: Colors of the other actions, in order of use: every two of them, of the paper's colors and
+#: the forecast color are at least 30 apart in CIE76 delta-E (the lifting logs' 12 actions drew
+#: gold and olive, 26 apart, which were hard to tell apart), and none is pale on white.
+_OTHER_COLORS = ("tab:orange", "tab:cyan", "tab:olive", "tab:brown", "blue", "deeppink",
+                 "darkolivegreen", "burlywood", "indigo", "darkgoldenrod", "darkslategray",
+                 "fuchsia", "blueviolet", "palevioletred", "darkseagreen")
 
 
 def _pyplot():
@@ -38,6 +42,9 @@ def _pyplot():
 
 def action_colors(classes):
     """A color per action, the paper's for its four actions and distinct ones for others.
+
+    Up to 15 other actions get colors that are clearly apart (and apart from the paper's and
+    the forecast marks' purple); more actions repeat them.
 
     Parameters
     ----------
@@ -136,7 +143,8 @@ def plot_history(history, *, title=None):
     Returns
     -------
     fig : matplotlib.figure.Figure
-        Its first five axes are the panels, in the order above.
+        Its first five axes are the panels, in the order above; the legend, below them, is
+        ``fig.legends[0]``.
 
     Examples
     --------
@@ -182,7 +190,12 @@ def plot_history(history, *, title=None):
         ax.set_xlabel("epoch")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize="small")
+    # below the panels, where it hides no curve (inside the first one, it covered the first
+    # epochs); one column per model, training above validation
+    handles = {line.get_label(): line for ax in axes for line in ax.get_lines()}
+    if handles:
+        fig.legend(handles.values(), handles.keys(), loc="outside lower center",
+                   ncols=len(models), fontsize="small")
     n_trials = frame.groupby("model")["trial"].nunique().max()
     if title is None and n_trials > 1:
         title = f"Training (solid) and validation (dashed): mean ± std over {n_trials} trials"

@@ -63,7 +63,7 @@ def test_history_of_several_trials_is_mean_and_band():
     bands = [c for c in total.collections if isinstance(c, PolyCollection)]
     assert len(bands) == 2  # only GMoE has several trials
     assert gmoe_train.get_color() != total.get_lines()[2].get_color()
-    labels = [t.get_text() for t in total.get_legend().get_texts()]
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert labels == ["GMoE training", "GMoE validation", "LSTM training", "LSTM validation"]
     # no motion values in this history: the motion panels stay empty
     assert fig.axes[2].get_lines() == []
@@ -235,3 +235,51 @@ def test_missing_matplotlib_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
     with pytest.raises(ImportError, match="pip install"):
         plot_history([{"train_loss": 1.0}])
+
+
+def test_the_history_legend_covers_no_panel():
+    # the paper's GMoE and the LSTM: their curves at epochs 1-2 sat under the legend
+    models = {"GMoE": fake_history(1.0), "GMoE (paper)": fake_history(2.0),
+              "LSTM": fake_history(3.0)}
+    fig = plot_history(models)
+    fig.canvas.draw()
+    (legend,) = fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert len(legend.get_texts()) == 6
+    box = legend.get_window_extent()
+    for ax in fig.axes:
+        assert not box.overlaps(ax.get_window_extent()), ax.get_title()
+
+
+def _lab(color):
+    """CIE L*a*b* (D65) of a matplotlib color."""
+    from matplotlib.colors import to_rgb
+
+    rgb = np.array(to_rgb(color))
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    xyz = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722],
+                    [0.0193, 0.1192, 0.9505]]) @ linear / [0.95047, 1.0, 1.08883]
+    f = np.where(xyz > (6 / 29) ** 3, np.cbrt(xyz), xyz / (3 * (6 / 29) ** 2) + 4 / 29)
+    return np.array([116 * f[1] - 16, 500 * (f[0] - f[1]), 200 * (f[1] - f[2])])
+
+
+#: The actions of the 2022-05-11 lifting log, whose snapshot drew two of them in colors hard
+#: to tell apart (gold and olive, 26 apart in CIE76 delta-E).
+LIFTING_ACTIONS = ["None", "bend-back", "bend-lowering", "bending", "fetching", "placing",
+                   "rising", "standing", "stoop-back", "stoop-lowering", "stooping",
+                   "straightening"]
+
+
+@pytest.mark.parametrize("classes", [LIFTING_ACTIONS, [f"action {i}" for i in range(15)],
+                                     ["none", "rotating", "standing", "walking",
+                                      *(f"action {i}" for i in range(15))]],
+                         ids=["lifting", "15-others", "paper-and-15-others"])
+def test_many_actions_get_colors_clearly_apart(classes):
+    from itertools import combinations
+
+    from sklearn_gmoe.plotting import FORECAST_COLOR
+
+    colors = {**action_colors(classes), "forecast marks": FORECAST_COLOR}
+    distances = {(a, b): np.linalg.norm(_lab(colors[a]) - _lab(colors[b]))
+                 for a, b in combinations(colors, 2)}
+    closest = min(distances, key=distances.get)
+    assert distances[closest] >= 30, (closest, colors[closest[0]], colors[closest[1]])
