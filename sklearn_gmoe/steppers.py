@@ -3,8 +3,8 @@ online predictor needs: the same function as the network's forward pass on the l
 frames, with less work per frame.
 
 :class:`WindowStepper` runs any network on a ring buffer of frames; :class:`GMoEStepper`
-restates the GMoE network for one window (input projections computed once per frame, batch
-normalizations folded, preallocated buffers).
+runs the GMoE network's parts in their folded forms, frame by frame (input projections
+computed once per frame, preallocated buffers).
 """
 
 import os
@@ -71,17 +71,16 @@ class WindowStepper:
 
 
 class GMoEStepper(WindowStepper):
-    """The function of :class:`~sklearn_gmoe.network.GMoENetwork` for one window, restated.
+    """:class:`~sklearn_gmoe.network.GMoENetwork` run frame by frame, from its parts' folded
+    forms (``fold`` of :class:`~sklearn_gmoe.network.Gate`,
+    :class:`~sklearn_gmoe.network.Experts` and :class:`~sklearn_gmoe.network.LinearPath`).
 
     The same function, computed with less work and fewer operations per frame:
 
     - an expert's LSTM input projection of a frame does not depend on the frame's position in
       the window, so it is computed once, when the frame arrives, and kept in a ring buffer;
-    - the batch normalizations (their inference statistics) are folded into the dense layers
-      that follow them, and dropout, an identity at inference, is dropped;
-    - the LSTM gates are reordered to (input, forget, output, cell) and the first three scaled
-      by 1/2 (exact in floating point), so that one ``tanh`` gives all the gates:
-      ``sigmoid(x) = (1 + tanh(x / 2)) / 2``;
+    - the parts' folded forms: batch normalizations folded into the dense layers that follow
+      them, dropout dropped, the LSTM gates ordered so that one ``tanh`` gives them all;
     - the outputs go into preallocated buffers;
     - a residual network adds the last frame's targets, and the gate's linear path one product
       of the window (already contiguous in the ring buffer) with its weights;
@@ -96,8 +95,8 @@ class GMoEStepper(WindowStepper):
       :func:`~sklearn_gmoe.network.mixture_moments` are
       restated in numpy on preallocated buffers.
 
-    :meth:`build` returns None for a network it does not know, which then runs as it is
-    (:class:`WindowStepper`).
+    :meth:`build` returns None for a network it does not know, or whose gate has no folded
+    form, which then runs as it is (:class:`WindowStepper`).
     """
 
     @classmethod

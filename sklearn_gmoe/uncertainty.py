@@ -10,10 +10,13 @@ into intervals (:func:`half_width`).
 """
 
 import numbers
+from copy import deepcopy
 
 import numpy as np
 import torch
+from torch import nn
 
+from .callbacks import EarlyStopping
 from .network import GuidedLoss
 from .windows import PREDICT_CHUNK, forward_chunks
 
@@ -67,57 +70,118 @@ def _spread_inputs(module, dataset, device):
     return torch.cat(states, dim=1), torch.cat(log_weights)
 
 
+class _SpreadWindows(torch.utils.data.Dataset):
+    """The windows of a :class:`~sklearn_gmoe.windows.WindowDataset` as the spreads' training
+    reads them, a batch of rows at a time (``dataset[rows]``): the experts' states, windows
+    first ``(batch, experts, hidden)`` (skorch counts a batch by its first dimension), and for
+    the loss the gate's log-weights, the experts' forecasts (the network's, per batch) and the
+    true motion. The states and log-weights are computed once, the network in inference mode."""
+
+    def __init__(self, module, dataset, device):
+        self.module, self.dataset, self.device = module, dataset, device
+        self.states, self.log_weights = _spread_inputs(module, dataset, device)
+
+    def __len__(self):
+        return len(self.dataset)
+
+    def __getitem__(self, rows):
+        states = self.states[:, rows]  # (experts, batch, hidden)
+        with torch.no_grad():  # the experts' forecasts, as the network makes them
+            x = self.dataset.windows[rows].to(self.device)
+            forecasts = self.module.experts(states) + self.module.shared_forecast(x)
+        motion = self.dataset.motion[rows].to(self.device)
+        return states.transpose(0, 1), (self.log_weights[rows], forecasts, motion)
+
+
+class _Batches:
+    """The mini-batches of a :class:`_SpreadWindows`, skorch's iterator of the spreads: at
+    each pass (epoch), rows in a new ``torch.randperm`` order or in order."""
+
+    def __init__(self, dataset, batch_size, shuffle=False):
+        self.dataset, self.batch_size, self.shuffle = dataset, batch_size, shuffle
+
+    def __iter__(self):
+        n = len(self.dataset)
+        order = torch.randperm(n) if self.shuffle else torch.arange(n)
+        return (self.dataset[rows] for rows in order.split(self.batch_size))
+
+
+class _LogScales(nn.Module):
+    """The experts' spread heads on states windows first: ``(batch, experts, hidden)`` ->
+    ``(experts, batch, horizon * targets)``."""
+
+    def __init__(self, heads):
+        super().__init__()
+        self.heads = heads
+
+    def forward(self, states):
+        return self.heads(states.transpose(0, 1))  # the states as the experts hold them
+
+
+class _SpreadLoss(nn.Module):
+    """The mixture's negative log-likelihood (:meth:`~sklearn_gmoe.network.GuidedLoss.spread_nll`)
+    of the log-scales, the weights and the forecasts fixed."""
+
+    def __init__(self, spread):
+        super().__init__()
+        self.spread = spread
+
+    def forward(self, log_scales, y_true):
+        log_weights, forecasts, motion = y_true
+        return GuidedLoss.spread_nll(log_weights, forecasts, log_scales.reshape(forecasts.shape),
+                                     motion, self.spread)
+
+
+class _BeatTheStart(EarlyStopping):
+    """Early stopping (best weights kept) whose first score to beat is the loss of the
+    starting weights on ``dataset``, the validation windows: kept where no epoch does better."""
+
+    def __init__(self, dataset, **kwargs):
+        super().__init__(**kwargs)
+        self.dataset = dataset
+
+    def on_train_begin(self, net, **kwargs):
+        super().on_train_begin(net, **kwargs)
+        # skorch's validation of an epoch, before the first: the mean of the batches' losses
+        losses, sizes = zip(*((net.validation_step(batch)["loss"].item(), len(batch[0]))
+                              for batch in net.get_iterator(self.dataset, training=False)))
+        self.dynamic_threshold_ = self._calc_new_threshold(np.average(losses, weights=sizes))
+        self.best_model_weights_ = deepcopy(net.module_.state_dict())
+
+
 def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, patience, device="cpu"):
     """Train the experts' spread heads on the likelihood of the mixture (the forecast and the
-    gate fixed), by Adam at ``lr`` over the training windows in mini-batches of ``batch_size``,
-    keeping the epoch of the best likelihood on the validation windows (``valid``, may be None;
-    ``patience`` epochs without an improvement of 1e-4 stop, at most ``max_epochs``).
+    gate fixed), by Adam at ``lr`` over the training windows in mini-batches of ``batch_size``
+    times 8, keeping the epoch of the best likelihood on the validation windows (``valid``, may
+    be None; ``patience`` epochs without an improvement of 1e-4 on the starting weights or the
+    best epoch stop, at most ``max_epochs``).
+
+    The loop is skorch's: a :class:`skorch.NeuralNet` whose module is the spread heads, its
+    optimizer, history and early stopping (best weights restored). The heads read the experts'
+    states and the loss the gate's weights and the experts' forecasts, computed by the network
+    in inference mode (:class:`_SpreadWindows`).
 
     Returns the mean negative log-likelihood after each epoch, on the validation windows (the
     training windows without them).
     """
-    experts, heads = module.experts, module.experts.spread
-
-    def nll(dataset, states, log_weights, rows):
-        x = dataset.windows[rows].to(device)
-        with torch.no_grad():  # the experts' forecasts, as the network makes them
-            forecasts = experts(states[:, rows]) + module.shared_forecast(x)
-        log_scales = experts.log_scales(states[:, rows])
-        return GuidedLoss.spread_nll(log_weights[rows], forecasts, log_scales,
-                                     dataset.motion[rows].to(device), spread)
-
-    def mean_nll(dataset, inputs):
-        with torch.no_grad():
-            chunks = torch.arange(len(dataset)).split(PREDICT_CHUNK)
-            return float(sum(len(rows) * nll(dataset, *inputs, rows) for rows in chunks)) / len(dataset)
-
-    def weights():
-        return {k: v.clone() for k, v in heads.state_dict().items()}
+    from skorch import NeuralNet
+    from skorch.helper import predefined_split
 
     monitored = valid if valid is not None and len(valid) else None
-    train_inputs = _spread_inputs(module, train, device)
-    valid_inputs = None if monitored is None else _spread_inputs(module, monitored, device)
-    optimizer = torch.optim.Adam(heads.parameters(), lr=lr)
-    best = (np.inf if monitored is None else mean_nll(monitored, valid_inputs), weights())
-    history, misses = [], 0
-    for _ in range(max_epochs):
-        for rows in torch.randperm(len(train)).split(batch_size * 8):
-            optimizer.zero_grad()
-            nll(train, *train_inputs, rows).backward()
-            optimizer.step()
-        if monitored is None:
-            history.append(mean_nll(train, train_inputs))
-            continue
-        history.append(mean_nll(monitored, valid_inputs))
-        if history[-1] < best[0] - 1e-4:
-            best, misses = (history[-1], weights()), 0
-        else:
-            misses += 1
-            if misses >= patience:
-                break
-    if monitored is not None:
-        heads.load_state_dict(best[1])
-    return np.asarray(history)
+    train_windows = _SpreadWindows(module, train, device)
+    scored = train_windows if monitored is None else _SpreadWindows(module, monitored, device)
+    stopping = [] if monitored is None else [("early_stopping", _BeatTheStart(
+        scored, monitor="valid_loss", patience=patience, threshold=1e-4, threshold_mode="abs",
+        load_best=True))]
+    net = NeuralNet(
+        _LogScales(module.experts.spread), criterion=_SpreadLoss, criterion__spread=spread,
+        optimizer=torch.optim.Adam, lr=lr, max_epochs=max_epochs, batch_size=batch_size * 8,
+        iterator_train=_Batches, iterator_train__shuffle=True, iterator_valid=_Batches,
+        iterator_valid__batch_size=PREDICT_CHUNK, train_split=predefined_split(scored),
+        callbacks=stopping, device=device, verbose=0,
+    )
+    net.fit(train_windows)
+    return np.asarray(net.history[:, "valid_loss"])
 
 
 def calibrate(module, valid, device="cpu"):

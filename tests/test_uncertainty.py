@@ -1,5 +1,6 @@
 """Forecast uncertainty: the mixture's moments, the spreads' likelihood, calibrated intervals."""
 
+import copy
 import math
 
 import numpy as np
@@ -92,6 +93,29 @@ def test_training_steps_do_not_compute_the_spread(fitted):
         assert calls
     finally:
         hook.remove()
+
+
+def test_the_spreads_keep_their_best_epoch_or_their_start(fitted):
+    """skorch's loop trains the spread heads alone; early stopping keeps the best epoch on the
+    validation windows, and the starting heads where no epoch beats them."""
+    from sklearn_gmoe.uncertainty import fit_spread
+
+    X, y = make_recording(duration=10.0, random_state=1)
+    train, valid = _batch_dataset(fitted, X[:150], y[:150]), _batch_dataset(fitted, X[150:], y[150:])
+    module = copy.deepcopy(fitted.module_)
+    heads = module.experts.spread
+    others = {k: v.clone() for k, v in module.state_dict().items() if not k.startswith("experts.spread.")}
+    start = copy.deepcopy(heads.state_dict())
+    kwargs = dict(spread=fitted._spread(), batch_size=4, max_epochs=3, patience=2)
+    history = fit_spread(module, train, valid, lr=10.0, **kwargs)  # a rate that only overshoots
+    assert len(history) == 2  # the patience: 2 epochs, no better than the start
+    for key, value in heads.state_dict().items():
+        torch.testing.assert_close(value, start[key], rtol=0, atol=0)
+    history = fit_spread(module, train, valid, lr=1e-2, **kwargs)
+    assert len(history) == 3 and not torch.equal(heads.bias, start["bias"])
+    for key, value in module.state_dict().items():  # the rest of the network as it was
+        if key in others:
+            torch.testing.assert_close(value, others[key], rtol=0, atol=0)
 
 
 def _batch_dataset(est, X, y):
