@@ -447,12 +447,13 @@ def _evaluate(args):
         metrics = evaluate(model, X, y, groups=groups)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    Z, _ = estimator.units_.to_inputs(np.asarray(X if transformers is None else transformers.transform(X),
-                                        dtype=np.float64))
+    frames = np.asarray(X if transformers is None else transformers.transform(X), dtype=np.float64)
+    # the references in the unit of the model's errors
+    Z = estimator.units_.to_error_units(frames[:, estimator.target_indices_])
     codes = action_codes(estimator.classes_, y)
     references = persistence_scores(Z, codes, groups, window=estimator.input_window_,
                                     horizon=estimator.horizon,
-                                    target_indices=estimator.target_indices_)
+                                    target_indices=np.arange(Z.shape[1]))
     rows = {type(estimator).__name__.replace("RegressorClassifier", ""): {
         **metrics, "parameters": estimator.n_parameters_}}
     for name, scores in references.items():

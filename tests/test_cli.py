@@ -113,7 +113,13 @@ def test_train_saves_an_estimator_that_evaluate_scores(model_file, logs, capsys)
     metrics = evaluate(model, X, y)
     row = next(line for line in printed.splitlines() if line.startswith("GMoE"))
     assert row.split()[1:4] == [f"{metrics[m]:.3f}" for m in ("total_loss", "accuracy", "mae")]
-    assert any(line.startswith("zero velocity") for line in printed.splitlines())
+    # zero velocity in the model's unit: each target's SD over the frames given to fit
+    targets = X[list(model.target_names_)].to_numpy() / model.error_scale_
+    now = np.arange(model.input_window_ - 1, len(X) - model.horizon)
+    later = now[:, None] + np.arange(1, model.horizon + 1)
+    zero_velocity = np.abs(targets[later] - targets[now][:, None]).mean()
+    row = next(line for line in printed.splitlines() if line.startswith("zero velocity"))
+    assert f"{zero_velocity:.3f}" in row.split()
 
 
 # The parameters TINY gives, as the estimator's parameters.
