@@ -7,9 +7,9 @@ minutes: memory does not depend on them).
 
     python benchmarks/memory.py [--minutes 60]
 
-Reference (before predictions and metrics were computed chunk by chunk, same script on the
-development machine): predict 4.65 GB for a 1.31 GB output, evaluate 3.50 GB to return five
-numbers (the issue measured 4.5 and 4.3 GB).
+Reference (predictions and metrics computed on the whole recording at once instead of chunk by
+chunk, same script on the development machine): predict 4.65 GB for a 1.31 GB output, evaluate
+3.50 GB to return five numbers.
 """
 
 import argparse

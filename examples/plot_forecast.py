@@ -62,7 +62,8 @@ pd.DataFrame(est.history_[:, columns], columns=columns).round(3)
 
 # %%
 # The paper's test metrics (Table I), on the frames of the test recording that have a full
-# window and a full horizon; the motion errors are in standardized units.
+# window and a full horizon; the motion errors are in SDs of the frames given to ``fit``
+# (``est.error_scale_``), the unit of every error the package reports.
 metrics = est.evaluate(X_test, y_test)
 print({name: round(value, 3) for name, value in metrics.items()})
 
@@ -123,9 +124,9 @@ per_step = est.evaluate(X_test, y_test, per_step=True)
 ahead = dt * np.arange(1, est.horizon + 1)
 
 fig, ax = plt.subplots(figsize=(6, 3.5), layout="constrained")
-ax.plot(ahead, per_step["mae"], "o-", color="tab:purple", label="MAE (standardized)")
+ax.plot(ahead, per_step["mae"], "o-", color="tab:purple", label="MAE (SDs of the fit frames)")
 ax.set_xlabel("time ahead (s)")
-ax.set_ylabel("MAE (standardized units)")
+ax.set_ylabel("MAE (SDs of the fit frames)")
 ax2 = ax.twinx()
 ax2.plot(ahead, per_step["accuracy"], "s-", color="tab:green", label="action accuracy")
 ax2.set_ylabel("action accuracy")

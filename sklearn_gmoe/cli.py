@@ -637,10 +637,9 @@ def _parser():
     common.add_argument("--quiet", "-q", action="store_true",
                         help="no progress bars or progress messages")
     common.add_argument("--threads", type=_positive_int, default=THREADS, metavar="N",
-                        help=f"torch threads (default {THREADS}: on the 2-core development "
-                             f"machine a default fit of the 97 s shared log took 27.5 s on one "
-                             f"thread and 17.4 s on two when idle, but 30.5 s and 81.1 s with "
-                             f"the other core busy; give --threads 2 on a machine of your own)")
+                        help=f"torch threads (default {THREADS}: small networks gain little "
+                             f"from more, and on a busy machine more threads wait on each "
+                             f"other; give more on a machine of your own with idle cores)")
 
     demo = commands.add_parser(
         "demo", parents=[common], help="the paper's experiment (Table I, Figs. 4-5)",

@@ -76,7 +76,7 @@ _HISTORY_PANELS = (
     ("action_loss", "action loss L1 (cross-entropy)"),
     ("motion", None),  # the motion loss L2, titled by the error each model trained on
     ("accuracy", "action accuracy"),
-    ("mae", "motion MAE (standardized)"),
+    ("mae", "motion MAE (training units)"),
 )
 
 #: The error of each motion loss that ``history_`` records (``train_motion_<error>``).
@@ -97,8 +97,8 @@ def _motion_title(errors):
     named = {model: ", ".join(found) for model, found in errors.items() if found}
     if len(set(named.values())) == 1:
         error = next(iter(named.values()))
-        return f"motion loss L2: {MOTION_ERROR_NAMES.get(error, error)} (standardized)"
-    title = "motion loss L2 (training loss, standardized)"
+        return f"motion loss L2: {MOTION_ERROR_NAMES.get(error, error)} (training units)"
+    title = "motion loss L2 (training loss, training units)"
     by_error = {}
     for model, error in named.items():
         by_error.setdefault(error, []).append(model)
@@ -309,7 +309,7 @@ def plot_horizon(per_step, *, fs=25.0, title=None):
     ...                          "accuracy": [0.9, 0.8], "mae": [0.3, 0.4]})
     >>> fig = plot_horizon(per_step)
     >>> [ax.get_ylabel() for ax in fig.axes]
-    ['action accuracy', 'motion MAE (standardized)']
+    ['action accuracy', 'motion MAE (SDs of the fit frames)']
     >>> metrics = {"accuracy": np.array([0.9, 0.8]), "mae": np.array([0.3, 0.4])}
     >>> fig = plot_horizon(metrics)  # as est.evaluate(X, y, per_step=True) returns them
     >>> fig.axes[1].get_lines()[0].get_xdata().tolist()
@@ -328,7 +328,7 @@ def plot_horizon(per_step, *, fs=25.0, title=None):
             wide = rows.pivot(index="trial", columns="lookahead_s", values=metric)
             _band(ax, wide.columns.to_numpy(), wide, f"C{m}", "--" if reference else "-o",
                   model)
-    for ax, label in zip(axes, ("action accuracy", "motion MAE (standardized)")):
+    for ax, label in zip(axes, ("action accuracy", "motion MAE (SDs of the fit frames)")):
         ax.set_xlabel("look-ahead (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
