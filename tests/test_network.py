@@ -371,3 +371,62 @@ def test_a_network_saved_before_the_parts_loads():
         torch.testing.assert_close(tensor, net.state_dict()[name] + 1.0 if tensor.is_floating_point() else tensor)
     assert GMoENetwork.parameter_name("expert_spread.weight") == "experts.spread.weight"
     assert GMoENetwork.parameter_name("gate.4.bias") == "gate.dense.4.bias"
+
+
+def _trained_like(net):
+    """``net`` with every parameter and batch-norm statistic moved off its start, in eval mode."""
+    torch.manual_seed(1)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+        for name, buffer in net.named_buffers():
+            if name.endswith("running_mean"):
+                buffer.normal_()
+            elif name.endswith("running_var"):
+                buffer.uniform_(0.5, 2.0)
+    return net.eval()
+
+
+def test_each_parts_folded_form_is_its_forward_pass():
+    """fold is the part at inference for one window: the gate's dense layers (batch norms folded
+    in, no dropout) and linear path give its logits, the experts' reordered LSTMs and folded heads
+    their forecasts and log-scales, the linear path's transposed weights its change."""
+    net = _trained_like(GMoENetwork(6, 3, 2, window=4, horizon=5, gate_hidden=(8, 7), expert_hidden=4,
+                                    target_indices=(4, 1), residual=True, linear=True, linear_gate=True,
+                                    spread="gaussian", linear_window=6))
+    x = torch.randn(1, 6, 6)
+    with torch.no_grad():
+        layers, linear = net.gate.fold()
+        logits = x[:, -4:].flatten(1)
+        for weight, bias, relu in layers:
+            logits = logits @ weight + bias
+            logits = logits.relu() if relu else logits
+        logits = logits + x[:, -4:].flatten(1) @ linear[0] + linear[1]
+        torch.testing.assert_close(torch.log_softmax(logits.reshape(1, 5, 3), -1), net.gate(x))
+
+        folded = net.experts.fold()
+        hidden = 4
+        h = torch.zeros(3, 1, hidden)
+        c = torch.zeros(3, 1, hidden)
+        for frame in x[0, -4:]:
+            gates = (frame @ folded["w_ih"] + folded["bias"]).reshape(3, 1, 4 * hidden)
+            gates = torch.tanh(gates + torch.bmm(h, folded["w_hh"]))
+            i, f, o = ((gates[..., k * hidden : (k + 1) * hidden] + 1) / 2 for k in range(3))
+            c = f * c + i * gates[..., 3 * hidden :]
+            h = o * torch.tanh(c)
+        out = torch.baddbmm(folded["head_bias"], h, folded["head_weight"])  # (experts, 1, 2 * 10)
+        states = net.experts.states(x)
+        torch.testing.assert_close(out[..., :10].reshape(3, 1, 5, 2), net.experts(states))
+        torch.testing.assert_close(out[..., 10:].reshape(3, 1, 5, 2), net.experts.log_scales(states))
+
+        weight, bias = net.linear.fold()
+        torch.testing.assert_close((x.flatten(1) @ weight + bias).reshape(1, 5, 2), net.linear.forecast(x))
+
+
+def test_a_gate_without_a_folded_form_runs_as_it_is():
+    from sklearn_gmoe.steppers import GMoEStepper
+
+    net = _small_gmoe()
+    assert GMoEStepper.build(net, 4, 6) is not None
+    net.gate.dense.insert(2, nn.Tanh())  # a layer fold does not know
+    assert net.gate.fold() is None and GMoEStepper.build(net, 4, 6) is None
