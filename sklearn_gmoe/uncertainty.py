@@ -63,8 +63,11 @@ def _spread_inputs(module, dataset, device):
     with torch.no_grad():
         for start in range(0, len(dataset), PREDICT_CHUNK):
             x = dataset.windows[start : start + PREDICT_CHUNK].to(device)
-            # TEMPORARY (the old behaviour, to check the refactor bit for bit): the LSTMs over
-            # the whole input window, not the experts' window the network reads.
+            # The LSTMs over the whole input window, as the spreads have always been trained;
+            # forward reads the experts' window (experts.states), the same unless the linear
+            # path reads more frames. Kept so that fits stay as they were: reading the experts'
+            # window changed the validation NLL by -0.008 and -0.0007, the coverage of a new
+            # subject's 90 % interval by -0.009 and +0.001 (linear_window 15, seeds 0 and 1).
             states.append(module.experts.norm(module.experts.lstm(x)[:, :, -1]))
             log_weights.append(module.gate(x))
     return torch.cat(states, dim=1), torch.cat(log_weights)
