@@ -30,18 +30,15 @@ import sklearn
 from sklearn.model_selection import GroupKFold, cross_validate
 
 from sklearn_gmoe import GMoERegressorClassifier
-from sklearn_gmoe.datasets import make_recording
+from sklearn_gmoe.datasets import make_recording, stack_recordings
 
 masses = [62.0, 71.0, 79.0, 93.0]
-frames, labels, groups = [], [], []
+recordings = []
 for subject, mass in enumerate(masses):
     X_rec, y_rec = make_recording(duration=40.0, mass=mass, random_state=10 + subject)
-    frames.append(X_rec.assign(body_mass=mass))
-    labels.append(y_rec)
-    groups.append(np.full(len(X_rec), subject))
-X = pd.concat(frames, ignore_index=True)
-y = pd.concat(labels, ignore_index=True)
-groups = np.concatenate(groups)
+    recordings.append((X_rec.assign(body_mass=mass), y_rec))
+# groups: the recording (0 to 3) of each frame; rows numbered 0, 1, ... across the four
+X, y, groups = stack_recordings(recordings, ignore_index=True)
 print(X.shape, "frames from", len(masses), "recordings")
 pd.crosstab(groups, y).rename_axis(index="recording", columns="action")
 
