@@ -22,8 +22,15 @@ def test_early_stopping_keeps_the_best_validation_weights(recording, small):
     best = dict(est.callbacks_)["early_stopping"].best_epoch_
     # this rate overshoots: training stops two epochs (the patience) after the best one
     assert best < 6 and len(est.history_) == best + 2
-    expected = est.history_[best - 1, "valid_loss"]
-    assert est.evaluate(X.iloc[cut:], y.iloc[cut:])["total_loss"] == pytest.approx(expected, rel=1e-4)
+    # the kept weights score on the validation part what that epoch scored, in training units
+    Xv, yv = X.iloc[cut:], y.iloc[cut:]
+    metrics = est.evaluate(Xv, yv)
+    assert metrics["action_loss"] == pytest.approx(est.history_[best - 1, "valid_action_loss"], rel=1e-4)
+    targets = Xv[est.target_names_].to_numpy()
+    frames = np.arange(est.window - 1, len(Xv) - est.horizon)
+    error = (est.predict(Xv)[frames] - targets[frames[:, None] + np.arange(1, est.horizon + 1)])
+    mse = np.square(error / est.scaler_.scale_[est.target_indices_]).mean()
+    assert metrics["action_loss"] + 0.2 * mse == pytest.approx(est.history_[best - 1, "valid_loss"], rel=1e-4)
     assert {"valid_action_loss", "valid_accuracy", "valid_mae"} <= set(est.history_[-1])
 
 
