@@ -68,7 +68,6 @@ import sys
 import time
 
 import numpy as np
-import pandas as pd
 import torch
 from sklearn.preprocessing import StandardScaler
 
@@ -76,9 +75,10 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import quality  # noqa: E402  (benchmarks/quality.py: the references and the networks' rows)
 
 from sklearn_gmoe.channels import PAPER_TARGETS  # noqa: E402
-from sklearn_gmoe.datasets import load_recording, make_recording  # noqa: E402
+from sklearn_gmoe.datasets import load_recording, make_recording, stack_recordings  # noqa: E402
 from sklearn_gmoe.experiment import split_in_time  # noqa: E402
 from sklearn_gmoe.metrics import action_codes  # noqa: E402
+from sklearn_gmoe.preprocessing import segment_starts  # noqa: E402
 
 HORIZON, WINDOWS, NETWORKS = quality.HORIZON, quality.WINDOWS, quality.NETWORKS
 STEPS = (1, 5, 25)  # 40 ms, 200 ms, 1 s
@@ -103,10 +103,8 @@ class Stack:
     """
 
     def __init__(self, recordings, scaler=None, classes=None):
-        columns = recordings[0][0].columns
-        self.X = pd.concat([X[columns] for X, _ in recordings], ignore_index=True)
-        self.labels = np.concatenate([np.asarray(y) for _, y in recordings])
-        self.groups = np.repeat(np.arange(len(recordings)), [len(X) for X, _ in recordings])
+        self.X, labels, self.groups = stack_recordings(recordings, ignore_index=True)
+        self.labels = np.asarray(labels)
         n, values = len(self.X), self.X.to_numpy(np.float64)
         whole = MODE == "recordings" or (MODE == "auto" and len(recordings) > 1)  # as the networks
         valid = (self.groups == self.groups[-1]) if whole else np.arange(n) >= round(n * (1 - VALIDATION))
@@ -115,15 +113,12 @@ class Stack:
         # fit gets (the unit of their evaluate, error_scale_)
         self.scaler = scaler or StandardScaler().fit(values)
         self.Z = self.scaler.transform(values)
-        self.targets = np.array([columns.get_loc(c) for c in PAPER_TARGETS])
+        self.targets = np.array([self.X.columns.get_loc(c) for c in PAPER_TARGETS])
         self.classes = np.unique(self.labels) if classes is None else classes
         self.codes = action_codes(self.classes, self.labels)
         self.parts = (~valid, valid)
-        segment = 2 * self.groups + valid
-        starts = np.flatnonzero(np.r_[True, segment[1:] != segment[:-1]])
-        which = np.searchsorted(starts, np.arange(n), side="right") - 1
-        ends = np.r_[starts[1:], n]
-        self.usable = (np.arange(n) - starts[which] >= max(WINDOWS) - 1) & (ends[which] - np.arange(n) > HORIZON)
+        starts, stops = segment_starts(n, 2 * self.groups + valid)
+        self.usable = (np.arange(n) - starts >= max(WINDOWS) - 1) & (stops - np.arange(n) > HORIZON)
         self.test_stack = None
 
     def frames(self, part=None):

@@ -228,7 +228,7 @@ def across_logs(splits, wanted, max_epochs):
 
 def network_row(make, split, seed, max_epochs):
     est, note = fit_network(make, split, seed, max_epochs)
-    window = est.window
+    window = est.input_window_  # the frames a forecast reads (the linear path's may be longer)
     start = split.parts[2].start - window + 1  # windows of the test frames reach back
     X_test = split.X.iloc[start:]
     n = len(split.test(window)["motion"])

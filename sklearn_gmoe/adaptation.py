@@ -31,7 +31,7 @@ from sklearn.base import BaseEstimator
 
 from .preprocessing import split_pipeline
 from .uncertainty import LEVELS
-from .validation import check_frames, check_groups
+from .validation import check_frames, check_groups, recording_numbers
 
 __all__ = ["AdaptiveForecast", "AdaptiveIntervals", "Backtest", "backtest", "interval_coverage"]
 
@@ -566,14 +566,10 @@ def _per_step(score, horizon, truth, groups, burn_in):
 
 
 def _recordings(groups, n):
-    """Number of each frame's recording (a new one where ``groups`` changes) and its position
-    in it."""
-    if groups is None:
-        return np.zeros(n, dtype=np.int64), np.arange(n)
-    starts = np.r_[True, groups[1:] != groups[:-1]] if n else np.zeros(0, bool)
-    recording = np.cumsum(starts) - 1
-    first = np.flatnonzero(starts)
-    return recording, np.arange(n) - first[recording]
+    """Number of each frame's recording (:func:`~sklearn_gmoe.validation.recording_numbers`: a
+    new one where ``groups`` changes) and its position in it."""
+    recording = recording_numbers(groups, n)
+    return recording, np.arange(n) - np.searchsorted(recording, recording)  # from its first frame
 
 
 def fresh_adapter(value, kind, name):

@@ -28,7 +28,7 @@ from .network import GuidedLoss
 from .preprocessing import BodyWeightNormalizer, SlidingWindows, forecast_windows, resolve_channels, resolve_targets
 from .uncertainty import half_width, has_spread
 from .units import FrameUnits, error_scale, floored_scale
-from .validation import check_frames, check_groups, check_labels, recordings_frame_rate
+from .validation import DEFAULT_FRAME_RATE, check_frames, check_groups, check_labels, recording_numbers, recordings_frame_rate
 from .windows import NoSingletonBatches, WindowDataset, forward_chunks, horizon_steps
 
 __all__ = ["ForecastNet"]
@@ -69,7 +69,7 @@ class ForecastNet(NeuralNet):
     }
 
     #: The frame rate (Hz) of a model without ``frame_rate_`` (one saved before it): the paper's.
-    DEFAULT_FRAME_RATE = 25.0
+    DEFAULT_FRAME_RATE = DEFAULT_FRAME_RATE  # sklearn_gmoe.validation's
     #: The parts of the network (its attributes) whose parameters ``ema_decay`` leaves raw.
     NOT_AVERAGED = ()
     #: How far (relative) the rate of X at prediction may be from ``frame_rate_`` unwarned.
@@ -373,7 +373,7 @@ class ForecastNet(NeuralNet):
         codes = self._codes(labels, warm)
 
         n_frames = len(values)
-        recording = pd.factorize(groups)[0] if groups is not None else np.zeros(n_frames, int)
+        recording = recording_numbers(groups, n_frames)
         validation = self._validation_part(recording)
         # The validation part is a recording of its own: no training window reaches into it.
         segments = 2 * recording + validation
@@ -480,9 +480,9 @@ class ForecastNet(NeuralNet):
         """The epoch (from 1) whose weights the network kept: the best on ``monitor``, or
         None when no epoch was validated."""
         check_is_fitted(self)
-        key = f"{self.monitor}_best"
-        best = [row["epoch"] for row in self.history_ if row.get(key)]
-        return best[-1] if best else None
+        from .progress import best_epoch
+
+        return best_epoch(self.history_, self.monitor)
 
     def _initialize_from_data(self, train, valid):
         """Set what the network computes in closed form from the training and validation

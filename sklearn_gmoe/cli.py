@@ -95,17 +95,16 @@ def _load_logs(paths, *, labels, split=True):
     Python users (``split``: whether the command takes the groups; ``gmoe replay`` streams
     every frame as one recording)."""
     import numpy as np
-    import pandas as pd
 
-    from .datasets import RecordingGapWarning, load_recording
+    from .datasets import RecordingGapWarning, load_recording, stack_recordings
 
-    frames, targets, groups = [], [], []
-    for number, path in enumerate(paths):
+    logs, segments = [], []
+    for path in paths:
         _check_file(path)
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")  # every warning of each log, said again below
-                X, y, segments = load_recording(path, return_segments=True)
+                X, y, segment = load_recording(path, return_segments=True)
         except (ValueError, UnicodeDecodeError) as error:
             raise UsageError(str(error) if path in str(error) else f"{path}: {error}") from None
         for warning in caught:
@@ -116,13 +115,10 @@ def _load_logs(paths, *, labels, split=True):
         if labels and y is None:
             raise UsageError(f"{path}: the log has no 'label' column; this command needs the "
                              f"action of every frame")
-        frames.append(X)
-        targets.append(y)
-        groups.append(number * 1_000_000 + segments.to_numpy())
-    X = pd.concat(frames) if len(frames) > 1 else frames[0]
-    y = None if any(t is None for t in targets) else (
-        pd.concat(targets) if len(targets) > 1 else targets[0])
-    return X, y, np.concatenate(groups)
+        logs.append((X, y))
+        segments.append(segment.to_numpy())
+    X, y, log = stack_recordings(logs)  # the logs' channels are the same: load_recording's
+    return X, y, log * 1_000_000 + np.concatenate(segments)
 
 
 def _gap_warning(path, gaps, split):
@@ -611,11 +607,13 @@ def _predict(args):
 # ---------------------------------------------------------------------------------- replay
 def _replay(args):
     from .replay import replay
+    from .validation import DEFAULT_FRAME_RATE
 
     model = _load_model(args.model)
     X, y, _ = _load_logs([args.log], labels=False, split=False)
+    rate = DEFAULT_FRAME_RATE if args.rate is None else args.rate
     try:
-        replay(model, X, y, rate=args.rate, file=sys.stdout, adapt=args.adapt,
+        replay(model, X, y, rate=rate, file=sys.stdout, adapt=args.adapt,
                adapt_forecast=args.adapt_forecast)
     except ValueError as error:
         raise UsageError(str(error)) from None
@@ -762,7 +760,7 @@ def _parser():
     )
     replay.add_argument("model", metavar="MODEL")
     replay.add_argument("log", metavar="LOG")
-    replay.add_argument("--rate", type=float, default=25.0,
+    replay.add_argument("--rate", type=float, default=None,
                         help="frames per second (default 25, the logs' rate; 0: as fast as "
                              "possible)")
     replay.add_argument("--adapt", action="store_true",

@@ -25,7 +25,7 @@ from .preprocessing import forecast_windows, resolve_targets
 from .progress import EpochProgress, FitsProgress
 from .references import REFERENCES, reference_scores
 from .reporting import history_frame
-from .validation import check_groups, check_labels, recordings_frame_rate
+from .validation import DEFAULT_FRAME_RATE, check_groups, check_labels, recordings_frame_rate
 
 __all__ = ["PAPER_TABLE", "run_experiment", "split_in_time"]
 
@@ -87,7 +87,7 @@ def _infer_fs(X, fs):
     else 25 Hz: an array (or a RangeIndex) is frame numbers, not seconds."""
     if fs is not None:
         return float(fs)
-    return recordings_frame_rate(X, default=ForecastNet.DEFAULT_FRAME_RATE)  # groups: each from 0
+    return recordings_frame_rate(X, default=DEFAULT_FRAME_RATE)  # groups: each from 0
 
 
 def run_experiment(

@@ -9,7 +9,7 @@ import pandas as pd
 
 from .channels import ANGLES, LEFT_SHOE_VERTICAL_FORCE, RIGHT_KNEE_FLEXION, VELOCITIES, WRENCHES
 from .preprocessing import split_pipeline
-from .validation import recordings_frame_rate
+from .validation import DEFAULT_FRAME_RATE, recordings_frame_rate
 
 __all__ = ["action_colors", "plot_history", "plot_horizon", "plot_snapshot"]
 
@@ -263,7 +263,7 @@ def _metrics_frame(name, trial, metrics, fs):
                          "mae": columns.get("mae", np.nan)})
 
 
-def plot_horizon(per_step, *, fs=25.0, title=None):
+def plot_horizon(per_step, *, fs=DEFAULT_FRAME_RATE, title=None):
     """Action accuracy and motion MAE against the look-ahead, one line per model.
 
     Parameters
@@ -446,7 +446,7 @@ def plot_snapshot(model, X, y=None, *, groups=None, instants=None, n_instants=4,
         raise ValueError(f"X has no channel {missing}")
     net = split_pipeline(model)[1]
     indexed = recordings_frame_rate(X)  # None: frame numbers, at the model's rate
-    fs = indexed if indexed is not None else getattr(net, "frame_rate_", 25.0)
+    fs = indexed if indexed is not None else getattr(net, "frame_rate_", DEFAULT_FRAME_RATE)
     if indexed is None:
         times = np.arange(len(X)) / fs
     elif isinstance(X.index, (pd.DatetimeIndex, pd.TimedeltaIndex)):

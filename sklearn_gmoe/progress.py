@@ -5,7 +5,7 @@ import sys
 
 from skorch.callbacks import Callback
 
-__all__ = ["EpochProgress", "FitsProgress"]
+__all__ = ["EpochProgress", "FitsProgress", "best_epoch"]
 
 
 class EpochProgress(Callback):
@@ -59,7 +59,7 @@ class EpochProgress(Callback):
             row = epochs[-1]
             shown = [f"{key}={row[key]:.3f}" for key in dict.fromkeys(("train_loss", monitor))
                      if key in row]
-            best = _best_epoch(net, monitor)
+            best = best_epoch(net.history, monitor)
             if best is not None:
                 shown.append(f"best {best}")
         if note:
@@ -89,11 +89,41 @@ class EpochProgress(Callback):
         self.bar_ = None  # a fitted model pickles without the bar
 
 
-def _best_epoch(net, monitor):
-    """The epoch (its number in the history) best on ``monitor`` so far: the last marked
-    ``<monitor>_best`` (skorch's scoring marks each new best), or, with no marks, the lowest
-    ``monitor``; None without any value of it."""
-    rows = [row for row in net.history if monitor in row]
+def best_epoch(history, monitor):
+    """The epoch (from 1) of a skorch ``history`` best on ``monitor`` so far: that of the
+    weights early stopping keeps (``load_best=True``), and of a fitted estimator's
+    ``best_epoch()``.
+
+    It is the last epoch marked ``<monitor>_best`` (skorch's scoring marks each new best), or,
+    where no epoch has such a mark, the one of the lowest ``monitor``.
+
+    Parameters
+    ----------
+    history : skorch.history.History or list of dict
+        One row (dict) per epoch, as ``net.history``.
+    monitor : str
+        The score, lower is better (e.g. ``"valid_mae"``).
+
+    Returns
+    -------
+    epoch : int or None
+        The row's ``epoch`` (its position from 1 in a history without them); None where no row
+        has ``monitor`` (no epoch was validated) or none is marked best.
+
+    Examples
+    --------
+    >>> from sklearn_gmoe.progress import best_epoch
+    >>> history = [{"epoch": 1, "valid_mae": 0.5, "valid_mae_best": True},
+    ...            {"epoch": 2, "valid_mae": 0.4, "valid_mae_best": True},
+    ...            {"epoch": 3, "valid_mae": 0.45, "valid_mae_best": False}]
+    >>> best_epoch(history, "valid_mae")
+    2
+    >>> best_epoch([{"valid_mae": 0.5}, {"valid_mae": 0.3}], "valid_mae")
+    2
+    >>> best_epoch([{"epoch": 1, "train_loss": 0.9}], "valid_mae") is None
+    True
+    """
+    rows = [row for row in history if monitor in row]
     if not rows:
         return None
     key = f"{monitor}_best"
@@ -104,7 +134,7 @@ def _best_epoch(net, monitor):
         row = min(rows, key=lambda r: r[monitor])
     if row is None:
         return None
-    return row.get("epoch", list(net.history).index(row) + 1)
+    return row.get("epoch", list(history).index(row) + 1)
 
 
 class FitsProgress:

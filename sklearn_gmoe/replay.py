@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from .online import OnlinePredictor
-from .validation import check_labels
+from .validation import DEFAULT_FRAME_RATE, check_labels
 
 __all__ = ["replay"]
 
@@ -96,7 +96,7 @@ def replay(estimator, X, y=None, *, rate="model", file=sys.stdout, every=5.0, ho
     labels = None
     if y is not None:
         labels = check_labels(y, n_frames)
-    trained = getattr(predictor.net, "frame_rate_", 25.0)
+    trained = getattr(predictor.net, "frame_rate_", DEFAULT_FRAME_RATE)
     if isinstance(rate, str):
         if rate != "model":
             raise ValueError(f"rate must be a number of frames per second, 'model' or None; "

@@ -176,6 +176,25 @@ def test_epoch_bar_of_a_fit_that_stops_early_ends_on_the_epochs_run(capsys):
     assert final.endswith(f"best {est.best_epoch()}, stopped early]")
 
 
+def test_the_best_epoch_is_the_last_marked_best_else_the_lowest():
+    from sklearn_gmoe.progress import best_epoch
+
+    rows = scored([0.5, 0.3, 0.4, 0.3])  # a tie is no new best: skorch marks the first
+    assert best_epoch(rows, "valid_mae") == 2
+    assert best_epoch(rows, "valid_loss") == 4  # no marks: the lowest
+    assert best_epoch([{"valid_mae": 0.5}, {"valid_mae": 0.2}], "valid_mae") == 2  # no "epoch"
+    assert best_epoch([{"epoch": 1, "train_loss": 0.9}], "valid_mae") is None  # never validated
+    assert best_epoch([dict(row, valid_mae_best=False) for row in rows], "valid_mae") is None
+
+
+def test_a_fitted_estimators_best_epoch_is_the_bars(fitted):
+    from sklearn_gmoe.progress import best_epoch
+
+    scores = fitted.history_[:, fitted.monitor]
+    assert fitted.best_epoch() == best_epoch(fitted.history_, fitted.monitor)
+    assert fitted.best_epoch() == 1 + scores.index(min(scores))
+
+
 def test_the_fits_bar_counts_fits_and_says_what_runs(capsys):
     bars = FitsProgress(True, total=6)
     assert (bars.bar.total, bars.bar.desc, bars.bar.unit) == (6, "fits", "fit")

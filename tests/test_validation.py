@@ -77,6 +77,21 @@ def test_groups_give_the_recording_of_each_frame():
         check_groups([0, 1], 3)
 
 
+def test_recordings_are_runs_of_equal_groups_numbered_in_row_order():
+    from sklearn_gmoe.preprocessing import segment_starts
+    from sklearn_gmoe.validation import recording_numbers
+
+    groups = ["b", "b", "a", "a", "a", "b", 7]
+    numbers = recording_numbers(groups, 7)
+    assert numbers.tolist() == [0, 0, 1, 1, 1, 2, 3]  # "b" again later: a recording of its own
+    # the recordings whose starts segment_starts gives, windows and targets staying inside them
+    starts, _ = segment_starts(7, groups)
+    assert np.array_equal(np.unique(starts, return_inverse=True)[1], numbers)
+    assert recording_numbers(None, 3).tolist() == [0, 0, 0] and len(recording_numbers([], 0)) == 0
+    with pytest.raises(ValueError, match="expected 3 values"):
+        recording_numbers(["a"], 3)
+
+
 def test_frames_named_by_position_without_channel_names(fitted, recording):
     from sklearn_gmoe.validation import check_frames
 
@@ -113,6 +128,18 @@ def test_with_several_recordings_the_last_one_is_held_out_whole(recording, small
     np.testing.assert_allclose(np.sort(windows.train[:, 0].numpy()),
                                np.sort(np.r_[first[:291], first[300:591]]), rtol=1e-6)
     # the standardization knows the training recordings only
+    np.testing.assert_allclose(est.scaler_.mean_, X.iloc[:600].mean().to_numpy(), rtol=1e-9, atol=1e-12)
+
+
+def test_a_group_value_seen_again_later_is_another_recording_held_out_alone(recording, small):
+    X, y = recording
+    X, y = X.iloc[:900], y.iloc[:900]
+    windows = _Windows()
+    est = small("gmoe", max_epochs=1, linear_window=5, callbacks=[("windows", windows)])
+    est.fit(X, y, groups=np.repeat(["a", "b", "a"], 300))  # three recordings, as the windows see
+    assert est.validation_ == "recordings"
+    # only the last 300 frames are held out: 291 windows of 5 frames and horizon 5 in each run
+    assert (len(windows.train), len(windows.valid)) == (2 * 291, 291)
     np.testing.assert_allclose(est.scaler_.mean_, X.iloc[:600].mean().to_numpy(), rtol=1e-9, atol=1e-12)
 
 
@@ -181,6 +208,40 @@ def test_frame_rate_is_inferred_from_the_time_index(recording):
     assert frame_rate(pd.DataFrame({"a": np.zeros(8)}, index=dropped)) == 25.0
     dated = pd.DataFrame({"a": np.zeros(5)}, index=pd.date_range("2024", periods=5, freq="10ms"))
     assert frame_rate(dated) == 100.0
+
+
+def test_the_default_frame_rate_is_one_constant_everywhere(recording, fitted):
+    import copy
+    import io
+    import warnings
+
+    from sklearn_gmoe import cli
+    from sklearn_gmoe.base import ForecastNet
+    from sklearn_gmoe.datasets import make_recording
+    from sklearn_gmoe.plotting import plot_horizon
+    from sklearn_gmoe.replay import replay
+    from sklearn_gmoe.validation import DEFAULT_FRAME_RATE, frame_rate
+
+    assert DEFAULT_FRAME_RATE == 25.0 and ForecastNet.DEFAULT_FRAME_RATE == DEFAULT_FRAME_RATE
+    # make_recording's frames come at it; gmoe replay streams at it unless told (None: the
+    # constant, resolved when the command runs)
+    assert frame_rate(make_recording(duration=1.0, random_state=0)[0]) == DEFAULT_FRAME_RATE
+    assert cli._parser().parse_args(["replay", "m", "log"]).rate is None
+    # a model without frame_rate_ (saved before it) reads as the constant
+    old = copy.deepcopy(fitted)
+    del old.frame_rate_
+    X, _ = recording
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        old.predict(X.iloc[:20])  # frames at 25 Hz: no warning
+    with pytest.warns(UserWarning, match="the model was trained at 25 Hz"):
+        old.predict(X.iloc[:40:2])  # 12.5 Hz
+    printed = io.StringIO()
+    replay(old, X.iloc[:10], rate="model", file=printed)
+    assert "at 25 frames/s (40 ms a frame)" in printed.getvalue().splitlines()[0]
+    # plot_horizon reads the steps of evaluate's dicts at it: step 1 is 40 ms ahead
+    figure = plot_horizon({"accuracy": np.ones(5), "mae": np.ones(5)})
+    assert figure.axes[0].lines[0].get_xdata()[0] == pytest.approx(1 / DEFAULT_FRAME_RATE)
 
 
 def test_frame_rate_without_a_time_index_is_the_default(recording):

@@ -13,6 +13,7 @@ import pandas as pd
 from sklearn.utils import check_random_state
 
 from ..channels import CHANNELS, JOINTS, WRENCHES
+from ..validation import DEFAULT_FRAME_RATE
 from ._base import check_positive, check_seed, label_series
 from ._movements import GENERATORS, GENERIC_SUBJECT, OFFSET_SCALE, REST, draw_subject
 
@@ -116,7 +117,7 @@ def _action_sequence(actions, duration, rng):
     return np.array(sequence), np.cumsum(lengths)
 
 
-def make_recording(duration=480.0, fs=25.0, mass=None,
+def make_recording(duration=480.0, fs=DEFAULT_FRAME_RATE, mass=None,
                    actions=("walking", "rotating", "standing", "none"), random_state=None,
                    subject=None, session=None):
     """Synthesize a labelled recording of a person walking in a room, in the format of the logs.
