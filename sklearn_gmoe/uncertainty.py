@@ -164,8 +164,9 @@ def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, pati
     states and the loss the gate's weights and the experts' forecasts, computed by the network
     in inference mode (:class:`_SpreadWindows`).
 
-    Returns the mean negative log-likelihood after each epoch, on the validation windows (the
-    training windows without them).
+    Returns the mean negative log-likelihood after each complete epoch, on the validation
+    windows (the training windows without them). An interruption (Ctrl-C) ends the training
+    with the best weights so far.
     """
     from skorch import NeuralNet
     from skorch.helper import predefined_split
@@ -183,8 +184,9 @@ def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, pati
         iterator_valid__batch_size=PREDICT_CHUNK, train_split=predefined_split(scored),
         callbacks=stopping, device=device, verbose=0,
     )
-    net.fit(train_windows)
-    return np.asarray(net.history[:, "valid_loss"])
+    net.fit(train_windows)  # a Ctrl-C ends it with the best weights so far (skorch's)
+    # the epochs that were validated: an interrupted one has no score
+    return np.asarray([row["valid_loss"] for row in net.history if "valid_loss" in row])
 
 
 def calibrate(module, valid, device="cpu"):

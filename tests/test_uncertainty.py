@@ -212,3 +212,27 @@ def test_a_saved_model_keeps_its_uncertainty(tmp_path):
     again = load(tmp_path / "model.safetensors")
     for a, b in zip(est.predict_interval(X, coverage=0.8), again.predict_interval(X, coverage=0.8)):
         np.testing.assert_array_equal(a, b)
+
+
+def test_an_interrupted_spread_training_keeps_its_complete_epochs(fitted, monkeypatch):
+    # Ctrl-C during the second epoch of the spreads: the first epoch's score is kept, no error
+    from skorch import NeuralNet
+
+    from sklearn_gmoe.uncertainty import fit_spread
+
+    X, y = make_recording(duration=10.0, random_state=1)
+    train, valid = _batch_dataset(fitted, X[:150], y[:150]), _batch_dataset(fitted, X[150:], y[150:])
+    module = copy.deepcopy(fitted.module_)
+    epochs = []
+    run = NeuralNet.run_single_epoch
+
+    def second_interrupted(self, *args, **kwargs):
+        epochs.append(1)
+        if len(epochs) == 3:  # the training and validation passes of epoch 1, then epoch 2
+            raise KeyboardInterrupt
+        return run(self, *args, **kwargs)
+
+    monkeypatch.setattr(NeuralNet, "run_single_epoch", second_interrupted)
+    history = fit_spread(module, train, valid, spread=fitted._spread(), lr=1e-2, batch_size=4,
+                         max_epochs=3, patience=2)
+    assert len(history) == 1 and np.isfinite(history[0])
