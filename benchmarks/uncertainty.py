@@ -55,7 +55,7 @@ def recordings(synthetic=True):
 
 def truth(est, X):
     """The frames with a full window and horizon in ``X``, and their true future."""
-    frames = np.arange(est.window - 1, len(X) - est.horizon)
+    frames = np.arange(est.input_window_ - 1, len(X) - est.horizon)
     values = X[list(est.target_names_)].to_numpy(np.float64)
     return frames, values[frames[:, None] + np.arange(1, est.horizon + 1)]
 

@@ -29,9 +29,9 @@ from typing import NamedTuple
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from .preprocessing import split_pipeline
+from .preprocessing import recording_numbers, split_pipeline
 from .uncertainty import LEVELS
-from .validation import check_frames, check_groups, recording_numbers
+from .validation import check_frames, check_groups
 
 __all__ = ["AdaptiveForecast", "AdaptiveIntervals", "Backtest", "backtest", "interval_coverage"]
 
@@ -566,7 +566,7 @@ def _per_step(score, horizon, truth, groups, burn_in):
 
 
 def _recordings(groups, n):
-    """Number of each frame's recording (:func:`~sklearn_gmoe.validation.recording_numbers`: a
+    """Number of each frame's recording (:func:`~sklearn_gmoe.preprocessing.recording_numbers`: a
     new one where ``groups`` changes) and its position in it."""
     recording = recording_numbers(groups, n)
     return recording, np.arange(n) - np.searchsorted(recording, recording)  # from its first frame

@@ -25,10 +25,11 @@ from .callbacks import EarlyStopping, ExpertShrinkageEarlyStopping, WeightAverag
 from .channels import CHANNELS, channel_groups
 from .metrics import INTERVAL_METRICS, MOTION_ERRORS, action_codes, add_sums, step_sums, table_i
 from .network import GuidedLoss
-from .preprocessing import BodyWeightNormalizer, SlidingWindows, forecast_windows, resolve_channels, resolve_targets
+from .preprocessing import (BodyWeightNormalizer, SlidingWindows, forecast_windows, recording_numbers,
+                            resolve_channels, resolve_targets)
 from .uncertainty import half_width, has_spread
 from .units import FrameUnits, error_scale, floored_scale
-from .validation import DEFAULT_FRAME_RATE, check_frames, check_groups, check_labels, recording_numbers, recordings_frame_rate
+from .validation import DEFAULT_FRAME_RATE, check_frames, check_groups, check_labels, recordings_frame_rate
 from .windows import NoSingletonBatches, WindowDataset, forward_chunks, horizon_steps
 
 __all__ = ["ForecastNet"]

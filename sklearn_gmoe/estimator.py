@@ -16,7 +16,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from .base import ForecastNet
 from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features, ridge_fold_errors
 from .preprocessing import forecast_windows
-from .network import GMoENetwork, LSTMNetwork
+from .network import GMoENetwork, LSTMNetwork, input_window
 from .windows import WindowDataset
 from .uncertainty import SPREAD_LR, calibrate, fit_spread, initialize_spread
 
@@ -476,7 +476,7 @@ class GMoERegressorClassifier(ForecastNet):
         return getattr(self, "linear_window_", self.window)
 
     def _input_window(self):
-        return max(self.window, self._linear_window()) if self.linear_path is not None else self.window
+        return input_window(self.window, self._linear_window() if self.linear_path is not None else None)
 
     def _choose_window(self, Xs, groups, validation):
         """``linear_window_``: ``linear_window``, or "auto" resolved (see the parameter); a

@@ -21,7 +21,20 @@ import torch
 from torch import nn
 
 __all__ = ["GMoENetwork", "Gate", "Experts", "LinearPath", "Forecast", "LSTMNetwork", "GuidedLoss",
-           "mixture_moments", "spread_variance"]
+           "input_window", "mixture_moments", "spread_variance"]
+
+
+def input_window(window, linear_window=None):
+    """Frames a forecast reads: the gate's and the experts' ``window``, or the longer window of
+    the linear path (``linear_window``; None without a linear path).
+
+    Examples
+    --------
+    >>> from sklearn_gmoe.network import input_window
+    >>> input_window(3), input_window(3, linear_window=15), input_window(5, linear_window=3)
+    (3, 15, 5)
+    """
+    return window if linear_window is None else max(window, linear_window)
 
 
 class _LSTM(nn.Module):
@@ -466,7 +479,7 @@ class GMoENetwork(nn.Module):
         self.window = window
         self.linear_window = window if linear_window is None else linear_window
         #: Frames of the network's input: the gate and the experts read the last ``window``.
-        self.input_window = max(window, self.linear_window) if linear else window
+        self.input_window = input_window(window, self.linear_window if linear else None)
         self.experts_per_action = experts_per_action
         n_experts = n_classes * experts_per_action
         self.n_experts = n_experts

@@ -17,7 +17,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .channels import CHANNELS, PAPER_TARGETS, WRENCHES
 from .validation import check_groups
 
-__all__ = ["SlidingWindows", "BodyWeightNormalizer", "forecast_windows", "segment_starts",
+__all__ = ["SlidingWindows", "BodyWeightNormalizer", "forecast_windows", "segment_starts", "recording_numbers",
            "split_pipeline"]
 
 
@@ -143,6 +143,35 @@ def segment_starts(n_frames, groups=None):
     segment = np.cumsum(boundary) - 1
     last = np.append(first[1:], n_frames)
     return first[segment], last[segment]
+
+
+def recording_numbers(groups, n_frames):
+    """The number of each frame's recording: 0, 1, ... in row order, a new one at each change
+    of ``groups`` between consecutive frames (the recordings of
+    :func:`segment_starts`: rows of one recording are contiguous,
+    ``["a", "a", "b", "b", "a"]`` is three); all 0 with ``groups=None``.
+
+    Parameters
+    ----------
+    groups : array-like of shape (n_frames,) or None
+        Recording of each frame.
+    n_frames : int
+        Number of frames.
+
+    Returns
+    -------
+    numbers : ndarray of int of shape (n_frames,)
+
+    Examples
+    --------
+    >>> from sklearn_gmoe.preprocessing import recording_numbers
+    >>> recording_numbers(["a", "a", "b", "b", "a"], 5).tolist()
+    [0, 0, 1, 1, 2]
+    >>> recording_numbers(None, 3).tolist()
+    [0, 0, 0]
+    """
+    starts, _ = segment_starts(n_frames, groups)
+    return np.cumsum(starts == np.arange(n_frames)) - 1
 
 
 class SlidingWindows(TransformerMixin, BaseEstimator):

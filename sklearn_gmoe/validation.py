@@ -11,7 +11,7 @@ import pandas as pd
 from sklearn.utils.validation import check_array, validate_data
 
 __all__ = ["check_frames", "check_channels", "check_labels", "check_groups", "check_no_time_column",
-           "frame_rate", "recording_numbers", "DEFAULT_FRAME_RATE", "TIME_COLUMNS"]
+           "frame_rate", "DEFAULT_FRAME_RATE", "TIME_COLUMNS"]
 
 #: Frames per second of the paper's logs, and of data without a time index (an array, or a
 #: DataFrame indexed by frame number): a fitted model without ``frame_rate_`` reads as this.
@@ -29,37 +29,6 @@ def check_groups(groups, n_frames):
             f"got shape {groups.shape}."
         )
     return groups
-
-
-def recording_numbers(groups, n_frames):
-    """The number of each frame's recording: 0, 1, ... in row order, a new one at each change
-    of ``groups`` between consecutive frames (the recordings of
-    :func:`~sklearn_gmoe.preprocessing.segment_starts`: rows of one recording are contiguous,
-    ``["a", "a", "b", "b", "a"]`` is three); all 0 with ``groups=None``.
-
-    Parameters
-    ----------
-    groups : array-like of shape (n_frames,) or None
-        Recording of each frame.
-    n_frames : int
-        Number of frames.
-
-    Returns
-    -------
-    numbers : ndarray of int of shape (n_frames,)
-
-    Examples
-    --------
-    >>> from sklearn_gmoe.validation import recording_numbers
-    >>> recording_numbers(["a", "a", "b", "b", "a"], 5).tolist()
-    [0, 0, 1, 1, 2]
-    >>> recording_numbers(None, 3).tolist()
-    [0, 0, 0]
-    """
-    from .preprocessing import segment_starts  # preprocessing imports this module
-
-    starts, _ = segment_starts(n_frames, groups)
-    return np.cumsum(starts == np.arange(n_frames)) - 1
 
 
 def check_labels(y, n_frames):

@@ -116,3 +116,17 @@ def test_a_channel_index_out_of_range_is_shown_as_a_plain_number():
             as error:
         resolve_channels(np.array([1, 200]), None, 10, "targets")
     assert "np.int64" not in str(error.value)
+
+
+def test_recordings_are_runs_of_equal_groups_numbered_in_row_order():
+    from sklearn_gmoe.preprocessing import recording_numbers, segment_starts
+
+    groups = ["b", "b", "a", "a", "a", "b", 7]
+    numbers = recording_numbers(groups, 7)
+    assert numbers.tolist() == [0, 0, 1, 1, 1, 2, 3]  # "b" again later: a recording of its own
+    # the recordings whose starts segment_starts gives, windows and targets staying inside them
+    starts, _ = segment_starts(7, groups)
+    assert np.array_equal(np.unique(starts, return_inverse=True)[1], numbers)
+    assert recording_numbers(None, 3).tolist() == [0, 0, 0] and len(recording_numbers([], 0)) == 0
+    with pytest.raises(ValueError, match="expected 3 values"):
+        recording_numbers(["a"], 3)

@@ -77,21 +77,6 @@ def test_groups_give_the_recording_of_each_frame():
         check_groups([0, 1], 3)
 
 
-def test_recordings_are_runs_of_equal_groups_numbered_in_row_order():
-    from sklearn_gmoe.preprocessing import segment_starts
-    from sklearn_gmoe.validation import recording_numbers
-
-    groups = ["b", "b", "a", "a", "a", "b", 7]
-    numbers = recording_numbers(groups, 7)
-    assert numbers.tolist() == [0, 0, 1, 1, 1, 2, 3]  # "b" again later: a recording of its own
-    # the recordings whose starts segment_starts gives, windows and targets staying inside them
-    starts, _ = segment_starts(7, groups)
-    assert np.array_equal(np.unique(starts, return_inverse=True)[1], numbers)
-    assert recording_numbers(None, 3).tolist() == [0, 0, 0] and len(recording_numbers([], 0)) == 0
-    with pytest.raises(ValueError, match="expected 3 values"):
-        recording_numbers(["a"], 3)
-
-
 def test_frames_named_by_position_without_channel_names(fitted, recording):
     from sklearn_gmoe.validation import check_frames
 
