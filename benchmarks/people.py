@@ -103,6 +103,7 @@ import generalization  # noqa: E402  (benchmarks/generalization.py: scores, burn
 import quality  # noqa: E402  (benchmarks/quality.py: the references' grids)
 
 from sklearn_gmoe import GMoERegressorClassifier  # noqa: E402
+from sklearn_gmoe.datasets import stack_recordings  # noqa: E402
 from sklearn_gmoe.estimator import LINEAR_WINDOWS  # noqa: E402
 from sklearn_gmoe.linear import fit_logistic, fit_ridge, ridge_features, ridge_fold_errors  # noqa: E402
 from sklearn_gmoe.metrics import action_codes  # noqa: E402
@@ -150,10 +151,10 @@ class Stack:
     """
 
     def __init__(self, sessions, scaler=None, classes=None):
-        self.X = pd.concat([X for _, _, X, _ in sessions])  # each session's time index kept: 25 Hz
-        self.labels = np.concatenate([y for *_, y in sessions])
+        # each session's time index kept: the estimators read 25 Hz from it
+        self.X, labels, self.groups = stack_recordings([(X, y) for _, _, X, y in sessions])
+        self.labels = labels.to_numpy()
         lengths = [len(X) for _, _, X, _ in sessions]
-        self.groups = np.repeat(np.arange(len(sessions)), lengths)
         self.persons = np.repeat([p for p, *_ in sessions], lengths)
         self.sessions = np.repeat([e for _, e, *_ in sessions], lengths)  # HAPT's numbers
         values = self.X.to_numpy()
