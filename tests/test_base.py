@@ -225,8 +225,10 @@ def test_predict_returns_only_the_steps_and_targets_asked_for(recording, fitted)
     np.testing.assert_array_equal(fitted.predict(X, targets=[1]), full[:, :, [1]])
     with pytest.raises(ValueError, match="steps must be horizon steps from 1 to 5"):
         fitted.predict(X, steps=[0])
-    with pytest.raises(ValueError, match="targets names channels that are not in"):
+    with pytest.raises(ValueError, match="'l_shoe_tz' is a column of X but not a forecast target"):
         fitted.predict(X, targets=["l_shoe_tz"])
+    with pytest.raises(ValueError, match="targets names channels that are not in"):
+        fitted.predict(X, targets=["no_such_channel"])
 
 
 def test_evaluate_matches_a_hand_computed_accuracy_and_mae(recording, fitted, small):
