@@ -66,6 +66,8 @@ inputs are the LSTMs over the 15-frame window the linear path chose with two or 
 "lr": 8e-4, "gate_lr": 2.4e-3}'`` 678 s, 7(2) epochs of 33.3 s, but the spreads' batches of 2048
 ran their 40 epochs (fit_spread 402 s); ``--params '{"linear_window": 3}'`` 596 s, spread inputs
 21 s instead of 58 s (3 % of the fit instead of 17 %), peak 1152 MB instead of 1979 MB.
+100k (11 sessions, 97,472 frames), run beside those two: stopped unfinished after 1,261 s
+(806 s of CPU, load 4.3), its VmHWM already 2.06 GB.
 """
 
 import argparse
