@@ -104,6 +104,7 @@ import quality  # noqa: E402  (benchmarks/quality.py: the references' grids)
 
 from sklearn_gmoe import GMoERegressorClassifier  # noqa: E402
 from sklearn_gmoe.datasets import stack_recordings  # noqa: E402
+from sklearn_gmoe.preprocessing import segment_starts  # noqa: E402
 from sklearn_gmoe.estimator import LINEAR_WINDOWS  # noqa: E402
 from sklearn_gmoe.linear import fit_logistic, fit_ridge, ridge_features, ridge_fold_errors  # noqa: E402
 from sklearn_gmoe.metrics import action_codes  # noqa: E402
@@ -162,9 +163,8 @@ class Stack:
         self.Z = self.scaler.transform(values)
         self.classes = np.unique(self.labels) if classes is None else classes
         self.codes = action_codes(self.classes, self.labels)
-        starts = np.r_[0, np.cumsum(lengths)[:-1]]
-        position = np.arange(len(values)) - np.repeat(starts, lengths)
-        left = np.repeat(lengths, lengths) - position
+        first, stop = segment_starts(len(values), self.groups)  # of each frame's session
+        position, left = np.arange(len(values)) - first, stop - np.arange(len(values))
         self.frames = np.flatnonzero((position >= LONGEST - 1) & (left > HORIZON))
 
     def samples(self, window, frames=None):

@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from sklearn.base import BaseEstimator
 
-from .preprocessing import recording_numbers, split_pipeline
+from .preprocessing import recording_numbers, segment_starts, split_pipeline
 from .uncertainty import LEVELS
 from .validation import check_frames, check_groups
 
@@ -568,8 +568,7 @@ def _per_step(score, horizon, truth, groups, burn_in):
 def _recordings(groups, n):
     """Number of each frame's recording (:func:`~sklearn_gmoe.preprocessing.recording_numbers`: a
     new one where ``groups`` changes) and its position in it."""
-    recording = recording_numbers(groups, n)
-    return recording, np.arange(n) - np.searchsorted(recording, recording)  # from its first frame
+    return recording_numbers(groups, n), np.arange(n) - segment_starts(n, groups)[0]
 
 
 def fresh_adapter(value, kind, name):

@@ -27,6 +27,7 @@ from .metrics import INTERVAL_METRICS, MOTION_ERRORS, action_codes, add_sums, st
 from .network import GuidedLoss
 from .preprocessing import (BodyWeightNormalizer, SlidingWindows, forecast_windows, recording_numbers,
                             resolve_channels, resolve_targets)
+from .progress import best_epoch
 from .uncertainty import half_width, has_spread
 from .units import FrameUnits, error_scale, floored_scale
 from .validation import DEFAULT_FRAME_RATE, check_frames, check_groups, check_labels, recordings_frame_rate
@@ -481,8 +482,6 @@ class ForecastNet(NeuralNet):
         """The epoch (from 1) whose weights the network kept: the best on ``monitor``, or
         None when no epoch was validated."""
         check_is_fitted(self)
-        from .progress import best_epoch
-
         return best_epoch(self.history_, self.monitor)
 
     def _initialize_from_data(self, train, valid):

@@ -5,8 +5,8 @@ frames to train, the next 20 % to stop early, the last 10 % to test), trains the
 several seeds and scores them on the test part, next to the references of
 :mod:`sklearn_gmoe.references` computed on the same test windows and in the same unit: each
 target's standard deviation over the first 90 % of the frames, all that the networks' ``fit``
-gets (their ``error_scale_``). The metrics are those of :mod:`sklearn_gmoe.metrics`; :mod:`sklearn_gmoe.reporting`
-formats the results.
+gets (their ``error_scale_``). The metrics are those of :mod:`sklearn_gmoe.metrics`;
+:mod:`sklearn_gmoe.reporting` formats the results.
 """
 
 import time

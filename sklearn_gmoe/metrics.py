@@ -242,9 +242,8 @@ def table_i(sums, *, b1, b2, penalty=0.0, per_step=False, per_target=False):
     else:
         metrics = {name: float(value) for name, value in metrics.items()}
     if per_target and "absolute_targets" in sums:
-        count = sums["forecasts"] if per_step else sums["forecasts"] * horizon
         for name, key in (("mae", "absolute_targets"), ("mse", "squared_targets")):
-            metrics[name] = (sums[key] if per_step else sums[key].sum(axis=0)) / count
+            metrics[name] = (sums[key] if per_step else sums[key].sum(axis=0)) / forecasts
     return metrics
 
 

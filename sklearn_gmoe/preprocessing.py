@@ -17,8 +17,8 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .channels import CHANNELS, PAPER_TARGETS, WRENCHES
 from .validation import check_groups
 
-__all__ = ["SlidingWindows", "BodyWeightNormalizer", "forecast_windows", "segment_starts", "recording_numbers",
-           "split_pipeline"]
+__all__ = ["SlidingWindows", "BodyWeightNormalizer", "forecast_windows", "segment_starts",
+           "recording_numbers", "split_pipeline"]
 
 
 def forecast_windows(n_frames, groups, window, horizon, what="X"):

@@ -121,8 +121,9 @@ def reference_scores(Z, codes, n_classes, groups, parts, window, horizon, target
     """Fit the references on the training part (choices on the validation part) and score them
     on the test part: ``{name: (per-step scores, parameters, fit time, note)}``.
 
-    ``Z`` are the standardized frames (the errors are in their unit), ``codes`` the action of each frame (:func:`action_codes`),
-    ``parts`` the (train, validation, test) slices of :func:`~sklearn_gmoe.experiment.split_in_time`.
+    ``Z`` are the standardized frames (the errors are in their unit), ``codes`` the action of
+    each frame (:func:`action_codes`), ``parts`` the (train, validation, test) slices of
+    :func:`~sklearn_gmoe.experiment.split_in_time`.
     """
     # float32 as the networks: the same solutions, at half the cost.
     Z = Z.astype(np.float32)
