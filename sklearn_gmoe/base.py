@@ -62,6 +62,7 @@ class ForecastNet(NeuralNet):
         "patience": [Interval(numbers.Integral, 1, None, closed="left")],
         "max_epochs": [Interval(numbers.Integral, 1, None, closed="left")],
         "batch_size": [Interval(numbers.Integral, 1, None, closed="left")],
+        "epoch_windows": [Interval(numbers.Integral, 1, None, closed="left"), None],
         "lr": [Interval(numbers.Real, 0, None, closed="neither")],
         "monitor": [StrOptions({"valid_loss", "valid_mae",
                                 *(f"valid_motion_{error}" for error in MOTION_ERRORS.values())})],
@@ -147,14 +148,20 @@ class ForecastNet(NeuralNet):
         return self
 
     def get_iterator(self, dataset, training=False):
-        """skorch's iterators; the training one never yields a batch of one sample."""
+        """skorch's iterators; the training one never yields a batch of one sample, and draws
+        at most ``epoch_windows`` windows an epoch (a new draw each epoch)."""
         if not training:
             return super().get_iterator(dataset, training=False)
         kwargs = self.get_params_for("iterator_train")
         batch_size = kwargs.pop("batch_size", self.batch_size)
         batch_size = len(dataset) if batch_size == -1 else batch_size
         shuffle = kwargs.pop("shuffle", False)
-        sampler = (torch.utils.data.RandomSampler if shuffle else torch.utils.data.SequentialSampler)(dataset)
+        if self.epoch_windows is not None and len(dataset) > self.epoch_windows:
+            sampler = torch.utils.data.RandomSampler(dataset, num_samples=self.epoch_windows)
+        elif shuffle:
+            sampler = torch.utils.data.RandomSampler(dataset)
+        else:
+            sampler = torch.utils.data.SequentialSampler(dataset)
         return self.iterator_train(dataset, batch_sampler=NoSingletonBatches(sampler, batch_size), **kwargs)
 
     def initialize_criterion(self):

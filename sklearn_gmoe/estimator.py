@@ -112,10 +112,16 @@ _TRAINING_PARAMETERS = """
         Initial learning rate.
     max_epochs : int, default=40
         Most epochs to train.
-    batch_size : int, default=32
+    batch_size : int, default={batch_size}
         Windows per mini-batch; mini-batches are shuffled within the training part (a last
         mini-batch of one window takes one from the batch before it: batch normalization
         cannot train on a single window).
+    epoch_windows : int or None, default={epoch_windows}
+        Most training windows an epoch trains on: where the training part has more, each epoch
+        draws this many of them at random, without repeats, a new draw each
+        epoch{spread_windows}. An epoch's time, and so early stopping's patience and the
+        learning-rate decay, is then bounded whatever the number of recordings. None: every
+        window, every epoch (the paper's).
     callbacks : list of (name, callback) or None, default=None
         Extra skorch callbacks.
     verbose : int, default=0
@@ -284,7 +290,9 @@ class GMoERegressorClassifier(ForecastNet):
         :class:`~sklearn.linear_model.RidgeCV` refits on all its data): the closed forms then
         use every frame ``fit`` is given. The network keeps the epoch early stopping chose,
         and the spreads their calibration (made before, on windows the paths had not seen).{_TRAINING_PARAMETERS.format(
-        monitor="valid_mae", tol=1e-4, lr=1e-4, ema_decay=0.995, averaged=_GMOE_AVERAGED)}
+        monitor="valid_mae", tol=1e-4, lr=1e-4, ema_decay=0.995, averaged=_GMOE_AVERAGED,
+        batch_size=32, epoch_windows=20000,
+        spread_windows=" (the spreads train on one such draw)")}
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
         Ridge penalty chosen for the linear path (None without one).
@@ -393,6 +401,7 @@ class GMoERegressorClassifier(ForecastNet):
         lr=1e-4,
         max_epochs=40,
         batch_size=32,
+        epoch_windows=20000,
         callbacks=None,
         verbose=0,
         device="cpu",
@@ -442,6 +451,7 @@ class GMoERegressorClassifier(ForecastNet):
         self.ema_decay = ema_decay
         self.random_state = random_state
         self.frame_rate = frame_rate
+        self.epoch_windows = epoch_windows
 
     def _check_params(self):
         super()._check_params()
@@ -605,7 +615,7 @@ class GMoERegressorClassifier(ForecastNet):
             self.spread_history_ = fit_spread(
                 self.module_, train, valid, spread=self._spread(), lr=SPREAD_LR,
                 batch_size=self.batch_size, max_epochs=self.max_epochs, patience=self.patience,
-                device=self.device)
+                device=self.device, max_windows=self.epoch_windows)
             self.std_scale_, self.interval_quantiles_ = calibrate(self.module_, valid, self.device)
         if self.refit and valid is not None and len(valid):
             # every frame, with the penalties chosen on validation (the spreads calibrated before)
@@ -655,6 +665,7 @@ PAPER_GMOE = {
     "lr": 1e-3,
     "max_epochs": 40,
     "batch_size": 32,
+    "epoch_windows": None,
 }
 
 
@@ -671,7 +682,8 @@ class LSTMRegressorClassifier(ForecastNet):
         LSTM units of the action stack, each followed by BatchNorm.
     motion_hidden : tuple of int, default=(512, 256, 128, 64)
         LSTM units of the motion stack, each followed by BatchNorm.{_TRAINING_PARAMETERS.format(
-        monitor="valid_loss", tol=0.01, lr=1e-3, ema_decay=None, averaged="the network's weights")}
+        monitor="valid_loss", tol=0.01, lr=1e-3, ema_decay=None, averaged="the network's weights",
+        batch_size=32, epoch_windows=None, spread_windows="")}
     Attributes
     ----------{_ATTRIBUTES}
     See Also
@@ -722,6 +734,7 @@ class LSTMRegressorClassifier(ForecastNet):
         lr=1e-3,
         max_epochs=40,
         batch_size=32,
+        epoch_windows=None,
         callbacks=None,
         verbose=0,
         device="cpu",
@@ -758,6 +771,7 @@ class LSTMRegressorClassifier(ForecastNet):
         self.ema_decay = ema_decay
         self.random_state = random_state
         self.frame_rate = frame_rate
+        self.epoch_windows = epoch_windows
 
     def _network_params(self):
         return {"action_hidden": tuple(self.action_hidden), "motion_hidden": tuple(self.motion_hidden)}

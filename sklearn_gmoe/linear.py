@@ -58,13 +58,28 @@ def _ridge_path(features, change, alphas):
 def ridge_fold_errors(features, change, alphas, folds):
     """The absolute error of the ridge regression of each alpha on each fold of ``folds`` (the
     fold, e.g. the recording, of each sample) by the fit on the others, summed over the folds:
-    ``(len(alphas),)``."""
+    ``(len(alphas),)``.
+
+    The sums of each fold (count, features, ``F'F``, ``F'D``, change) are computed once; the
+    fit without a fold subtracts its sums from the totals, so that leaving out each of many
+    folds costs one pass over the samples, not one per fold.
+    """
     alphas = [float(a) for a in alphas]
     errors = np.zeros(len(alphas))
-    for fold in np.unique(folds):
+    labels = np.unique(folds)
+    sums = []
+    for fold in labels:
+        f, d = features[folds == fold], change[folds == fold]
+        sums.append((len(f), f.sum(axis=0), f.T @ f, f.T @ d, d.sum(axis=0)))
+    total = [sum(parts) for parts in zip(*sums)]
+    for fold, held_sums in zip(labels, sums):
+        n, f_sum, gram, cross, d_sum = (t - h for t, h in zip(total, held_sums))
+        feature_mean, change_mean = f_sum / n, d_sum / n
+        # the centered F'F and F'D of the other folds
+        eigenvalues, vectors = np.linalg.eigh(gram - n * np.outer(feature_mean, feature_mean))
+        eigenvalues = np.maximum(eigenvalues, 0.0)
+        projected = vectors.T @ (cross - n * np.outer(feature_mean, change_mean))
         held = folds == fold
-        eigenvalues, vectors, projected, feature_mean, change_mean = _ridge_eigen(
-            features[~held], change[~held])
         # the held-out forecasts in the eigenbasis: no coefficients to form for each alpha
         rotated, residual = (features[held] - feature_mean) @ vectors, change[held] - change_mean
         for i, alpha in enumerate(alphas):

@@ -18,7 +18,7 @@ from torch import nn
 
 from .callbacks import EarlyStopping
 from .network import GuidedLoss
-from .windows import PREDICT_CHUNK, forward_chunks
+from .windows import PREDICT_CHUNK, WindowDataset, forward_chunks
 
 __all__ = ["LEVELS", "SPREAD_LR", "has_spread", "initialize_spread", "fit_spread", "calibrate", "half_width"]
 
@@ -56,19 +56,15 @@ def initialize_spread(module, train, spread, target_indices):
 
 def _spread_inputs(module, dataset, device):
     """What the spreads read, for every window of ``dataset`` (the network in inference
-    mode): the experts' normalized LSTM states ``(experts, n, hidden)`` and the gate's
-    log-weights ``(n, horizon, experts)``."""
+    mode): the experts' normalized LSTM states ``(experts, n, hidden)``, over the experts'
+    window as the forward pass reads them, and the gate's log-weights ``(n, horizon,
+    experts)``."""
     module.eval()
     states, log_weights = [], []
     with torch.no_grad():
         for start in range(0, len(dataset), PREDICT_CHUNK):
             x = dataset.windows[start : start + PREDICT_CHUNK].to(device)
-            # The LSTMs over the whole input window, as the spreads have always been trained;
-            # forward reads the experts' window (experts.states), the same unless the linear
-            # path reads more frames. Kept so that fits stay as they were: reading the experts'
-            # window changed the validation NLL by -0.008 and -0.0007, the coverage of a new
-            # subject's 90 % interval by -0.009 and +0.001 (linear_window 15, seeds 0 and 1).
-            states.append(module.experts.norm(module.experts.lstm(x)[:, :, -1]))
+            states.append(module.experts.states(x))
             log_weights.append(module.gate(x))
     return torch.cat(states, dim=1), torch.cat(log_weights)
 
@@ -152,12 +148,15 @@ class _BeatTheStart(EarlyStopping):
         self.best_model_weights_ = deepcopy(net.module_.state_dict())
 
 
-def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, patience, device="cpu"):
+def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, patience, device="cpu",
+               max_windows=None):
     """Train the experts' spread heads on the likelihood of the mixture (the forecast and the
     gate fixed), by Adam at ``lr`` over the training windows in mini-batches of ``batch_size``
     times 8, keeping the epoch of the best likelihood on the validation windows (``valid``, may
     be None; ``patience`` epochs without an improvement of 1e-4 on the starting weights or the
-    best epoch stop, at most ``max_epochs``).
+    best epoch stop, at most ``max_epochs``). With ``max_windows``, the training windows and
+    the validation windows are each at most that many, drawn once at random (torch's
+    generator) where there are more.
 
     The loop is skorch's: a :class:`skorch.NeuralNet` whose module is the spread heads, its
     optimizer, history and early stopping (best weights restored). The heads read the experts'
@@ -171,7 +170,8 @@ def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, pati
     from skorch import NeuralNet
     from skorch.helper import predefined_split
 
-    monitored = valid if valid is not None and len(valid) else None
+    train = _at_most(train, max_windows)
+    monitored = _at_most(valid, max_windows) if valid is not None and len(valid) else None
     train_windows = _SpreadWindows(module, train, device)
     scored = train_windows if monitored is None else _SpreadWindows(module, monitored, device)
     stopping = [] if monitored is None else [("early_stopping", _BeatTheStart(
@@ -187,6 +187,14 @@ def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, pati
     net.fit(train_windows)  # a Ctrl-C ends it with the best weights so far (skorch's)
     # the epochs that were validated: an interrupted one has no score
     return np.asarray([row["valid_loss"] for row in net.history if "valid_loss" in row])
+
+
+def _at_most(dataset, n):
+    """``dataset``, or ``n`` of its windows drawn at random where it has more."""
+    if n is None or len(dataset) <= n:
+        return dataset
+    rows = torch.randperm(len(dataset))[:n].sort().values
+    return WindowDataset(dataset.windows[rows], dataset.actions[rows], dataset.motion[rows])
 
 
 def calibrate(module, valid, device="cpu"):
