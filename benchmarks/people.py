@@ -83,6 +83,7 @@ measured).
 import argparse
 import glob
 import importlib.util
+import json
 import os
 import re
 import sys
@@ -115,6 +116,7 @@ UNLABELLED = "None"
 HORIZON = quality.HORIZON  # 25 frames, 1 s
 BURN_IN = generalization.BURN_IN  # 10 s at 25 Hz
 RIDGE_WINDOWS = (1, 3, 5, 10, 15)
+PARAMS = {}  # --params: other parameters of the GMoE's row
 CLASSIFIER_WINDOWS = (1, 3, 10)
 # the longest window any model reads (the GMoE's linear path may take 15 frames): every model
 # forecasts from the same frames
@@ -214,7 +216,7 @@ def held_out(train):
 
 def gmoe_row(train, test_stack, test, seed, max_epochs):
     est = GMoERegressorClassifier(targets=CHANNELS, horizon=HORIZON, random_state=seed,
-                                  **({"max_epochs": max_epochs} if max_epochs else {}))
+                                  **({"max_epochs": max_epochs} if max_epochs else {}), **PARAMS)
     tic = time.perf_counter()
     est.fit(train.X, train.labels, groups=train.groups)
     fit_s = time.perf_counter() - tic
@@ -459,7 +461,11 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0, help="random_state of the GMoE and the forests")
     parser.add_argument("--csv", default=None, help="save the rows to this CSV file")
     parser.add_argument("--data", default=DATA, help="the HAPT directory (default ../shared/data/hapt)")
+    parser.add_argument("--params", default=None,
+                        help="other parameters of the default GMoE, JSON (a lever to compare)")
     args = parser.parse_args(argv)
+    PARAMS.clear()
+    PARAMS.update(json.loads(args.params or "{}"))
     settings = args.settings.split(",")
     unknown = set(settings) - set(SETTINGS)
     if unknown:
@@ -481,7 +487,8 @@ def main(argv=None):
     print(f"people: {len(persons)} persons ({persons[0]}-{persons[-1]}), {len(sessions)} sessions, "
           f"{sum(len(s[2]) for s in sessions)} frames from {os.path.normpath(args.data)}")
     print(f"settings: {', '.join(settings)}; folds: {args.folds if 'persons' in settings else '—'}; GMoE max_epochs: "
-          f"{args.max_epochs or 'its default (40, early stopping)'}; seed: {args.seed}; models: "
+          f"{args.max_epochs or 'its default (40, early stopping)'}; other GMoE parameters: "
+          f"{PARAMS or 'none'}; seed: {args.seed}; models: "
           f"{args.models or 'all'}; references on every {STRIDE}th training frame; test frames with "
           f"{LONGEST} frames of history and the {HORIZON}-frame horizon in their session")
     print(f"adaptation: {'sklearn_gmoe.adaptation.backtest' if generalization.ADAPTATION else 'not installed (—)'}; "

@@ -39,6 +39,7 @@ networks at 3 epochs, ``--recordings synthetic`` or a log's file name picks reco
 """
 
 import argparse
+import json
 import os
 import time
 import warnings
@@ -261,8 +262,14 @@ def main(argv=None):
     parser.add_argument("--models", default=None, help="comma-separated substrings of row names")
     parser.add_argument("--seeds", type=int, default=1, help="seeds per network (mean shown)")
     parser.add_argument("--quick", action="store_true", help="networks capped at 3 epochs")
+    parser.add_argument("--params", default=None,
+                        help="parameters of the default GMoE's row, JSON (a lever to compare)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
+    if args.params:
+        params = json.loads(args.params)
+        NETWORKS["GMoE (default)"] = lambda seed: GMoERegressorClassifier(random_state=seed, **params)
+        print(f"GMoE (default) with {params}")
     wanted = None if args.models is None else args.models.split(",")
 
     def use(name):

@@ -18,7 +18,7 @@ from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features
 from .preprocessing import forecast_windows
 from .network import GMoENetwork, LSTMNetwork, input_window
 from .windows import WindowDataset
-from .uncertainty import SPREAD_LR, calibrate, fit_spread, initialize_spread
+from .uncertainty import SPREAD_BATCH, SPREAD_LR, calibrate, fit_spread, initialize_spread
 
 __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "LINEAR_WINDOWS"]
 
@@ -614,7 +614,7 @@ class GMoERegressorClassifier(ForecastNet):
         if self.uncertainty:
             self.spread_history_ = fit_spread(
                 self.module_, train, valid, spread=self._spread(), lr=SPREAD_LR,
-                batch_size=self.batch_size, max_epochs=self.max_epochs, patience=self.patience,
+                batch_size=SPREAD_BATCH, max_epochs=self.max_epochs, patience=self.patience,
                 device=self.device, max_windows=self.epoch_windows)
             self.std_scale_, self.interval_quantiles_ = calibrate(self.module_, valid, self.device)
         if self.refit and valid is not None and len(valid):

@@ -20,13 +20,16 @@ from .callbacks import EarlyStopping
 from .network import GuidedLoss
 from .windows import PREDICT_CHUNK, WindowDataset, forward_chunks
 
-__all__ = ["LEVELS", "SPREAD_LR", "has_spread", "initialize_spread", "fit_spread", "calibrate", "half_width"]
+__all__ = ["LEVELS", "SPREAD_LR", "SPREAD_BATCH", "has_spread", "initialize_spread", "fit_spread", "calibrate", "half_width"]
 
 #: Levels of the quantiles kept for prediction intervals (``interval_quantiles_``).
 LEVELS = np.linspace(0.0, 1.0, 101)
 
 #: Initial learning rate of the spreads' training (:func:`fit_spread`).
 SPREAD_LR = 1e-3
+
+#: Windows per mini-batch of the spreads' training (:func:`fit_spread`), whatever the network's.
+SPREAD_BATCH = 256
 
 
 def has_spread(estimator):
@@ -151,8 +154,8 @@ class _BeatTheStart(EarlyStopping):
 def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, patience, device="cpu",
                max_windows=None):
     """Train the experts' spread heads on the likelihood of the mixture (the forecast and the
-    gate fixed), by Adam at ``lr`` over the training windows in mini-batches of ``batch_size``
-    times 8, keeping the epoch of the best likelihood on the validation windows (``valid``, may
+    gate fixed), by Adam at ``lr`` over the training windows in mini-batches of ``batch_size``,
+    keeping the epoch of the best likelihood on the validation windows (``valid``, may
     be None; ``patience`` epochs without an improvement of 1e-4 on the starting weights or the
     best epoch stop, at most ``max_epochs``). With ``max_windows``, the training windows and
     the validation windows are each at most that many, drawn once at random (torch's
@@ -179,7 +182,7 @@ def fit_spread(module, train, valid, *, spread, lr, batch_size, max_epochs, pati
         load_best=True))]
     net = NeuralNet(
         _LogScales(module.experts.spread), criterion=_SpreadLoss, criterion__spread=spread,
-        optimizer=torch.optim.Adam, lr=lr, max_epochs=max_epochs, batch_size=batch_size * 8,
+        optimizer=torch.optim.Adam, lr=lr, max_epochs=max_epochs, batch_size=batch_size,
         iterator_train=_Batches, iterator_train__shuffle=True, iterator_valid=_Batches,
         iterator_valid__batch_size=PREDICT_CHUNK, train_split=predefined_split(scored),
         callbacks=stopping, device=device, verbose=0,

@@ -92,3 +92,56 @@ def test_horizon_steps_outside_the_horizon_are_an_error(steps):
     with pytest.raises(ValueError, match="steps must be horizon steps from 1 to 5"):
         horizon_steps(steps, 5)
     assert list(horizon_steps(None, 3)) == [0, 1, 2]
+
+
+class _EpochWindows(Callback):
+    """The training windows of each epoch, by their bytes."""
+
+    def on_train_begin(self, net, **kwargs):
+        self.epochs = []
+
+    def on_epoch_begin(self, net, **kwargs):
+        self.epochs.append([])
+
+    def on_batch_begin(self, net, batch=None, training=False, **kwargs):
+        if training:
+            self.epochs[-1].extend(window.numpy().tobytes() for window in batch[0])
+
+
+def test_epoch_windows_bounds_each_epoch_with_a_new_draw(recording, small):
+    X, y = recording
+    seen = _EpochWindows()
+    est = small("gmoe", max_epochs=3, validation_fraction=0.0, batch_size=16, epoch_windows=100,
+                callbacks=[("seen", seen)]).fit(X.iloc[:600], y.iloc[:600])
+    every = _EpochWindows()
+    small("gmoe", max_epochs=1, validation_fraction=0.0, callbacks=[("seen", every)]).fit(
+        X.iloc[:600], y.iloc[:600])
+    all_windows = set(every.epochs[0])
+    for epoch in seen.epochs:  # 100 distinct training windows an epoch
+        assert len(epoch) == 100 and len(set(epoch)) == 100 and set(epoch) <= all_windows
+    assert len(set(seen.epochs[0]) | set(seen.epochs[1]) | set(seen.epochs[2])) > 150
+    assert [sum(b["train_batch_size"] for b in row["batches"]) for row in est.history_] == [100] * 3
+
+
+def test_epoch_windows_above_the_training_windows_changes_nothing(recording, small):
+    X, y = recording
+    X, y = X.iloc[:600], y.iloc[:600]
+    bounded = small("gmoe", max_epochs=2, epoch_windows=10_000, random_state=0).fit(X, y)
+    every = small("gmoe", max_epochs=2, epoch_windows=None, random_state=0).fit(X, y)
+    np.testing.assert_array_equal(bounded.predict(X), every.predict(X))
+
+
+def test_the_spreads_train_on_a_draw_of_distinct_windows():
+    import torch
+
+    from sklearn_gmoe.uncertainty import _at_most
+    from sklearn_gmoe.windows import WindowDataset
+
+    windows = np.arange(50 * 2 * 3, dtype=float).reshape(50, 2, 3)
+    data = WindowDataset(windows, np.arange(50)[:, None].repeat(4, 1), np.zeros((50, 4, 1)))
+    torch.manual_seed(0)
+    drawn = _at_most(data, 20)
+    assert len(drawn) == 20 and len(torch.unique(drawn.actions[:, 0])) == 20
+    # each window keeps its own actions
+    np.testing.assert_array_equal(drawn.windows[:, 0, 0].numpy() / 6, drawn.actions[:, 0].numpy())
+    assert _at_most(data, 50) is data and _at_most(data, None) is data
