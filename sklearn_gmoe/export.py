@@ -2,6 +2,7 @@
 the network, its standardization and the conversion of the forecast to the units of the
 frames, in one file."""
 
+import copy
 import json
 import warnings
 
@@ -21,12 +22,13 @@ class _DeployedNetwork(nn.Module):
     ``frames`` ``(batch, window, n_channels)`` in the units of X -> the estimator's inputs
     (:meth:`FrameUnits.to_inputs <sklearn_gmoe.units.FrameUnits.to_inputs>`: wrenches divided
     by the body weight, standardization) -> network -> action probabilities and the motion in
-    the units of X (the wrenches times the body weight of the window's last frame).
+    the units of X (the wrenches times the body weight of the window's last frame). The network
+    is a CPU copy of the estimator's, which stays as it is, on its device.
     """
 
     def __init__(self, net):
         super().__init__()
-        self.network = net.module_
+        self.network = copy.deepcopy(net.module_).cpu()
         self.units = net.units_.torch()
         self.spread = has_spread(net)
 
@@ -62,7 +64,9 @@ def export_onnx(estimator, path, *, opset=17):
     first windows of a recording with its first frame, as the estimator does.
 
     The export uses the TorchScript-based exporter of ``torch.onnx`` (deprecated in favour of
-    the ``torch.export``-based one but, for these networks, exact and about 20 times faster).
+    the ``torch.export``-based one but, for these networks, exact and about 20 times faster). It
+    traces a CPU copy of the network: a model fitted on a GPU (``device="cuda"``) exports the
+    same way, and stays on its device.
 
     Parameters
     ----------
@@ -121,8 +125,7 @@ def export_onnx(estimator, path, *, opset=17):
             f"other steps to the frames first (the body-weight normalization goes inside the "
             f"estimator: body_mass=)."
         )
-    model = _DeployedNetwork(net)
-    model = model.to("cpu").eval()
+    model = _DeployedNetwork(net).eval()
     example = torch.as_tensor(
         np.broadcast_to(net.scaler_.mean_, (1, net.input_window_, net.n_features_in_)).copy(),
         dtype=torch.float32,

@@ -89,8 +89,11 @@ class OnlinePredictor:
     CPU thread (``benchmarks/bench_online.py``), a step of the paper's network (2.21 M
     parameters) takes about 0.6 ms, of the default GMoE 0.8 to 0.9 ms, and 1.1 ms with both
     adaptations; paced at 25 Hz, with the caches cold between frames, 2.5 to 3 ms. Run
-    ``torch.set_num_threads(1)`` for steady timings. Other networks run as they are, on a ring
-    buffer of standardized frames.
+    ``torch.set_num_threads(1)`` for steady timings. The GMoE steps on the CPU from CPU copies
+    of its weights, whatever the estimator's ``device`` (a model fitted on a GPU too). Other
+    networks run as they are, on the estimator's device, from a ring buffer of standardized
+    frames (each window sent there, the outputs brought back); ``load(path, device="cpu")``
+    gives a model that runs on the CPU.
 
     Parameters
     ----------
@@ -193,7 +196,7 @@ class OnlinePredictor:
         self.classes, self.target_names = net.classes_, net.target_names_
         n_channels = net.n_features_in_
         self._stepper = (GMoEStepper.build(net.module_, self.window, n_channels)
-                         or WindowStepper(net.module_, self.window, n_channels, net.device))
+                         or WindowStepper(net.module_, self.window, n_channels))
         self.adapter = fresh_adapter(adapt, AdaptiveIntervals, "adapt")
         self.forecast_adapter = fresh_adapter(adapt_forecast, AdaptiveForecast, "adapt_forecast")
         self._adapters = [a for a in (self.forecast_adapter, self.adapter) if a is not None]

@@ -10,6 +10,11 @@ Loading never unpickles anything, unlike ``joblib.load``, which runs whatever co
 ``TRUSTED`` (the estimators of this package, their networks and loss, the transformers,
 optimizers, data loader and dataset they save), each named where it is defined; any other
 class or function a file names is refused unless given to ``trusted=``.
+
+The weights are written from CPU copies, wherever the network was fitted, and are read onto
+the CPU, then moved to the estimator's ``device``: a model fitted on a GPU (``device="cuda"``)
+loads and predicts on a machine without one, with ``device="cpu"`` and a warning
+(``load(path, device="cpu")`` asks for it).
 """
 
 import functools
@@ -18,6 +23,7 @@ import importlib
 import json
 import os
 import types
+import warnings
 
 import numpy as np
 import torch
@@ -26,6 +32,7 @@ from safetensors.torch import load_file, save_file
 from sklearn.base import BaseEstimator
 from sklearn.exceptions import NotFittedError
 from sklearn.pipeline import Pipeline
+from skorch.exceptions import DeviceWarning
 from skorch.history import History
 
 from . import __version__
@@ -278,6 +285,8 @@ def _encode_estimator(est, name, tensors, optimizer):
         raise NotFittedError(f"{what} is not fitted yet: call fit before save (save writes a "
                              f"trained model).")
     params = est.get_params(deep=False)
+    if isinstance(params.get("device"), torch.device):  # written as its name, "cuda:0"
+        params["device"] = str(params["device"])
     if params.get("callbacks") is not None:
         raise ValueError(f"cannot save step {name!r}: its callbacks are objects with no safe file "
                          f"format; set_params(callbacks=None) first (they are for training).")
@@ -300,7 +309,8 @@ def _encode_estimator(est, name, tensors, optimizer):
         state = est.optimizer_.state_dict()
         for index, values in state["state"].items():
             for key, tensor in values.items():
-                tensors[f"{name}/optimizer/{index}/{key}"] = torch.as_tensor(tensor).contiguous()
+                tensor = torch.as_tensor(tensor).detach().cpu()  # from a GPU's optimizer too
+                tensors[f"{name}/optimizer/{index}/{key}"] = tensor.contiguous()
         header["optimizer"] = {
             "state": {str(i): list(v) for i, v in state["state"].items()},
             "param_groups": json.loads(json.dumps(state["param_groups"], default=_json_default)),
@@ -334,8 +344,9 @@ def _decode_transformer(header, tensors, path, names, kind="transformer"):
     return step
 
 
-def _decode_estimator(header, name, tensors, path, names):
+def _decode_estimator(header, name, tensors, path, names, device=None):
     est = _decode_transformer(header, tensors, path, names, kind="estimator")
+    est.device = _loaded_device(est.device, device, path)
     est.scaler_ = _decode_transformer(header["scaler"], tensors, path, names)
     normalizer = header.get("normalizer")  # files written before body_mass have none
     est.normalizer_ = (None if normalizer is None
@@ -362,14 +373,68 @@ def _decode_estimator(header, name, tensors, path, names):
     return est
 
 
-def _decode_model(header, tensors, path, names):
+def _decode_model(header, tensors, path, names, device=None):
     if "estimator" in header:
-        return _decode_estimator(header["estimator"], "estimator", tensors, path, names)
+        return _decode_estimator(header["estimator"], "estimator", tensors, path, names, device)
     steps = []
     for name, kind, step in header["pipeline"]["steps"]:
-        steps.append((name, _decode_estimator(step, name, tensors, path, names)
+        steps.append((name, _decode_estimator(step, name, tensors, path, names, device)
                       if kind == "estimator" else _decode_transformer(step, tensors, path, names)))
     return Pipeline(steps, verbose=header["pipeline"]["params"]["verbose"])
+
+
+# ------------------------------------------------------------------------------ devices
+def _torch_device(device, what):
+    """``device`` as a :class:`torch.device`, or an error naming ``what`` gave it."""
+    try:
+        return torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise ValueError(f"{what}={device!r} is not a torch device: give 'cpu', 'cuda', "
+                         f"'cuda:1', 'mps', ...") from None
+
+
+def _has_device(device):
+    """Whether this machine has the torch.device ``device``."""
+    if device.type == "cuda":
+        return torch.cuda.is_available() and (device.index or 0) < torch.cuda.device_count()
+    if device.type == "mps":
+        return torch.backends.mps.is_available()
+    backend = getattr(torch, device.type, None)  # torch.cpu, torch.xpu, ...
+    return getattr(backend, "is_available", lambda: True)()
+
+
+def _missing_device(device):
+    """Why this machine lacks the torch.device ``device``, in a few words."""
+    if device.type == "cuda" and torch.cuda.is_available():
+        return f"it has {torch.cuda.device_count()} CUDA device(s), numbered from 0"
+    if device.type == "cuda":
+        return "torch.cuda.is_available() is False: no GPU, or a CPU-only build of torch"
+    return f"torch finds no {device.type} device"
+
+
+def _wanted_device(device):
+    """load's ``device=`` checked: None, or a device this machine has (as a string)."""
+    if device is None:
+        return None
+    wanted = _torch_device(device, "device")
+    if not _has_device(wanted):
+        raise ValueError(f"load(path, device={str(device)!r}): this machine has no such device "
+                         f"({_missing_device(wanted)}). Load the model with device='cpu'.")
+    return str(wanted) if isinstance(device, torch.device) else device
+
+
+def _loaded_device(saved, device, path):
+    """The ``device`` of a loaded estimator: ``device`` (load's, checked), else the one it was
+    saved with, or the CPU, with a warning, where this machine lacks that one."""
+    if device is not None:
+        return device
+    if saved is None or _has_device(_torch_device(saved, "the saved device")):
+        return saved  # None: skorch's "where the tensors are", here the CPU
+    warnings.warn(f"{path} holds a model fitted with device={saved!r}, which this machine lacks "
+                  f"({_missing_device(torch.device(saved))}): it runs on the CPU, device='cpu'. "
+                  f"load(path, device='cpu') asks for this without the warning.",
+                  DeviceWarning, stacklevel=5)
+    return "cpu"
 
 
 # ------------------------------------------------------------------------------ file checks
@@ -437,8 +502,11 @@ def save(model, path, *, optimizer=False):
     Notes
     -----
     Every fitted attribute of the estimator (each public name ending in ``_``, but skorch's own
-    state, which loading rebuilds) is written. The file holds a SHA-256 checksum of its tensors
-    and header, which :func:`load` verifies. Classes are written by their module and qualified
+    state, which loading rebuilds) is written. The weights (and the optimizer's state) are
+    written from CPU copies, whatever the estimator's ``device``, which is saved as a
+    parameter: :func:`load` runs the model there, or on the CPU where the loading machine
+    lacks it. The file holds a SHA-256 checksum of its tensors and header, which :func:`load`
+    verifies. Classes are written by their module and qualified
     name (where they are defined). A model whose steps or parameters use classes outside
     ``sklearn_gmoe.persistence.TRUSTED`` (a ``FunctionTransformer`` step,
     ``optimizer=torch.optim.LBFGS``, ...) is written too, but :func:`load` reads it only with
@@ -489,7 +557,7 @@ def save(model, path, *, optimizer=False):
     save_file(tensors, path, metadata=metadata)
 
 
-def load(path, *, trusted=None):
+def load(path, *, trusted=None, device=None):
     """Read a model written by :func:`save`; no code from the file runs.
 
     Loading builds only the classes on the list ``sklearn_gmoe.persistence.TRUSTED`` (the
@@ -511,6 +579,11 @@ def load(path, *, trusted=None):
         ``skops.io.load``): the objects themselves, which the file must name where they are
         defined (``module.qualname``), or dotted names, accepted as the file writes them
         (a re-exported name too) and imported only if the file names them.
+    device : str or torch.device, default=None
+        Where the loaded estimator runs (its ``device`` parameter): ``"cpu"``, ``"cuda"``, ...
+        None: the device it was fitted with, or the CPU where this machine lacks it (a model
+        fitted with ``device="cuda"``, on a machine without CUDA), with a ``DeviceWarning``
+        (skorch's, a ``UserWarning``) that says so, as skorch does for a pickled net.
 
     Returns
     -------
@@ -525,9 +598,17 @@ def load(path, *, trusted=None):
         written before the checksum have none, and load unchecked), comes from an incompatible
         version, names a class this installation lacks, or names a class or function that is
         neither on ``sklearn_gmoe.persistence.TRUSTED`` nor in ``trusted`` (it is named, with
-        the ``trusted=`` that would accept it).
+        the ``trusted=`` that would accept it). Also when ``device`` is not a device this
+        machine has.
     TypeError
         When ``trusted`` is not a list of classes, functions or dotted names.
+
+    Notes
+    -----
+    The file's tensors are read onto the CPU and the network is built on the estimator's
+    ``device``: a model fitted on a GPU predicts on a CPU-only machine, with the same weights
+    (predictions equal to float32 precision; a GPU and a CPU round differently). With
+    ``device="cpu"`` on a machine with a GPU, the model runs on the CPU there too.
 
     See Also
     --------
@@ -562,6 +643,7 @@ def load(path, *, trusted=None):
     """
     path = os.fspath(path)
     names = _trusted_names(trusted)
+    device = _wanted_device(device)
     try:
         tensors = load_file(path)
         from safetensors import safe_open
@@ -594,7 +676,7 @@ def load(path, *, trusted=None):
                          f"written when it was saved (SHA-256 mismatch). Save the model again, "
                          f"or use another copy of the file.")
     try:
-        return _decode_model(json.loads(metadata["model"]), tensors, path, names)
+        return _decode_model(json.loads(metadata["model"]), tensors, path, names, device)
     except ValueError as error:
         if str(error).startswith(f"{path}: "):
             raise

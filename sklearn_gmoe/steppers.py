@@ -2,9 +2,10 @@
 online predictor needs: the same function as the network's forward pass on the last ``window``
 frames, with less work per frame.
 
-:class:`WindowStepper` runs any network on a ring buffer of frames; :class:`GMoEStepper`
-runs the GMoE network's parts in their folded forms, frame by frame (input projections
-computed once per frame, preallocated buffers).
+:class:`WindowStepper` runs any network on a ring buffer of frames, where the network is (a
+GPU too); :class:`GMoEStepper` runs the GMoE network's parts in their folded forms, frame by
+frame (input projections computed once per frame, preallocated buffers), on the CPU whatever
+the network's device: the folded forms are CPU copies.
 """
 
 import os
@@ -25,11 +26,15 @@ class WindowStepper:
     in time order is always the contiguous slice ``frames[i + 1 : i + 1 + window]``: no copy and
     no allocation per frame. The buffers are torch tensors with numpy views of the same memory:
     numpy does the small element-wise work (less overhead per call), torch the matrix products.
+    The ring buffer is on the CPU; each window goes to ``device`` (None: that of the module's
+    parameters, where the estimator fitted it) and the outputs come back.
     """
 
-    def __init__(self, module, window, n_channels, device="cpu"):
+    def __init__(self, module, window, n_channels, device=None):
         self.window = window
         self.module = module
+        if device is None:
+            device = next(module.parameters(), torch.empty(0)).device
         self.device = torch.device(device)
         self.frames = torch.zeros(2 * window, n_channels)
         self._frames = self.frames.numpy()
@@ -95,6 +100,9 @@ class GMoEStepper(WindowStepper):
       :func:`~sklearn_gmoe.network.mixture_moments` are
       restated in numpy on preallocated buffers.
 
+    The folded forms and the buffers are on the CPU, whatever the network's device (a network
+    fitted on a GPU steps on the CPU, with the same weights).
+
     :meth:`build` returns None for a network it does not know, or whose gate has no folded
     form, which then runs as it is (:class:`WindowStepper`).
     """
@@ -107,7 +115,7 @@ class GMoEStepper(WindowStepper):
         return None if gate is None else cls(module, window, n_channels, gate)
 
     def __init__(self, module, window, n_channels, gate):
-        super().__init__(module, window, n_channels)
+        super().__init__(module, window, n_channels, device="cpu")
         # Each part's folded form (GMoENetwork's parts' fold), run below one frame at a time.
         self.gate, self.linear_gate = gate
         folded = module.experts.fold()
