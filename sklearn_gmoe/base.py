@@ -410,9 +410,11 @@ class ForecastNet(NeuralNet):
         seed = None
         if self.random_state is not None:
             seed = int(check_random_state(self.random_state).randint(np.iinfo(np.int32).max))
-        with torch.random.fork_rng(devices=[]):
+        # the caller's generators are left as they were: the CPU's, and a GPU's on a GPU
+        cuda = torch.device(self.device or "cpu").type == "cuda"
+        with torch.random.fork_rng(devices=range(torch.cuda.device_count()) if cuda else []):
             if seed is not None:
-                torch.manual_seed(seed)
+                (torch.manual_seed if cuda else torch.default_generator.manual_seed)(seed)
             if not warm:
                 self.initialize()
                 self._initialize_from_data(*datasets)

@@ -296,7 +296,7 @@ class Experts(nn.Module):
 
     def scale(self, factors):
         """Multiply the forecasts at each horizon step by its factor, ``(horizon,)``."""
-        factors = torch.as_tensor(factors, dtype=self.head.weight.dtype)
+        factors = torch.as_tensor(factors, dtype=self.head.weight.dtype, device=self.head.weight.device)
         columns = factors.repeat_interleave(self.shape[2])  # (horizon * targets,), steps first
         with torch.no_grad():
             self.head.weight.mul_(columns)

@@ -47,9 +47,11 @@ def initialize_spread(module, train, spread, target_indices):
     """
     if module.experts.spread is None:
         return
-    with torch.no_grad():  # in float64, the shared forecast as the network makes it (or 0)
-        forecast = module.shared_forecast(train.windows.double().to(next(module.parameters()).device))
-    forecast = forecast.cpu().numpy() if torch.is_tensor(forecast) else forecast
+    device = next(module.parameters()).device
+    with torch.no_grad():  # in float64, the shared forecast as the network makes it (or 0), by chunks
+        parts = [module.shared_forecast(train.windows[start : start + PREDICT_CHUNK].double().to(device))
+                 for start in range(0, len(train), PREDICT_CHUNK)]
+    forecast = torch.cat(parts).cpu().numpy() if torch.is_tensor(parts[0]) else 0.0
     error = train.motion.numpy().astype(np.float64) - forecast
     scale = (np.abs(error).mean(axis=0) if spread == "laplace"
              else np.sqrt(np.square(error).mean(axis=0)))
