@@ -31,7 +31,8 @@ class WeightAveraging(Callback):
     Parameters
     ----------
     decay : float
-        Weight of the average at each step, in [0, 1): 0.995 averages over about 200 steps.
+        Weight of the average at each step, in [0, 1): 0.98 averages over about 50 steps,
+        0.995 over about 200.
     exclude : tuple of str, default=()
         The parts of the network (its attributes) whose parameters are left raw (``("gate",)``:
         the gate's).
@@ -43,13 +44,13 @@ class WeightAveraging(Callback):
 
     Examples
     --------
-    The estimators add it by their ``ema_decay`` (0.995 for the default GMoE, whose gate keeps
+    The estimators add it by their ``ema_decay`` (0.98 for the default GMoE, whose gate keeps
     its raw weights; None for the paper's networks):
 
     >>> from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier
     >>> averaging = dict(GMoERegressorClassifier().get_default_callbacks())["weight_averaging"]
     >>> averaging.decay, averaging.exclude
-    (0.995, ('gate',))
+    (0.98, ('gate',))
     >>> "weight_averaging" in dict(GMoERegressorClassifier(**PAPER_GMOE).get_default_callbacks())
     False
     """

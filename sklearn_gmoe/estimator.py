@@ -101,7 +101,8 @@ _TRAINING_PARAMETERS = """
         (``average = ema_decay * average + (1 - ema_decay) * weights`` after every batch;
         :class:`~sklearn_gmoe.callbacks.WeightAveraging`): the average is what is validated,
         what early stopping keeps and what ``fit`` returns, while training goes on from the raw
-        weights. 0.995 averages over about 200 steps. None: the raw weights (the paper's).
+        weights. 0.98 averages over about 50 steps (6,400 windows at batch 128), 0.995 over
+        about 200. None: the raw weights (the paper's).
     random_state : int, RandomState instance or None, default=None
         Seeds weight initialization, dropout and batch shuffling; the same seed gives identical
         results. None draws from torch's global generator.
@@ -268,13 +269,12 @@ class GMoERegressorClassifier(ForecastNet):
         loss as ``train_motion_mae`` (``"mse"``: ``train_motion_mse``, ``"huber"``:
         ``train_motion_huber``); ``evaluate`` reports Table I's ``mse`` whatever the training
         error.
-    gate_lr : float or None, default=3e-4
+    gate_lr : float or None, default=6e-4
         Initial learning rate of the gate's dense layers, which correct its logistic path; the
         experts learn at ``lr``, and the spreads, trained after them, at
-        :data:`~sklearn_gmoe.uncertainty.SPREAD_LR`. The paper's 1e-3 classified a new
-        synthetic subject's next action worse (0.92 to 0.98 over seeds 0-2, against 0.98 to
-        0.99 at 3e-4; ``benchmarks/generalization.py``): in the few epochs early stopping
-        allows, the larger steps fit the training subjects' postures. None: ``lr`` for all.
+        :data:`~sklearn_gmoe.uncertainty.SPREAD_LR`. Three times ``lr``: larger steps fit the
+        training subjects' postures in the few epochs early stopping allows and classify a new
+        subject worse (user guide, "The model and loss"). None: ``lr`` for all.
     uncertainty : bool, default=True
         The experts also forecast the spread of their forecast (a Laplace scale with
         ``motion_loss="l1"``, a Gaussian one otherwise: the distributions whose likelihood the
@@ -290,8 +290,8 @@ class GMoERegressorClassifier(ForecastNet):
         :class:`~sklearn.linear_model.RidgeCV` refits on all its data): the closed forms then
         use every frame ``fit`` is given. The network keeps the epoch early stopping chose,
         and the spreads their calibration (made before, on windows the paths had not seen).{_TRAINING_PARAMETERS.format(
-        monitor="valid_mae", tol=1e-4, lr=1e-4, ema_decay=0.995, averaged=_GMOE_AVERAGED,
-        batch_size=32, epoch_windows=20000,
+        monitor="valid_mae", tol=1e-4, lr=2e-4, ema_decay=0.98, averaged=_GMOE_AVERAGED,
+        batch_size=128, epoch_windows=20000,
         spread_windows=" (the spreads train on one such draw)")}
     Attributes
     ----------{_ATTRIBUTES}    linear_alpha_ : float or None
@@ -382,7 +382,7 @@ class GMoERegressorClassifier(ForecastNet):
         Cs="auto",
         mixture="cooperative",
         motion_loss="l1",
-        gate_lr=3e-4,
+        gate_lr=6e-4,
         uncertainty=True,
         scale_floor=0.1,
         refit=True,
@@ -393,14 +393,14 @@ class GMoERegressorClassifier(ForecastNet):
         patience=5,
         monitor="valid_mae",
         tol=1e-4,
-        ema_decay=0.995,
+        ema_decay=0.98,
         random_state=None,
         frame_rate=None,
         *,
         optimizer=torch.optim.Adam,
-        lr=1e-4,
+        lr=2e-4,
         max_epochs=40,
-        batch_size=32,
+        batch_size=128,
         epoch_windows=20000,
         callbacks=None,
         verbose=0,
