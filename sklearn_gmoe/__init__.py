@@ -5,7 +5,8 @@ move and push on the ground (joint motion and shoe wrenches) over the next secon
 scikit-learn estimators.
 """
 
-__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "save", "load"]
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "save", "load",
+           "AcceleratedGMoERegressorClassifier"]
 __version__ = "0.1.0"
 
 
@@ -16,6 +17,10 @@ def __getattr__(name):
         from . import persistence
 
         return getattr(persistence, name)
+    if name == "AcceleratedGMoERegressorClassifier":  # data-parallel training (accelerate)
+        from . import data_parallel
+
+        return data_parallel.AcceleratedGMoERegressorClassifier
     if name in __all__:
         from . import estimator
 
