@@ -84,7 +84,8 @@ REFERENCE = ("reference: 1,226 s for 100k frames (6 people, best epoch 6); "
              "target: 370k frames under 600 s, peak < 4 GB")
 DEFAULT_SIZES = "10000,30000,100000"
 RESULT = "BENCH_FIT_RESULT "
-LEGEND = ("epochs: run (best); growth: log(t2/t1)/log(n2/n1) of the fit time from the previous "
+LEGEND = ("epochs: run (best); cpu s: the fit's CPU time, all threads (a busy machine inflates "
+          "fit s, not cpu s); growth: log(t2/t1)/log(n2/n1) of the fit time from the previous "
           "size; g/epoch: the same of s/epoch")
 
 
@@ -248,7 +249,9 @@ def _child(args):
     hwm_before = _vm("VmHWM")
     if args.device == "cuda":
         torch.cuda.reset_peak_memory_stats()
+    cpu = time.process_time()
     timer.run("fit", est.fit, X, y, groups=groups)
+    cpu = time.process_time() - cpu  # the CPU time of the fit, every thread
     history = est.history_
     result = {
         "size": args.child, "sessions": int(k), "persons": n_people, "frames": len(X),
@@ -256,7 +259,7 @@ def _child(args):
         "train_windows": windows.get("train", 0), "valid_windows": windows.get("valid", 0),
         "epochs": len(history), "best_epoch": est.best_epoch(),
         "dur_sum": float(np.sum(history[:, "dur"])), "load_s": load_s,
-        "fit_s": timer.seconds["fit"], "spread_epochs": len(getattr(est, "spread_history_", None) if getattr(est, "spread_history_", None) is not None else []),
+        "fit_s": timer.seconds["fit"], "fit_cpu_s": cpu, "spread_epochs": len(getattr(est, "spread_history_", None) if getattr(est, "spread_history_", None) is not None else []),
         "linear_window": getattr(est, "linear_window_", None),
         "validation": getattr(est, "validation_", None),
         "hwm_before_mib": hwm_before, "hwm_mib": _vm("VmHWM"),
@@ -298,7 +301,7 @@ def _exponent(t1, t2, n1, n2):
     return math.log(t2 / t1) / math.log(n2 / n1)
 
 
-HEADER = (f"{'frames':>8} {'sess':>4} {'windows':>8} {'epochs':>7} {'fit s':>8} {'s/epoch':>8} "
+HEADER = (f"{'frames':>8} {'sess':>4} {'windows':>8} {'epochs':>7} {'fit s':>8} {'cpu s':>8} {'s/epoch':>8} "
           f"{'spread ep':>9} {'peak MB':>8} {'growth':>7} {'g/epoch':>7}")
 
 
@@ -312,8 +315,9 @@ def _row(r, previous):
                    f"{_exponent(per_epoch_of(previous), per_epoch, previous['frames'], r['frames']):7.2f}")
     epochs = f"{r['epochs']}({r['best_epoch']})"
     peak = r["peak_mib"] * 2 ** 20 / 1e6
+    cpu = r.get("fit_cpu_s", float("nan"))  # runs saved before it have none
     return (f"{r['frames']:>8} {r['sessions']:>4} {r['windows']:>8} {epochs:>7} {r['fit_s']:8.1f} "
-            f"{per_epoch:8.1f} {r['spread_epochs']:>9} {peak:8.0f} {growth:>7}")
+            f"{cpu:8.1f} {per_epoch:8.1f} {r['spread_epochs']:>9} {peak:8.0f} {growth:>7}")
 
 
 def _tree(seconds):

@@ -411,10 +411,15 @@ class ForecastNet(NeuralNet):
         if self.random_state is not None:
             seed = int(check_random_state(self.random_state).randint(np.iinfo(np.int32).max))
         # the caller's generators are left as they were: the CPU's, and a GPU's on a GPU
-        cuda = torch.device(self.device or "cpu").type == "cuda"
-        with torch.random.fork_rng(devices=range(torch.cuda.device_count()) if cuda else []):
+        device = torch.device(self.device or "cpu")
+        cuda = device.type == "cuda"
+        gpu = [device.index if device.index is not None else torch.cuda.current_device()] if cuda else []
+        with torch.random.fork_rng(devices=gpu):
             if seed is not None:
-                (torch.manual_seed if cuda else torch.default_generator.manual_seed)(seed)
+                torch.default_generator.manual_seed(seed)
+                if cuda:  # the generator of the fit's GPU alone
+                    with torch.cuda.device(gpu[0]):
+                        torch.cuda.manual_seed(seed)
             if not warm:
                 self.initialize()
                 self._initialize_from_data(*datasets)

@@ -535,6 +535,10 @@ def save(model, path, *, optimizer=False):
     if not os.path.isdir(folder):  # before the work, and not safetensors' temporary file's error
         raise FileNotFoundError(f"cannot save to {path}: the folder {folder} does not exist "
                                 f"(create it first).")
+    if hasattr(model, "to_estimator"):  # the data-parallel GMoE: its accelerator has no file
+        raise ValueError(f"cannot save a {type(model).__name__} as it is: save its ordinary "
+                         f"estimator, save(model.to_estimator(), path), which loads, predicts "
+                         f"and steps online alike.")
     tensors = {}
     if isinstance(model, Pipeline):
         *transformers, (last_name, last) = model.steps

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from sklearn_gmoe import GMoERegressorClassifier, load
+from sklearn_gmoe import GMoERegressorClassifier, load, save
 from sklearn_gmoe.data_parallel import AcceleratedGMoERegressorClassifier
 from sklearn_gmoe.online import OnlinePredictor
 
@@ -76,6 +76,8 @@ def test_one_process_trains_as_the_estimator(one_thread, one_process):
         np.testing.assert_array_equal(a, b)
     assert [row["valid_loss"] for row in est.history] == [row["valid_loss"] for row in plain.history]
     np.testing.assert_array_equal(est.to_estimator().predict(X_test), plain.predict(X_test))
+    with pytest.raises(ValueError, match=r"save\(model.to_estimator\(\), path\)"):
+        save(est, "model.safetensors")
 
 
 def test_two_processes_run(launched):
