@@ -74,18 +74,18 @@ class _LSTM(nn.Module):
         """
         batch, steps, _ = x.shape
         projected = (x @ self.weight_ih).reshape(batch, steps, self.n_experts, -1)
-        projected = projected.permute(2, 0, 1, 3) + self.bias[:, None, None, :]
+        # (steps, experts, batch, 4 * hidden): each step's gates contiguous. The steps are taken
+        # by unbind and the gates by split, whose gradients are put together once (slices
+        # would each fill a zero tensor of the whole input in the backward pass).
+        projected = projected.permute(1, 2, 0, 3) + self.bias[None, :, None, :]
         hidden = self.hidden_size
         states = []
-        for step in range(steps):
-            if step == 0:  # zero initial state: no recurrent product, no forget term
-                gates = projected[:, :, 0]
-            else:
-                gates = torch.baddbmm(projected[:, :, step], h, self.weight_hh)
-            i_f = torch.sigmoid(gates[..., : 2 * hidden])  # input and forget gates
-            g = torch.tanh(gates[..., 2 * hidden : 3 * hidden])
-            o = torch.sigmoid(gates[..., 3 * hidden :])
-            i, f = i_f[..., :hidden], i_f[..., hidden:]
+        for step, inputs in enumerate(projected.unbind(0)):
+            # zero initial state: no recurrent product, no forget term
+            gates = inputs if step == 0 else torch.baddbmm(inputs, h, self.weight_hh)
+            i_f, g, o = gates.split([2 * hidden, hidden, hidden], dim=-1)
+            i, f = torch.sigmoid(i_f).chunk(2, dim=-1)  # input and forget gates
+            g, o = torch.tanh(g), torch.sigmoid(o)
             c = i * g if step == 0 else f * c + i * g
             h = o * torch.tanh(c)
             states.append(h)
