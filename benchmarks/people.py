@@ -66,16 +66,16 @@ horizon in the session):
 - ``fit s``: wall time of the fit (with the references, their choice too), mean over folds.
 
 Run: ``OMP_NUM_THREADS=1 python benchmarks/people.py`` runs everything at full size: 20 persons,
-5 folds, the GMoE to its own early stopping (up to 40 epochs). That is many hours on 2 cores (one
-epoch of the default GMoE on 2 persons' sessions, 37,000 frames, took 48 s there, and its fit
-spends about 4 times one epoch outside training). Bounds: ``--persons N`` (the first N persons),
+5 folds, the GMoE to its own early stopping (up to 40 epochs). Each GMoE epoch trains on at most
+20,000 windows (``epoch_windows``): one took 18 s on the 2-core machine on 2 persons' sessions (37,000 frames),
+and ``benchmarks/bench_fit.py`` times a fit on all 20. Bounds: ``--persons N`` (the first N persons),
 ``--folds K``, ``--max-epochs E``, ``--settings``, ``--models``, ``--seed``; ``--csv PATH`` saves
 the rows.
 
 A small configuration: ``OMP_NUM_THREADS=1 python benchmarks/people.py --persons 4 --folds 2
 --max-epochs 2`` (two folds of 2 persons; ``sessions``: 4 first sessions, 4 second ones) took
-947 s (16 minutes) on the shared 2-core machine (load about 4), 650 s of it the three GMoE
-fits with their forecasts and backtests. ``--persons 8 --folds 2 --max-epochs 3`` fits on 4
+1,140 s (19 minutes) on the shared 2-core machine (load 4 to 5); the GMoE's fits took 137 s
+(the mean of the two folds) and 199 s (the sessions). ``--persons 8 --folds 2 --max-epochs 3`` fits on 4
 persons (72,000 frames) each time: about 30 minutes there, by the small run's fit times (not
 measured).
 """
