@@ -2,7 +2,7 @@
 
 Prints each figure beside the reference of issue #2:
 
-- one training epoch over 8,000 windows at batch 32 (target: at most 5 s; references measured on
+- one training epoch over 8,000 windows at each model's batch size (target: at most 5 s; references measured on
   this machine class: a plain PyTorch port with a Python loop over 4 experts 8.0 s, the same
   network in Keras 9.1 s);
 - ``predict`` + ``predict_proba`` on a single 5-frame window through the public API (target: at
@@ -53,7 +53,7 @@ def main():
     for name, params in (("GMoE (default)", {}), ("GMoE (PAPER_GMOE)", PAPER_GMOE)):
         seconds, gmoe = epoch_seconds(GMoERegressorClassifier, X, y, **params)
         print(f"{name} ({gmoe.n_parameters_ / 1e6:.2f} M trainable parameters) epoch over 8,000 "
-              f"windows, batch 32: {seconds:.2f} s   [target <= 5 s; the paper network 6.1 s "
+              f"windows, batch {gmoe.batch_size}: {seconds:.2f} s   [target <= 5 s; the paper network 6.1 s "
               f"before; plain PyTorch port 8.0 s, Keras 9.1 s]")
         latency = single_window_ms(gmoe, X)
         print(f"{name} predict + predict_proba, one {gmoe.window}-frame window: {latency:.2f} ms   "

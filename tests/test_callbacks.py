@@ -95,8 +95,8 @@ def test_the_gate_is_that_of_the_epoch_of_the_best_validation_actions(recording,
     validation action loss, here another epoch."""
     X, y = recording
     gates = _GateAtEachEpoch()
-    est = small("gmoe", window=3, max_epochs=5, uncertainty=False, gate_lr=1e-3,  # the epochs differ
-                callbacks=[("gates", gates)]).fit(X, y)
+    est = small("gmoe", window=3, max_epochs=5, uncertainty=False, gate_lr=1e-3, batch_size=32,
+                lr=1e-4, ema_decay=0.995, callbacks=[("gates", gates)]).fit(X, y)  # the epochs differ
     stopping = dict(est.callbacks_)["early_stopping"]
     action_loss = est.history_[:, "valid_action_loss"]
     assert stopping.gate_epoch_ == 1 + int(np.argmin(action_loss)) != est.best_epoch()
