@@ -20,21 +20,24 @@ from typing import NamedTuple, Optional
 import torch
 from torch import nn
 
-__all__ = ["GMoENetwork", "Gate", "Experts", "LinearPath", "Forecast", "LSTMNetwork", "GuidedLoss",
+__all__ = ["GMoENetwork", "Gate", "ClassifierGate", "Experts", "LinearPath", "Forecast", "LSTMNetwork", "GuidedLoss",
            "input_window", "mixture_moments", "spread_variance"]
 
 
-def input_window(window, linear_window=None):
+def input_window(window, linear_window=None, gate_window=None):
     """Frames a forecast reads: the gate's and the experts' ``window``, or the longer window of
-    the linear path (``linear_window``; None without a linear path).
+    the linear path (``linear_window``; None without a linear path) or of a classifier gate
+    (``gate_window``; None without one).
 
     Examples
     --------
     >>> from sklearn_gmoe.network import input_window
     >>> input_window(3), input_window(3, linear_window=15), input_window(5, linear_window=3)
     (3, 15, 5)
+    >>> input_window(3, linear_window=15, gate_window=25)
+    25
     """
-    return window if linear_window is None else max(window, linear_window)
+    return max(w for w in (window, linear_window, gate_window) if w is not None)
 
 
 class _LSTM(nn.Module):
@@ -244,6 +247,36 @@ class Gate(nn.Module):
         return [tuple(layer) for layer in layers], None if self.linear is None else _transposed(self.linear)
 
 
+class ClassifierGate(nn.Module):
+    """The action model of a :class:`GMoENetwork` fitted outside the network (the estimator's
+    ``gate``, a scikit-learn classifier): the log-weights of the experts at each horizon step
+    from the action log-probabilities that come with each window.
+
+    Those log-probabilities are an input, precomputed per window like the linear paths' fits:
+    columns of the window's last frame after its ``n_channels`` channels, ``horizon *
+    n_classes`` of them, step by step. Each action's probability is split evenly among its
+    experts. The gate has no parameters: the network neither trains nor corrects it.
+
+    Parameters
+    ----------
+    n_channels, horizon, n_classes, experts_per_action : int
+        As in :class:`GMoENetwork`.
+    """
+
+    def __init__(self, n_channels, horizon, n_classes, experts_per_action):
+        super().__init__()
+        self.n_channels, self.horizon = n_channels, horizon
+        self.n_classes, self.experts_per_action = n_classes, experts_per_action
+
+    def forward(self, x):
+        """Log-weights of the experts ``(batch, horizon, experts)`` from the windows ``x``,
+        ``(batch, frames, channels + horizon * classes)``."""
+        log_proba = x[:, -1, self.n_channels :].reshape(x.shape[0], self.horizon, self.n_classes)
+        log_proba = torch.log_softmax(log_proba, dim=-1)  # sums to 1 whatever the input's floor
+        k = self.experts_per_action
+        return log_proba if k == 1 else log_proba.repeat_interleave(k, dim=-1) - math.log(k)
+
+
 class Experts(nn.Module):
     """The experts of a :class:`GMoENetwork`: one LSTM each over the last ``window`` frames,
     whose last state (batch normalized) feeds a dense head to the forecast of every horizon
@@ -267,7 +300,7 @@ class Experts(nn.Module):
 
     def __init__(self, n_channels, window, horizon, n_experts, n_targets, hidden, zero, spread):
         super().__init__()
-        self.window = window
+        self.window, self.n_channels = window, n_channels
         self.shape = (n_experts, horizon, n_targets)
         self.lstm = _LSTM(n_channels, hidden, n_experts)
         self.norm = _ExpertBatchNorm(n_experts, hidden)
@@ -278,8 +311,9 @@ class Experts(nn.Module):
 
     def states(self, x):
         """The normalized last LSTM states ``(experts, batch, hidden)`` of the windows ``x``,
-        ``(batch, frames, channels)``, of which the experts read the last ``window`` frames."""
-        return self.norm(self.lstm(x[:, -self.window :])[:, :, -1])
+        ``(batch, frames, channels)``, of which the experts read the last ``window`` frames (and
+        the first ``n_channels`` channels: a classifier gate's inputs follow them)."""
+        return self.norm(self.lstm(x[:, -self.window :, : self.n_channels])[:, :, -1])
 
     def _reshape(self, out):  # (experts, batch, horizon * targets) -> (experts, batch, horizon, targets)
         experts, horizon, targets = self.shape
@@ -358,14 +392,16 @@ class LinearPath(nn.Linear):
     def __init__(self, n_channels, window, horizon, n_targets):
         super().__init__(window * n_channels, horizon * n_targets)
         self.window, self.horizon, self.n_targets = window, horizon, n_targets
+        self.n_channels = n_channels
         nn.init.zeros_(self.weight)
         nn.init.zeros_(self.bias)
 
     def forecast(self, x):
         """The path's change ``(batch, horizon, targets)`` from the windows ``x``, ``(batch,
-        frames, channels)``, of which it reads the last ``window`` frames, in the dtype of
-        ``x`` (float64 where the estimator computes in it)."""
-        flat = x[:, -self.window :].flatten(1)
+        frames, channels)``, of which it reads the last ``window`` frames (and the first
+        ``n_channels`` channels), in the dtype of ``x`` (float64 where the estimator computes in
+        it)."""
+        flat = x[:, -self.window :, : self.n_channels].flatten(1)
         if x.dtype == self.weight.dtype:
             out = self(flat)
         else:
@@ -450,6 +486,11 @@ class GMoENetwork(nn.Module):
         Add the gate's linear path (see above), initialized at zero.
     spread : {"laplace", "gaussian"} or None, default=None
         The distribution of each expert's forecast (see above); None: no spread (the paper).
+    classifier_gate : bool, default=False
+        The gate is a :class:`ClassifierGate`: the action log-probabilities of a classifier
+        fitted outside the network come with each window, as ``horizon * n_classes`` columns
+        of its last frame after the ``n_channels`` channels; ``gate_hidden``, ``dropout`` and
+        ``linear_gate`` then play no part.
     """
 
     def __init__(
@@ -469,6 +510,7 @@ class GMoENetwork(nn.Module):
         linear_gate=False,
         spread=None,
         linear_window=None,
+        classifier_gate=False,
     ):
         super().__init__()
         if spread not in (None, "laplace", "gaussian"):
@@ -489,7 +531,10 @@ class GMoENetwork(nn.Module):
                 raise ValueError("a residual GMoENetwork needs the n_targets target_indices")
             self.register_buffer("target_indices", torch.as_tensor(target_indices, dtype=torch.int64))
         # Built in this order, the parts draw their initial weights as the network always has.
-        self.gate = Gate(n_channels, window, horizon, n_experts, gate_hidden, dropout, linear_gate)
+        if classifier_gate:
+            self.gate = ClassifierGate(n_channels, horizon, n_classes, experts_per_action)
+        else:
+            self.gate = Gate(n_channels, window, horizon, n_experts, gate_hidden, dropout, linear_gate)
         # An untrained residual network forecasts zero velocity.
         self.experts = Experts(n_channels, window, horizon, n_experts, n_targets, expert_hidden,
                                zero=residual, spread=spread is not None)

@@ -17,8 +17,8 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .channels import CHANNELS, PAPER_TARGETS, WRENCHES
 from .validation import check_groups
 
-__all__ = ["SlidingWindows", "BodyWeightNormalizer", "forecast_windows", "segment_starts",
-           "recording_numbers", "split_pipeline"]
+__all__ = ["SlidingWindows", "BodyWeightNormalizer", "WindowSummary", "forecast_windows",
+           "segment_starts", "recording_numbers", "split_pipeline"]
 
 
 def forecast_windows(n_frames, groups, window, horizon, what="X"):
@@ -172,6 +172,58 @@ def recording_numbers(groups, n_frames):
     """
     starts, _ = segment_starts(n_frames, groups)
     return np.cumsum(starts == np.arange(n_frames)) - 1
+
+
+class WindowSummary(TransformerMixin, BaseEstimator):
+    """Summarize flattened windows of frames: per channel the mean, standard deviation,
+    minimum, maximum and last value over the window's frames.
+
+    Made for a classifier ``gate`` of :class:`~sklearn_gmoe.GMoERegressorClassifier`, which
+    reads windows flattened frame by frame, oldest first: ``make_pipeline(WindowSummary(n),
+    ExtraTreesClassifier())``. A long window (``gate_window=25``) summarized has ``5 *
+    n_channels`` features whatever its length.
+
+    Parameters
+    ----------
+    n_channels : int
+        Channels per frame; a row of X holds ``frames * n_channels`` values.
+
+    Attributes
+    ----------
+    n_features_in_ : int
+        Values per row seen in :meth:`fit`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_gmoe.preprocessing import WindowSummary
+    >>> windows = np.array([[0.0, 10.0, 2.0, 30.0]])  # 2 frames of 2 channels
+    >>> WindowSummary(2).fit_transform(windows).tolist()
+    [[1.0, 20.0, 1.0, 10.0, 0.0, 10.0, 2.0, 30.0, 2.0, 30.0]]
+    """
+
+    _parameter_constraints = {"n_channels": [Interval(numbers.Integral, 1, None, closed="left")]}
+
+    def __init__(self, n_channels):
+        self.n_channels = n_channels
+
+    def fit(self, X, y=None):
+        """Check that a row of X is whole frames of ``n_channels``."""
+        self._validate_params()
+        X = validate_data(self, X, reset=True)
+        if X.shape[1] % self.n_channels:
+            raise ValueError(f"X has {X.shape[1]} values per row, not whole frames of "
+                             f"n_channels={self.n_channels}.")
+        return self
+
+    def transform(self, X):
+        """The summaries ``(n, 5 * n_channels)``: means, standard deviations, minima, maxima,
+        last values, each block channel by channel."""
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False)
+        frames = X.reshape(len(X), -1, self.n_channels)
+        return np.concatenate([frames.mean(1), frames.std(1), frames.min(1), frames.max(1),
+                               frames[:, -1]], axis=1)
 
 
 class SlidingWindows(TransformerMixin, BaseEstimator):

@@ -6,13 +6,14 @@ import pytest
 from sklearn.utils.estimator_checks import check_estimator
 
 from sklearn_gmoe.channels import CHANNELS, WRENCHES
-from sklearn_gmoe.preprocessing import BodyWeightNormalizer, SlidingWindows, segment_starts
+from sklearn_gmoe.preprocessing import BodyWeightNormalizer, SlidingWindows, WindowSummary, segment_starts
 
 
 @pytest.mark.parametrize(
     "estimator",
-    [SlidingWindows(), SlidingWindows(window=3, direction="future"), BodyWeightNormalizer(columns=[0])],
-    ids=["past", "future", "bodyweight"],
+    [SlidingWindows(), SlidingWindows(window=3, direction="future"), BodyWeightNormalizer(columns=[0]),
+     WindowSummary(1)],
+    ids=["past", "future", "bodyweight", "summary"],
 )
 def test_sklearn_checks(estimator):
     expected = {}
