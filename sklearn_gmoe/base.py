@@ -402,6 +402,8 @@ class ForecastNet(NeuralNet):
                               f"validation_fraction={self.validation_fraction}, "
                               f"{int(part.sum())} of {n_frames} frames)")
 
+        Xs = self._fit_gate(Xs, codes[future_rows], past_rows, train, valid, recording)
+
         def dataset(mask):
             actions, motion = self._targets(Xs, codes, future_rows, mask)
             return WindowDataset(Xs[past_rows[mask]], actions, motion, recordings=recording[mask])
@@ -493,6 +495,18 @@ class ForecastNet(NeuralNet):
         check_is_fitted(self)
         return best_epoch(self.history_, self.monitor)
 
+    def _fit_gate(self, Xs, actions, past_rows, train, valid, recording):
+        """Fit an action model outside the network on the standardized frames ``Xs``, each
+        frame's future ``actions`` (codes) and window rows, the ``train`` and ``valid`` masks
+        of the frames and their ``recording``; return the network's input per frame: ``Xs``
+        here (see :meth:`_gate_inputs`)."""
+        return Xs
+
+    def _gate_inputs(self, Xs, rows):
+        """The network's input per frame from the standardized frames ``Xs`` and the rows of
+        each frame's window: ``Xs`` here (a classifier gate adds its log-probabilities)."""
+        return Xs
+
     def _initialize_from_data(self, train, valid):
         """Set what the network computes in closed form from the training and validation
         datasets (``valid`` may be None) before training (nothing here)."""
@@ -509,7 +523,7 @@ class ForecastNet(NeuralNet):
         Xs, weight = units.to_inputs(check_frames(self, X, reset=False))
         groups = check_groups(groups, len(Xs))
         rows, _ = SlidingWindows(self._input_window()).window_indices(len(Xs), groups)
-        return Xs, units, weight, rows
+        return self._gate_inputs(Xs, rows), units, weight, rows
 
     def _check_frame_rate(self, X):
         """Warn where X's time index gives a rate other than the one the model was trained at
@@ -737,6 +751,7 @@ class ForecastNet(NeuralNet):
                 stacklevel=2,
             )
         past_rows, future_rows, samples = self._samples(len(Xs), groups)
+        Xs = self._gate_inputs(Xs, past_rows)
         # Sums per horizon step, chunk by chunk: memory bounded by a chunk, not the recording.
         sums = None
         frames = np.flatnonzero(samples)

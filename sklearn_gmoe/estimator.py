@@ -11,16 +11,20 @@ import numbers
 
 import numpy as np
 import torch
+from sklearn.base import clone
+from sklearn.multioutput import MultiOutputClassifier
+from sklearn.utils import get_tags
 from sklearn.utils._param_validation import Interval, StrOptions
 
 from .base import ForecastNet
 from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features, ridge_fold_errors
 from .preprocessing import forecast_windows
 from .network import GMoENetwork, LSTMNetwork, input_window
-from .windows import WindowDataset
+from .windows import PREDICT_CHUNK, WindowDataset
 from .uncertainty import SPREAD_BATCH, SPREAD_LR, calibrate, fit_spread, initialize_spread
 
-__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "LINEAR_WINDOWS"]
+__all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "LINEAR_WINDOWS",
+           "GATE_WINDOWS", "GATE_FOLDS"]
 
 #: The longer windows ``linear_window="auto"`` tries for the linear path, beside ``window``,
 #: when held-out recordings can judge them: up to 0.6 s at 25 Hz.
@@ -29,6 +33,16 @@ LINEAR_WINDOWS = (5, 10, 15)
 # ``Cs="auto"``: the gate's inverse penalties tried on one recording's time tail, and the one
 # used with validation by recordings (see the parameter).
 _TIME_CS, _RECORDINGS_CS = (0.01, 0.1, 1.0), (0.1,)
+
+#: Most training windows a classifier ``gate`` is fitted on: where there are more, every k-th
+#: (k the smallest that keeps at most this many), which bounds its memory and fitting time.
+GATE_WINDOWS = 20000
+#: Contiguous time blocks of the training windows that a classifier ``gate``'s out-of-fold
+#: probabilities leave out in turn when ``fit`` gets a single recording.
+GATE_FOLDS = 5
+# A classifier gate's probabilities are floored at this before their logarithm (a KNeighbors
+# vote of 0 would otherwise be an infinite loss).
+_GATE_FLOOR = 1e-7
 
 
 _COMMON_PARAMETERS = """
@@ -213,6 +227,36 @@ class GMoERegressorClassifier(ForecastNet):
         LSTM units of each expert (its last state goes through BatchNorm and a dense layer).
     dropout : float, default=0.4
         Dropout rate of the gate.
+    gate : "network" or classifier, default="network"
+        The action model, which gives the experts their weights. "network": the gate network
+        of the paper (``gate_hidden``, ``dropout``, ``linear_gate``, ``gate_lr``), trained with
+        the experts. A scikit-learn classifier with ``predict_proba`` (``KNeighborsClassifier(15)``,
+        ``ExtraTreesClassifier()``, a Pipeline, e.g. with
+        :class:`~sklearn_gmoe.preprocessing.WindowSummary`): a clone of it is fitted, before the
+        network trains, on the training windows (the last ``gate_window`` standardized frames,
+        flattened frame by frame, oldest first) and the action at every horizon step, as one
+        multi-output fit where the classifier supports it, else through
+        :class:`~sklearn.multioutput.MultiOutputClassifier`; at most :data:`GATE_WINDOWS`
+        windows (every k-th). Its probabilities (floored at 1e-7, columns in ``classes_``
+        order even where its training windows lack an action) are those of
+        :meth:`predict_proba` and :meth:`predict_action_proba` and the mixture's weights, each
+        action's split evenly among its ``experts_per_action`` experts; the gate network's
+        parameters then play no part, nor does anything correct the classifier. The experts
+        train on out-of-fold probabilities, as prediction will see them: those of each
+        recording's training windows from a classifier fitted without that recording (with a
+        single recording, without each of :data:`GATE_FOLDS` contiguous time blocks); the
+        validation part's from the classifier fitted on all training windows, the one kept
+        (``gate_classifier_``). Its parameters are reached as ``gate__<name>``
+        (``gate__n_neighbors`` in a grid search). A model file stores the classifier's
+        parameters and training windows and fits it again when loaded (the same classifier
+        for a deterministic one, or one with an int ``random_state``); the ONNX export
+        refuses it.
+    gate_window : int or None, default=None
+        Frames a classifier ``gate`` reads; None: ``window``. The network's input (and the
+        frames the online predictor keeps) is then the longest of ``window``, the linear
+        path's and this (``input_window_``). Ignored by ``gate="network"``. On real people, extra
+        trees on the summaries of the last 25 frames told the next action better than on the
+        last 3 raw frames (0.661 against 0.597).
     residual : bool, default=True
         The experts forecast the change of each target channel from the last frame of the
         window; their output layers start at zero, so that before training the forecast is
@@ -301,6 +345,12 @@ class GMoERegressorClassifier(ForecastNet):
     gate_C_ : ndarray of shape (horizon,) or None
         Inverse penalty chosen for the gate's linear path at each horizon step (None without
         one).
+    gate_classifier_ : classifier or None
+        The fitted classifier ``gate`` (None with ``gate="network"``).
+    gate_windows_, gate_actions_ : ndarray or None
+        What ``gate_classifier_`` was fitted on: the flattened windows it reads and their
+        action codes (indices in ``classes_``) at each horizon step (None with
+        ``gate="network"``).
     std_scale_ : ndarray of shape (horizon,) or None
         With ``uncertainty``: the factor of the mixture's standard deviation at each horizon
         step that makes it the root mean square of the standardized errors on the validation
@@ -338,10 +388,23 @@ class GMoERegressorClassifier(ForecastNet):
     (1500, 4)
     >>> list(est.classes_)
     ['none', 'rotating', 'standing', 'walking']
+
+    A classifier as the action model, reading the summaries of the last 10 frames:
+
+    >>> from sklearn.ensemble import ExtraTreesClassifier
+    >>> from sklearn.pipeline import make_pipeline
+    >>> from sklearn_gmoe.preprocessing import WindowSummary
+    >>> gate = make_pipeline(WindowSummary(X.shape[1]), ExtraTreesClassifier(20, random_state=0))
+    >>> est = GMoERegressorClassifier(horizon=10, targets=["l_shoe_fz", "r_shoe_fz"], gate=gate,
+    ...                               gate_window=10, max_epochs=2, random_state=0).fit(X, y)
+    >>> est.predict_proba(X).shape, est.input_window_
+    ((1500, 4), 10)
     """
 
     _parameter_constraints = {
         **ForecastNet._parameter_constraints,
+        "gate": "no_validation",  # _check_params, in words of its own
+        "gate_window": [Interval(numbers.Integral, 1, None, closed="left"), None],
         "experts_per_action": [Interval(numbers.Integral, 1, None, closed="left")],
         "gate_hidden": [tuple, list],
         "expert_hidden": [Interval(numbers.Integral, 1, None, closed="left")],
@@ -374,6 +437,8 @@ class GMoERegressorClassifier(ForecastNet):
         gate_hidden=(1024, 512),
         expert_hidden=78,
         dropout=0.4,
+        gate="network",
+        gate_window=None,
         residual=True,
         linear_path="ridge",
         alphas=(3e3, 1e4, 3e4, 1e5),
@@ -429,6 +494,8 @@ class GMoERegressorClassifier(ForecastNet):
         self.gate_hidden = gate_hidden
         self.expert_hidden = expert_hidden
         self.dropout = dropout
+        self.gate = gate
+        self.gate_window = gate_window
         self.residual = residual
         self.linear_path = linear_path
         self.alphas = alphas
@@ -455,6 +522,14 @@ class GMoERegressorClassifier(ForecastNet):
 
     def _check_params(self):
         super()._check_params()
+        if isinstance(self.gate, str) or not hasattr(self.gate, "predict_proba"):
+            if not (isinstance(self.gate, str) and self.gate == "network"):
+                what = (f"{self.gate!r}" if isinstance(self.gate, str)
+                        else f"{type(self.gate).__name__}, which has no predict_proba")
+                raise ValueError(
+                    f"gate must be \"network\" (the gate network) or a scikit-learn classifier "
+                    f"with predict_proba (KNeighborsClassifier(15), ExtraTreesClassifier(), a "
+                    f"Pipeline ending in one); got {what}.")
         if self.linear_path is not None and not self.residual:
             raise ValueError(
                 f"linear_path={self.linear_path!r} forecasts the change from the last frame: it "
@@ -479,14 +554,118 @@ class GMoERegressorClassifier(ForecastNet):
             "linear": self.linear_path is not None,
             "linear_gate": self.linear_gate is not None,
             "linear_window": self._linear_window(),
+            "classifier_gate": self._classifier_gate(),
         }
+
+    def _classifier_gate(self):
+        """Whether the action model is a classifier (``gate``) rather than the gate network."""
+        return not (isinstance(self.gate, str) and self.gate == "network")
+
+    def _gate_window(self):
+        return self.window if self.gate_window is None else self.gate_window
+
+    def set_params(self, **params):
+        """Set parameters; ``gate__<name>`` sets those of a classifier ``gate`` (skorch would
+        keep them as parameters of a component of its own)."""
+        nested = {key: params.pop(key) for key in list(params) if key.startswith("gate__")}
+        super().set_params(**params)
+        if nested:
+            if not hasattr(self.gate, "set_params"):
+                raise ValueError(f"{sorted(nested)} set parameters of a classifier gate, but "
+                                 f"gate={self.gate!r}.")
+            self.gate.set_params(**{key[len("gate__") :]: value for key, value in nested.items()})
+        return self
 
     def _linear_window(self):
         """``linear_window_``; ``window`` before a fit (and for model files saved before it)."""
         return getattr(self, "linear_window_", self.window)
 
     def _input_window(self):
-        return input_window(self.window, self._linear_window() if self.linear_path is not None else None)
+        return input_window(self.window, self._linear_window() if self.linear_path is not None else None,
+                            self._gate_window() if self._classifier_gate() else None)
+
+    # ------------------------------------------------------------------ classifier gate
+    def _gate_features(self, windows):
+        """What a classifier gate reads of ``windows`` ``(n, frames, channels)``: the channels
+        of the last ``gate_window`` frames, flattened frame by frame, oldest first."""
+        windows = windows[:, -self._gate_window() :, : self.n_features_in_]
+        return windows.reshape(len(windows), -1)
+
+    def _fit_gate_classifier(self, features, actions):
+        """A clone of ``gate`` fitted on ``features`` and their ``actions`` ``(n, horizon)``:
+        one multi-output fit where the classifier supports it."""
+        classifier = clone(self.gate)
+        if actions.shape[1] == 1:
+            return classifier.fit(features, actions[:, 0])
+        if not get_tags(classifier).target_tags.multi_output:
+            classifier = MultiOutputClassifier(classifier)
+        return classifier.fit(features, actions)
+
+    def _gate_log_proba(self, classifier, features):
+        """The action log-probabilities ``(n, horizon, n_classes)``, float32, of a fitted
+        gate ``classifier`` on ``features``, columns in ``classes_`` order (an action its
+        training windows lacked: the floor)."""
+        proba, classes = classifier.predict_proba(features), classifier.classes_
+        if not isinstance(proba, list):  # one horizon step
+            proba, classes = [proba], [classes]
+        out = np.zeros((len(features), self.horizon, len(self.classes_)))
+        for step, (step_proba, step_classes) in enumerate(zip(proba, classes)):
+            out[:, step, np.asarray(step_classes, dtype=np.int64)] = step_proba
+        return np.log(np.maximum(out, _GATE_FLOOR)).astype(np.float32)
+
+    def _gate_columns(self, classifier, Xs, rows):
+        """A classifier gate's log-probabilities of the windows ``Xs[rows]``, flattened
+        ``(len(rows), horizon * n_classes)``, :data:`PREDICT_CHUNK` windows at a time."""
+        out = np.empty((len(rows), self.horizon * len(self.classes_)), np.float32)
+        for start in range(0, len(rows), PREDICT_CHUNK):
+            part = rows[start : start + PREDICT_CHUNK]
+            out[start : start + len(part)] = self._gate_log_proba(
+                classifier, self._gate_features(Xs[part])).reshape(len(part), -1)
+        return out
+
+    def _gate_out_of_fold(self, Xs, actions, rows, folds, fitted):
+        """Out-of-fold log-probabilities of the windows ``Xs[rows]``: each fold's from a clone
+        of ``gate`` fitted on the windows of the other folds among those ``fitted``."""
+        out = np.empty((len(rows), self.horizon * len(self.classes_)), np.float32)
+        for fold in np.unique(folds):
+            held = folds == fold
+            train = fitted & ~held
+            classifier = self._fit_gate_classifier(self._gate_features(Xs[rows[train]]), actions[train])
+            out[held] = self._gate_columns(classifier, Xs, rows[held])
+        return out
+
+    def _fit_gate(self, Xs, actions, past_rows, train, valid, recording):
+        """With a classifier ``gate``: ``gate_classifier_`` fitted on (at most
+        :data:`GATE_WINDOWS` of) the training windows, and the network's input per frame, the
+        frames with their window's log-probabilities: out of fold for the training windows
+        (see the parameter), the fitted classifier's for the others."""
+        self.gate_classifier_ = self.gate_windows_ = self.gate_actions_ = None
+        if not self._classifier_gate():
+            return Xs
+        frames = np.flatnonzero(train)
+        fitted = np.zeros(len(frames), dtype=bool)
+        fitted[:: -(-len(frames) // GATE_WINDOWS)] = True
+        folds = recording[frames]
+        if len(np.unique(folds)) < 2:  # contiguous time blocks
+            folds = np.arange(len(frames)) * GATE_FOLDS // len(frames)
+        inputs = np.zeros((len(Xs), self.horizon * len(self.classes_)), np.float32)
+        inputs[frames] = self._gate_out_of_fold(Xs, actions[frames], past_rows[frames], folds, fitted)
+        self.gate_windows_ = self._gate_features(Xs[past_rows[frames[fitted]]])
+        self.gate_actions_ = actions[frames[fitted]]
+        self.gate_classifier_ = self._fit_gate_classifier(self.gate_windows_, self.gate_actions_)
+        others = np.flatnonzero(~train)
+        inputs[others] = self._gate_columns(self.gate_classifier_, Xs, past_rows[others])
+        return np.concatenate([Xs, inputs], axis=1)
+
+    def _gate_inputs(self, Xs, rows):
+        if not self._classifier_gate():
+            return Xs
+        return np.concatenate([Xs, self._gate_columns(self.gate_classifier_, Xs, rows)], axis=1)
+
+    def _gate_window_log_proba(self, window):
+        """The fitted classifier gate's action log-probabilities ``(1, horizon, n_classes)``
+        of one standardized ``window`` ``(1, frames, channels)`` (the online predictor's)."""
+        return self._gate_log_proba(self.gate_classifier_, self._gate_features(window))
 
     def _choose_window(self, Xs, groups, validation):
         """``linear_window_``: ``linear_window``, or "auto" resolved (see the parameter); a
@@ -529,7 +708,7 @@ class GMoERegressorClassifier(ForecastNet):
         """Optimizer arguments, the gate's parameters in a group of their own at ``gate_lr``."""
         named = list(named_parameters)
         args, kwargs = super().get_params_for_optimizer(prefix, named)
-        if prefix != "optimizer" or self.gate_lr is None:
+        if prefix != "optimizer" or self.gate_lr is None or self._classifier_gate():
             return args, kwargs
         gate = {id(param) for param in self.module_.gate.dense.parameters()}
         groups = []
@@ -574,7 +753,7 @@ class GMoERegressorClassifier(ForecastNet):
         if by_recording:
             folds = np.concatenate([train.recordings, valid.recordings])
             fitted_on = np.arange(len(folds)) < len(train)
-        if self.linear_gate is not None:
+        if self.linear_gate is not None and not self._classifier_gate():
             parts = [None if d is None else (d.windows[:, -self.window :].flatten(1), d.actions)
                      for d in (train, valid)]
             if by_recording:  # C leaving out each recording; the fit on the training part
@@ -593,7 +772,8 @@ class GMoERegressorClassifier(ForecastNet):
             targets = self.target_indices_
 
             def samples(dataset):  # the windows and future motion the network trains on
-                windows = dataset.windows.numpy()[:, -self._linear_window() :].astype(np.float64)
+                windows = dataset.windows.numpy()[:, -self._linear_window() :, : self.n_features_in_]
+                windows = windows.astype(np.float64)
                 return self._ridge_samples(windows, dataset.motion.numpy())
 
             if by_recording:
@@ -640,6 +820,7 @@ class GMoERegressorClassifier(ForecastNet):
 #: total loss (patience 5, improvements of 0.01). The paper's l1/l2 penalties of 1e-2 are left
 #: at 0 as in the estimators' defaults (they forecast worse; ``l1=1e-2, l2=1e-2`` adds them).
 PAPER_GMOE = {
+    "gate": "network",
     "window": 5,
     "horizon": 25,
     "b1": 1.0,

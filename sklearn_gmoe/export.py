@@ -113,9 +113,16 @@ def export_onnx(estimator, path, *, opset=17):
     >>> bool(np.allclose(motion[0], est.predict(X)[99], rtol=1e-4, atol=1e-4))
     True
     """
+    transformers, net = split_pipeline(estimator)
+    if getattr(net, "gate_classifier_", None) is not None:
+        raise ValueError(
+            f"Cannot export a model whose action model is a classifier (gate="
+            f"{type(net.gate).__name__}(...)): the ONNX model holds the network only, and "
+            f"the classifier gate runs outside it. Export a model fitted with gate=\"network\" "
+            f"(the default), or run this one in Python (sklearn_gmoe.online.OnlinePredictor)."
+        )
     import onnx  # the ``export`` extra
 
-    transformers, net = split_pipeline(estimator)
     steps = transformers.steps if transformers is not None else []
     name = next((n for n, step in steps if step not in (None, "passthrough")), None)
     if name is not None:

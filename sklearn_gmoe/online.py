@@ -195,8 +195,11 @@ class OnlinePredictor:
         self._channels_out = getattr(net, "feature_names_in_", None)
         self.classes, self.target_names = net.classes_, net.target_names_
         n_channels = net.n_features_in_
-        self._stepper = (GMoEStepper.build(net.module_, self.window, n_channels)
-                         or WindowStepper(net.module_, self.window, n_channels))
+        # a classifier gate runs on the current window each frame
+        gate = (net._gate_window_log_proba if getattr(net, "gate_classifier_", None) is not None
+                else None)
+        self._stepper = (GMoEStepper.build(net.module_, self.window, n_channels, gate)
+                         or WindowStepper(net.module_, self.window, n_channels, gate_log_proba=gate))
         self.adapter = fresh_adapter(adapt, AdaptiveIntervals, "adapt")
         self.forecast_adapter = fresh_adapter(adapt_forecast, AdaptiveForecast, "adapt_forecast")
         self._adapters = [a for a in (self.forecast_adapter, self.adapter) if a is not None]

@@ -66,6 +66,13 @@ TRUSTED = types.MappingProxyType({
     "sklearn.preprocessing._data.MinMaxScaler": "sklearn.preprocessing.MinMaxScaler",
     "sklearn.preprocessing._data.MaxAbsScaler": "sklearn.preprocessing.MaxAbsScaler",
     "sklearn.preprocessing._data.RobustScaler": "sklearn.preprocessing.RobustScaler",
+    # classifier gates (the parameter gate=, refitted on load) and what their Pipelines hold
+    "sklearn.neighbors._classification.KNeighborsClassifier": "sklearn.neighbors.KNeighborsClassifier",
+    "sklearn.ensemble._forest.ExtraTreesClassifier": "sklearn.ensemble.ExtraTreesClassifier",
+    "sklearn.ensemble._forest.RandomForestClassifier": "sklearn.ensemble.RandomForestClassifier",
+    "sklearn.linear_model._logistic.LogisticRegression": "sklearn.linear_model.LogisticRegression",
+    "sklearn.pipeline.Pipeline": "sklearn.pipeline.Pipeline",
+    "sklearn_gmoe.preprocessing.WindowSummary": "sklearn_gmoe.preprocessing.WindowSummary",
     # optimizers (the parameter optimizer=)
     "torch.optim.adam.Adam": "torch.optim.Adam",
     "torch.optim.adamw.AdamW": "torch.optim.AdamW",
@@ -205,6 +212,11 @@ def _encode(value, what, tensors, key):
                     "shape": list(value.shape), "dtype": value.dtype.str if value.dtype.kind == "U" else "O"}
     if isinstance(value, type) and _class_name(value).startswith(_PACKAGES):
         return {"__class__": _class_name(value)}
+    if isinstance(value, BaseEstimator) and _class_name(type(value)).startswith(("sklearn.", "sklearn_gmoe.")):
+        # an estimator as a parameter (a classifier gate): its class and parameters, not fitted
+        return {"__estimator__": _class_name(type(value)),
+                "params": {k: _encode(v, what, tensors, f"{key}.{k}")
+                           for k, v in value.get_params(deep=False).items()}}
     raise ValueError(f"cannot save {what}: {type(value).__name__} values have no safe file format "
                      f"(set it to a plain value, or use joblib for files you trust).")
 
@@ -225,6 +237,12 @@ def _decode(value, tensors, path, names):
         return np.array(value["__objects__"], dtype=dtype).reshape(value["shape"])
     if "__class__" in value:  # a class (optimizer=, module=, ...) or a trusted function
         return _named(value["__class__"], path, names)
+    if "__estimator__" in value:  # an unfitted scikit-learn estimator (gate=)
+        cls = _named(value["__estimator__"], path, names)
+        if not (isinstance(cls, type) and issubclass(cls, BaseEstimator)):
+            raise ValueError(f"{path}: names {value['__estimator__']!r} as an estimator, but it "
+                             f"is not a scikit-learn estimator.")
+        return cls(**{k: _decode(v, tensors, path, names) for k, v in value["params"].items()})
     raise ValueError(f"{path}: unreadable value in the file's header")
 
 
@@ -259,8 +277,9 @@ def _encode_transformer(step, name, tensors):
 #: optimizer state are stored on their own.
 _SKORCH_STATE = ("prefixes_", "cuda_dependent_attributes_", "init_context_", "initialized_",
                  "virtual_params_")
-#: The estimators' fitted attributes stored in parts of their own in the header.
-_STORED_APART = ("history_", "scaler_", "normalizer_")
+#: The estimators' fitted attributes stored in parts of their own in the header, or rebuilt on
+#: load (a classifier gate: fitted again on ``gate_windows_``, which the file holds).
+_STORED_APART = ("history_", "scaler_", "normalizer_", "gate_classifier_")
 
 
 def _not_fitted_state(est):
@@ -351,6 +370,10 @@ def _decode_estimator(header, name, tensors, path, names, device=None):
     normalizer = header.get("normalizer")  # files written before body_mass have none
     est.normalizer_ = (None if normalizer is None
                        else _decode_transformer(normalizer, tensors, path, names))
+    if getattr(est, "gate_windows_", None) is not None:  # a classifier gate, fitted again
+        est.gate_classifier_ = est._fit_gate_classifier(est.gate_windows_, est.gate_actions_)
+    elif hasattr(est, "gate_windows_"):
+        est.gate_classifier_ = None
     est.initialize()
     prefix = f"{name}/module/"
     state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}

@@ -14,7 +14,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import torch
 
-from .network import GMoENetwork
+from .network import ClassifierGate, GMoENetwork
 
 __all__ = ["WindowStepper", "GMoEStepper"]
 
@@ -28,11 +28,17 @@ class WindowStepper:
     numpy does the small element-wise work (less overhead per call), torch the matrix products.
     The ring buffer is on the CPU; each window goes to ``device`` (None: that of the module's
     parameters, where the estimator fitted it) and the outputs come back.
+
+    A network with a :class:`~sklearn_gmoe.network.ClassifierGate` needs ``gate_log_proba``:
+    the classifier's action log-probabilities ``(1, horizon, n_classes)`` of the window
+    ``(1, window, n_channels)``, called each frame; they go to the network with the window, as
+    in the estimator's batch predictions.
     """
 
-    def __init__(self, module, window, n_channels, device=None):
+    def __init__(self, module, window, n_channels, device=None, gate_log_proba=None):
         self.window = window
         self.module = module
+        self.gate_log_proba = gate_log_proba
         if device is None:
             device = next(module.parameters(), torch.empty(0)).device
         self.device = torch.device(device)
@@ -69,8 +75,11 @@ class WindowStepper:
 
     def _forward(self, start):
         self.module.eval()
-        window = self.frames[None, start : start + self.window].to(self.device)
-        out = self.module(window)
+        window = self.frames[None, start : start + self.window]
+        if self.gate_log_proba is not None:  # the classifier's columns, on the last frame
+            columns = torch.from_numpy(self.gate_log_proba(window.numpy())).reshape(1, 1, -1)
+            window = torch.cat([window, columns.expand(1, self.window, -1)], dim=-1)
+        out = self.module(window.to(self.device))
         variance = None if out.variance is None else out.variance[0].cpu().numpy()
         return out.log_proba[0].exp().cpu().numpy(), out.motion[0].cpu().numpy(), variance
 
@@ -103,19 +112,28 @@ class GMoEStepper(WindowStepper):
     The folded forms and the buffers are on the CPU, whatever the network's device (a network
     fitted on a GPU steps on the CPU, with the same weights).
 
+    A :class:`~sklearn_gmoe.network.ClassifierGate` is the classifier itself, called each
+    frame on the current window (``gate_log_proba``, as in :class:`WindowStepper`), its
+    probabilities split evenly among each action's experts.
+
     :meth:`build` returns None for a network it does not know, or whose gate has no folded
-    form, which then runs as it is (:class:`WindowStepper`).
+    form (or is a classifier without ``gate_log_proba``), which then runs as it is
+    (:class:`WindowStepper`).
     """
 
     @classmethod
-    def build(cls, module, window, n_channels):
+    def build(cls, module, window, n_channels, gate_log_proba=None):
         if type(module) is not GMoENetwork:
             return None
+        if isinstance(module.gate, ClassifierGate):
+            if gate_log_proba is None:
+                return None
+            return cls(module, window, n_channels, ((), None), gate_log_proba)
         gate = module.gate.fold()
         return None if gate is None else cls(module, window, n_channels, gate)
 
-    def __init__(self, module, window, n_channels, gate):
-        super().__init__(module, window, n_channels, device="cpu")
+    def __init__(self, module, window, n_channels, gate, gate_log_proba=None):
+        super().__init__(module, window, n_channels, device="cpu", gate_log_proba=gate_log_proba)
         # Each part's folded form (GMoENetwork's parts' fold), run below one frame at a time.
         self.gate, self.linear_gate = gate
         folded = module.experts.fold()
@@ -207,8 +225,15 @@ class GMoEStepper(WindowStepper):
         if fill:
             self.projections.copy_(slot.expand_as(self.projections))
 
-    def _forward(self, start):
-        # Gate: logits of the experts at each horizon step -> mixture weights and actions.
+    def _gate_weights(self, start):
+        """The experts' weights ``(horizon, experts)`` of the window starting at ring index
+        ``start``."""
+        if self.gate_log_proba is not None:  # the classifier, split evenly among the experts
+            log_proba = self.gate_log_proba(self._frames[None, start : start + self.window])
+            proba = torch.softmax(torch.from_numpy(log_proba[0]), dim=-1)
+            k = self.n_experts // self.n_classes
+            return (proba if k == 1 else proba.repeat_interleave(k, dim=-1) / k).numpy()
+        # The gate network: logits of the experts at each horizon step.
         x = self._windows[start]
         for (weight, bias, relu), out in zip(self.gate, self.gate_out):
             x = torch.addmm(bias, x, weight, out=out)
@@ -217,7 +242,11 @@ class GMoEStepper(WindowStepper):
         if self.linear_gate is not None:
             x += torch.addmm(self.linear_gate[1], self._windows[start], self.linear_gate[0],
                              out=self.gate_linear_out)
-        weights = torch.softmax(x.view(self.horizon, self.n_experts), dim=-1).numpy()
+        return torch.softmax(x.view(self.horizon, self.n_experts), dim=-1).numpy()
+
+    def _forward(self, start):
+        # Gate: mixture weights and actions.
+        weights = self._gate_weights(start)
         proba = weights
         if self.n_experts > self.n_classes:  # an action's probability is that of its experts
             proba = weights.reshape(self.horizon, self.n_classes, -1).sum(-1)

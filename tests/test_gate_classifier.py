@@ -1,0 +1,200 @@
+"""A scikit-learn classifier as the action model (``gate=``): fit, predictions, out-of-fold
+probabilities, parameters, model files, the online predictor and the export."""
+
+import os
+from copy import deepcopy
+
+import numpy as np
+import pytest
+import torch
+from sklearn.base import clone
+from sklearn.ensemble import ExtraTreesClassifier
+from sklearn.linear_model import LinearRegression
+from sklearn.model_selection import GridSearchCV
+from sklearn.neighbors import KNeighborsClassifier
+from sklearn.pipeline import make_pipeline
+
+from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier
+from sklearn_gmoe.datasets import make_recording
+from sklearn_gmoe.export import export_onnx
+from sklearn_gmoe.online import OnlinePredictor
+from sklearn_gmoe.persistence import load, save
+from sklearn_gmoe.preprocessing import WindowSummary, forecast_windows
+
+TINY = dict(gate_hidden=(16,), expert_hidden=8, window=3, horizon=4,
+            targets=["l_shoe_fz", "r_shoe_fz"], max_epochs=2, random_state=0)
+#: Declared up front: "jumping" is in no frame, so no classifier fit sees it.
+CLASSES = ["jumping", "rotating", "standing", "walking"]
+
+
+@pytest.fixture(scope="module")
+def recording():
+    return make_recording(duration=60.0, random_state=0)
+
+
+@pytest.fixture(scope="module")
+def knn_model(recording):
+    X, y = recording
+    return GMoERegressorClassifier(gate=KNeighborsClassifier(5), classes=CLASSES, **TINY).fit(X, y)
+
+
+@pytest.fixture(scope="module")
+def summary_model(recording):
+    """Extra trees on the summaries of 6 frames, two experts per action."""
+    X, y = recording
+    gate = make_pipeline(WindowSummary(X.shape[1]), ExtraTreesClassifier(10, random_state=0))
+    return GMoERegressorClassifier(gate=gate, gate_window=6, experts_per_action=2,
+                                   **TINY).fit(X, y)
+
+
+def _windows(est, X, frames):
+    """Each frame's last ``frames`` standardized frames, padded with the first, flattened
+    oldest first (written here from the definition, not by the estimator's code)."""
+    Xs = (X.to_numpy() - est.scaler_.mean_) / est.scaler_.scale_
+    rows = np.maximum(np.arange(len(Xs))[:, None] + np.arange(-frames + 1, 1), 0)
+    return Xs[rows].reshape(len(Xs), -1).astype(np.float32)
+
+
+def _classifier_proba(est, X, frames):
+    """``(n, horizon, classes)`` from the fitted classifier's own probabilities."""
+    proba = est.gate_classifier_.predict_proba(_windows(est, X, frames))
+    out = np.zeros((len(X), est.horizon, len(est.classes_)))
+    for step, (p, classes) in enumerate(zip(proba, est.gate_classifier_.classes_)):
+        out[:, step, classes] = p
+    return out
+
+
+def test_probabilities_are_the_classifiers(knn_model, recording):
+    X, _ = recording
+    proba = knn_model.predict_action_proba(X)
+    expected = _classifier_proba(knn_model, X, frames=3)
+    np.testing.assert_allclose(proba, expected, atol=1e-5)
+    np.testing.assert_allclose(knn_model.predict_proba(X), expected[:, 0], atol=1e-5)
+    # columns in classes_ order, the action no window had at (about) 0
+    assert list(knn_model.classes_) == CLASSES
+    assert proba[..., 0].max() < 1e-5
+    np.testing.assert_allclose(proba.sum(-1), 1.0, atol=1e-6)
+    assert knn_model.predict_action(X).shape == (len(X), 4)
+
+
+def test_classifier_weights_mix_the_experts(knn_model, recording):
+    """A classifier certain of one action gives that action's expert's forecast alone."""
+    X, _ = recording
+    est = deepcopy(knn_model)
+    windows = _windows(est, X, 3)
+    # certain of "standing" (code 2) at every horizon step
+    est.gate_classifier_ = KNeighborsClassifier(1).fit(windows[:2], [[2] * 4] * 2)
+    Xs = (X.to_numpy()[7:10] - est.scaler_.mean_) / est.scaler_.scale_
+    x = torch.as_tensor(Xs[None], dtype=torch.float32)
+    module = est.module_.eval()
+    with torch.no_grad():  # the experts alone, without any gate
+        experts = module.experts(module.experts.states(x)) + module.shared_forecast(x)
+    expected = est.units_.to_units(experts[2].numpy(), None)
+    np.testing.assert_allclose(est.predict(X.iloc[:10])[-1], expected[0], rtol=1e-4, atol=1e-3)
+    assert not np.allclose(est.predict(X.iloc[:10])[-1], knn_model.predict(X.iloc[:10])[-1])
+
+
+def test_gate_window_and_experts_per_action(summary_model, recording):
+    X, _ = recording
+    assert summary_model.input_window_ == 6
+    assert summary_model.gate_windows_.shape[1] == 6 * X.shape[1]
+    proba = summary_model.predict_action_proba(X)
+    np.testing.assert_allclose(proba, _classifier_proba(summary_model, X, frames=6), atol=1e-5)
+    # each action's probability split evenly between its two experts
+    Xs = (X.to_numpy()[:6] - summary_model.scaler_.mean_) / summary_model.scaler_.scale_
+    log_proba = np.log(np.maximum(proba[5], 1e-7)).reshape(1, -1)
+    window = np.concatenate([Xs, np.repeat(log_proba, 6, 0)], axis=1)
+    with torch.no_grad():
+        weights = summary_model.module_.gate(torch.as_tensor(window[None], dtype=torch.float32))
+    weights = weights.exp()[0].numpy().reshape(4, -1, 2)
+    np.testing.assert_allclose(weights[..., 0], weights[..., 1], atol=1e-6)
+    np.testing.assert_allclose(weights.sum(-1), proba[5], atol=1e-5)
+
+
+def test_window_summary():
+    windows = np.arange(12.0).reshape(1, 12)  # 3 frames of 4 channels
+    frames = windows.reshape(3, 4)
+    summary = WindowSummary(4).fit_transform(windows)
+    expected = np.concatenate([frames.mean(0), frames.std(0), frames[0], frames[2], frames[2]])
+    np.testing.assert_allclose(summary[0], expected)
+    with pytest.raises(ValueError, match="n_channels=5"):
+        WindowSummary(5).fit(windows)
+
+
+def _out_of_fold(est, Xs, actions, recording):
+    """The network's per-frame inputs after ``_fit_gate``: the classifier's columns."""
+    past, _, complete = forecast_windows(len(Xs), recording, est._input_window(), est.horizon, None)
+    inputs = est._fit_gate(Xs, actions, past, complete, np.zeros(len(Xs), bool), recording)
+    return inputs[:, Xs.shape[1] :], complete
+
+
+@pytest.mark.parametrize("n_recordings", [2, 1])
+def test_out_of_fold_probabilities_never_use_their_own_labels(n_recordings):
+    rng = np.random.default_rng(0)
+    n, horizon = 600, 3
+    Xs = rng.normal(size=(n, 4)).astype(np.float32)
+    actions = np.repeat(rng.integers(0, 3, size=(n // 20, 1)), 20, axis=0)[:, [0] * horizon]
+    recording = np.repeat(np.arange(2), n // 2) if n_recordings == 2 else np.zeros(n, int)
+    est = GMoERegressorClassifier(gate=KNeighborsClassifier(5), window=2, horizon=horizon)
+    est.n_features_in_, est.classes_ = 4, np.arange(3)
+    before, complete = _out_of_fold(est, Xs, actions, recording)
+    # the first recording (with one: the first time block) relabelled at random
+    first = recording == 0 if n_recordings == 2 else np.arange(n) < n // 5
+    relabelled = actions.copy()
+    relabelled[first] = rng.integers(0, 3, size=(first.sum(), horizon))
+    after, _ = _out_of_fold(est, Xs, relabelled, recording)
+    held = first & complete
+    np.testing.assert_array_equal(after[held], before[held])
+    # ... while the others' do change: their classifier learned the new labels
+    assert not np.array_equal(after[~first & complete], before[~first & complete])
+
+
+def test_invalid_gate_is_a_clear_error(recording):
+    X, y = recording
+    for gate, got in [("tree", "got 'tree'"), (LinearRegression(), "LinearRegression, which has no")]:
+        with pytest.raises(ValueError, match=f'gate must be "network" .* predict_proba.*{got}'):
+            GMoERegressorClassifier(gate=gate, **TINY).fit(X, y)
+
+
+def test_params_clone_and_grid_search(recording):
+    X, y = recording
+    est = GMoERegressorClassifier(gate=KNeighborsClassifier(5), **{**TINY, "max_epochs": 1})
+    assert est.get_params()["gate__n_neighbors"] == 5
+    est.set_params(gate__n_neighbors=3)
+    assert est.gate.n_neighbors == 3 and not hasattr(est, "gate__n_neighbors")
+    assert clone(est).gate.n_neighbors == 3 and clone(est).gate is not est.gate
+    assert PAPER_GMOE["gate"] == "network" and GMoERegressorClassifier().gate == "network"
+    split = [(np.arange(1000), np.arange(1000, 1500))]
+    search = GridSearchCV(est, {"gate__n_neighbors": [1, 15]}, cv=split, refit=False).fit(X, y)
+    assert [p["gate__n_neighbors"] for p in search.cv_results_["params"]] == [1, 15]
+    assert np.isfinite(search.cv_results_["mean_test_score"]).all()
+
+
+@pytest.mark.parametrize("model", ["knn_model", "summary_model"])
+def test_model_file_round_trip(model, recording, tmp_path, request):
+    est = request.getfixturevalue(model)
+    X, _ = recording
+    path = os.path.join(tmp_path, "model.safetensors")
+    save(est, path)
+    again = load(path)
+    assert type(again.gate_classifier_) is type(est.gate_classifier_)
+    np.testing.assert_allclose(again.predict_action_proba(X), est.predict_action_proba(X), atol=1e-6)
+    np.testing.assert_allclose(again.predict(X), est.predict(X), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("model", ["knn_model", "summary_model"])
+def test_online_equals_batch(model, recording, request):
+    est = request.getfixturevalue(model)
+    X, _ = recording
+    X = X.iloc[:40]
+    predictor = OnlinePredictor(est)
+    forecasts = [predictor.step(X.iloc[t]) for t in range(len(X))]
+    np.testing.assert_allclose(np.stack([f.action_proba for f in forecasts]),
+                               est.predict_action_proba(X), rtol=0, atol=1e-4)
+    np.testing.assert_allclose(np.stack([f.motion for f in forecasts]), est.predict(X),
+                               rtol=1e-4, atol=1e-4)
+
+
+def test_onnx_export_refuses_a_classifier_gate(knn_model, tmp_path):
+    with pytest.raises(ValueError, match="gate=KNeighborsClassifier"):
+        export_onnx(knn_model, os.path.join(tmp_path, "model.onnx"))
