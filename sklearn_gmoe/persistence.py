@@ -11,6 +11,12 @@ Loading never unpickles anything, unlike ``joblib.load``, which runs whatever co
 optimizers, data loader and dataset they save), each named where it is defined; any other
 class or function a file names is refused unless given to ``trusted=``.
 
+A classifier ``gate`` is stored as its parameters (JSON) and the windows and actions it was
+fitted on (``gate_windows_``, ``gate_actions_``: tensors), and fitted again on load: the same
+classifier for a deterministic one (k-neighbors) or one with an integer ``random_state``.
+The usual classifiers and :class:`~sklearn_gmoe.preprocessing.WindowSummary` are trusted;
+another loads with ``trusted=``.
+
 The weights are written from CPU copies, wherever the network was fitted, and are read onto
 the CPU, then moved to the estimator's ``device``: a model fitted on a GPU (``device="cuda"``)
 loads and predicts on a machine without one, with ``device="cpu"`` and a warning

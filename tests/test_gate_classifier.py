@@ -13,6 +13,7 @@ from sklearn.linear_model import LinearRegression
 from sklearn.model_selection import GridSearchCV
 from sklearn.neighbors import KNeighborsClassifier
 from sklearn.pipeline import make_pipeline
+from sklearn.tree import DecisionTreeClassifier
 
 from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier
 from sklearn_gmoe.datasets import make_recording
@@ -198,3 +199,17 @@ def test_online_equals_batch(model, recording, request):
 def test_onnx_export_refuses_a_classifier_gate(knn_model, tmp_path):
     with pytest.raises(ValueError, match="gate=KNeighborsClassifier"):
         export_onnx(knn_model, os.path.join(tmp_path, "model.onnx"))
+
+
+def test_model_file_with_an_untrusted_classifier_needs_trusted(knn_model, recording, tmp_path):
+    est = deepcopy(knn_model)
+    est.gate = DecisionTreeClassifier(random_state=0)  # not on the TRUSTED list
+    est.gate_classifier_ = est._fit_gate_classifier(est.gate_windows_, est.gate_actions_)
+    path = os.path.join(tmp_path, "model.safetensors")
+    save(est, path)
+    name = "sklearn.tree._classes.DecisionTreeClassifier"
+    with pytest.raises(ValueError, match=f"trusted=\\['{name}'\\]"):
+        load(path)
+    again = load(path, trusted=[name])
+    X, _ = recording
+    np.testing.assert_allclose(again.predict_action_proba(X), est.predict_action_proba(X), atol=1e-6)
