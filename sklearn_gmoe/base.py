@@ -402,7 +402,7 @@ class ForecastNet(NeuralNet):
                               f"validation_fraction={self.validation_fraction}, "
                               f"{int(part.sum())} of {n_frames} frames)")
 
-        Xs = self._fit_gate(Xs, codes[future_rows], past_rows, train, valid, recording)
+        Xs = self._fit_gate(Xs, codes[future_rows], past_rows, train, recording)
 
         def dataset(mask):
             actions, motion = self._targets(Xs, codes, future_rows, mask)
@@ -495,11 +495,11 @@ class ForecastNet(NeuralNet):
         check_is_fitted(self)
         return best_epoch(self.history_, self.monitor)
 
-    def _fit_gate(self, Xs, actions, past_rows, train, valid, recording):
+    def _fit_gate(self, Xs, actions, past_rows, train, recording):
         """Fit an action model outside the network on the standardized frames ``Xs``, each
-        frame's future ``actions`` (codes) and window rows, the ``train`` and ``valid`` masks
-        of the frames and their ``recording``; return the network's input per frame: ``Xs``
-        here (see :meth:`_gate_inputs`)."""
+        frame's future ``actions`` (codes) and window rows, the mask of the ``train`` frames
+        and their ``recording``; return the network's input per frame: ``Xs`` here (see
+        :meth:`_gate_inputs`)."""
         return Xs
 
     def _gate_inputs(self, Xs, rows):

@@ -522,14 +522,14 @@ class GMoERegressorClassifier(ForecastNet):
 
     def _check_params(self):
         super()._check_params()
-        if isinstance(self.gate, str) or not hasattr(self.gate, "predict_proba"):
-            if not (isinstance(self.gate, str) and self.gate == "network"):
-                what = (f"{self.gate!r}" if isinstance(self.gate, str)
-                        else f"{type(self.gate).__name__}, which has no predict_proba")
-                raise ValueError(
-                    f"gate must be \"network\" (the gate network) or a scikit-learn classifier "
-                    f"with predict_proba (KNeighborsClassifier(15), ExtraTreesClassifier(), a "
-                    f"Pipeline ending in one); got {what}.")
+        if self._classifier_gate() and (isinstance(self.gate, str)
+                                        or not hasattr(self.gate, "predict_proba")):
+            what = (f"{self.gate!r}" if isinstance(self.gate, str)
+                    else f"{type(self.gate).__name__}, which has no predict_proba")
+            raise ValueError(
+                f"gate must be \"network\" (the gate network) or a scikit-learn classifier with "
+                f"predict_proba (KNeighborsClassifier(15), ExtraTreesClassifier(), a Pipeline "
+                f"ending in one); got {what}.")
         if self.linear_path is not None and not self.residual:
             raise ValueError(
                 f"linear_path={self.linear_path!r} forecasts the change from the last frame: it "
@@ -634,7 +634,7 @@ class GMoERegressorClassifier(ForecastNet):
             out[held] = self._gate_columns(classifier, Xs, rows[held])
         return out
 
-    def _fit_gate(self, Xs, actions, past_rows, train, valid, recording):
+    def _fit_gate(self, Xs, actions, past_rows, train, recording):
         """With a classifier ``gate``: ``gate_classifier_`` fitted on (at most
         :data:`GATE_WINDOWS` of) the training windows, and the network's input per frame, the
         frames with their window's log-probabilities: out of fold for the training windows

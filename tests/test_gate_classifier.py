@@ -125,7 +125,7 @@ def test_window_summary():
 def _out_of_fold(est, Xs, actions, recording):
     """The network's per-frame inputs after ``_fit_gate``: the classifier's columns."""
     past, _, complete = forecast_windows(len(Xs), recording, est._input_window(), est.horizon, None)
-    inputs = est._fit_gate(Xs, actions, past, complete, np.zeros(len(Xs), bool), recording)
+    inputs = est._fit_gate(Xs, actions, past, complete, recording)
     return inputs[:, Xs.shape[1] :], complete
 
 
