@@ -20,8 +20,8 @@ from typing import NamedTuple, Optional
 import torch
 from torch import nn
 
-__all__ = ["GMoENetwork", "Gate", "ClassifierGate", "Experts", "LinearPath", "Forecast", "LSTMNetwork", "GuidedLoss",
-           "input_window", "mixture_moments", "spread_variance"]
+__all__ = ["GMoENetwork", "Gate", "ClassifierGate", "Experts", "LinearPath", "Forecast",
+           "LSTMNetwork", "GuidedLoss", "input_window", "mixture_moments", "spread_variance"]
 
 
 def input_window(window, linear_window=None, gate_window=None):
