@@ -21,6 +21,8 @@ Rows (``--models``, substrings of the names):
 - ``GMoE (default)``: ``GMoERegressorClassifier(targets=[the six channels], horizon=25,
   random_state=seed)``, fitted with ``groups``; its own ``validation="auto"`` holds out the last
   training session (early stopping, penalties, linear window, interval calibration).
+  With ``--gate extra-trees`` (or ``nearest-neighbours``) its gate is that scikit-learn
+  classifier (``GATES``; the estimator's ``gate``), and ``--params`` adds other parameters.
 - ``zero velocity``: the last frame repeated.
 - ``ridge on the change``: the package's closed form (``sklearn_gmoe.linear``: ``ridge_features``,
   ``ridge_fold_errors``, ``fit_ridge``; the default GMoE's linear path alone), forecasting the
@@ -97,6 +99,7 @@ from scipy.stats import mode
 from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
 from sklearn.metrics import balanced_accuracy_score
 from sklearn.neighbors import KNeighborsClassifier, NearestNeighbors
+from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -105,7 +108,7 @@ import quality  # noqa: E402  (benchmarks/quality.py: the references' grids)
 
 from sklearn_gmoe import GMoERegressorClassifier  # noqa: E402
 from sklearn_gmoe.datasets import stack_recordings  # noqa: E402
-from sklearn_gmoe.preprocessing import segment_starts  # noqa: E402
+from sklearn_gmoe.preprocessing import WindowSummary, segment_starts  # noqa: E402
 from sklearn_gmoe.estimator import LINEAR_WINDOWS  # noqa: E402
 from sklearn_gmoe.linear import fit_logistic, fit_ridge, ridge_features, ridge_fold_errors  # noqa: E402
 from sklearn_gmoe.metrics import action_codes  # noqa: E402
@@ -117,6 +120,14 @@ HORIZON = quality.HORIZON  # 25 frames, 1 s
 BURN_IN = generalization.BURN_IN  # 10 s at 25 Hz
 RIDGE_WINDOWS = (1, 3, 5, 10, 15)
 PARAMS = {}  # --params: other parameters of the GMoE's row
+
+#: --gate: a scikit-learn classifier as the GMoE's gate (its parameters, by the seed).
+GATES = {
+    # extra trees on each channel's mean, std, min, max and last value over 25 frames (1 s)
+    "extra-trees": lambda seed: {"gate_window": 25, "gate": make_pipeline(
+        WindowSummary(len(CHANNELS)), ExtraTreesClassifier(min_samples_leaf=5, random_state=seed))},
+    "nearest-neighbours": lambda seed: {"gate_window": 3, "gate": KNeighborsClassifier(15)},
+}
 CLASSIFIER_WINDOWS = (1, 3, 10)
 # the longest window any model reads (the GMoE's linear path may take 15 frames): every model
 # forecasts from the same frames
@@ -463,9 +474,13 @@ def main(argv=None):
     parser.add_argument("--data", default=DATA, help="the HAPT directory (default ../shared/data/hapt)")
     parser.add_argument("--params", default=None,
                         help="other parameters of the default GMoE, JSON (a lever to compare)")
+    parser.add_argument("--gate", choices=sorted(GATES), default=None,
+                        help="the GMoE's gate: a classifier of GATES (default: its gate network)")
     args = parser.parse_args(argv)
     PARAMS.clear()
     PARAMS.update(json.loads(args.params or "{}"))
+    if args.gate:
+        PARAMS.update(GATES[args.gate](args.seed))
     settings = args.settings.split(",")
     unknown = set(settings) - set(SETTINGS)
     if unknown:

@@ -24,7 +24,7 @@ from .windows import PREDICT_CHUNK, WindowDataset
 from .uncertainty import SPREAD_BATCH, SPREAD_LR, calibrate, fit_spread, initialize_spread
 
 __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "LINEAR_WINDOWS",
-           "GATE_WINDOWS", "GATE_FOLDS"]
+           "GATE_WINDOWS", "GATE_FOLDS", "LOGISTIC_WINDOWS"]
 
 #: The longer windows ``linear_window="auto"`` tries for the linear path, beside ``window``,
 #: when held-out recordings can judge them: up to 0.6 s at 25 Hz.
@@ -37,6 +37,10 @@ _TIME_CS, _RECORDINGS_CS = (0.01, 0.1, 1.0), (0.1,)
 #: Most training windows a classifier ``gate`` is fitted on: where there are more, every k-th
 #: (k the smallest that keeps at most this many), which bounds its memory and fitting time.
 GATE_WINDOWS = 20000
+#: Most windows the gate network's logistic path (``linear_gate``) is fitted on, every k-th as
+#: for :data:`GATE_WINDOWS`: on 20 people's 355,000 training windows its two fits took half of
+#: the default's fit and most of its memory.
+LOGISTIC_WINDOWS = 50000
 #: Contiguous time blocks of the training windows that a classifier ``gate``'s out-of-fold
 #: probabilities leave out in turn when ``fit`` gets a single recording.
 GATE_FOLDS = 5
@@ -196,6 +200,11 @@ _GMOE_AVERAGED = """the experts' weights
         its next-action accuracy on a new synthetic subject fell from 0.95 to 0.60)"""
 
 
+def _every_kth(n, most):
+    """Every k-th of ``n`` rows, k the smallest that keeps at most ``most`` of them."""
+    return slice(None, None, max(1, -(-n // most)))
+
+
 class GMoERegressorClassifier(ForecastNet):
     __doc__ = f"""Guided Mixture of Experts: forecast actions and motion together.
 
@@ -291,7 +300,8 @@ class GMoERegressorClassifier(ForecastNet):
         (their last layer starts at zero). "logistic": fitted before the networks train, as a
         multinomial logistic regression of the action at each horizon step on the window, with
         the inverse penalty ``C`` of each step from ``Cs``, chosen by the cross-entropy on the
-        validation part (the middle of ``Cs`` without one); then kept fixed (``gate_C_``).
+        validation part (the middle of ``Cs`` without one); then kept fixed (``gate_C_``). It
+        is fitted on at most :data:`LOGISTIC_WINDOWS` windows of each part (every k-th).
         None: the gate's dense layers alone (the paper).
     Cs : tuple of float or "auto", default="auto"
         Inverse penalties tried for the gate's linear path, as ``C`` of
@@ -644,7 +654,7 @@ class GMoERegressorClassifier(ForecastNet):
             return Xs
         frames = np.flatnonzero(train)
         fitted = np.zeros(len(frames), dtype=bool)
-        fitted[:: -(-len(frames) // GATE_WINDOWS)] = True
+        fitted[_every_kth(len(frames), GATE_WINDOWS)] = True
         folds = recording[frames]
         if len(np.unique(folds)) < 2:  # contiguous time blocks
             folds = np.arange(len(frames)) * GATE_FOLDS // len(frames)
@@ -754,12 +764,15 @@ class GMoERegressorClassifier(ForecastNet):
             folds = np.concatenate([train.recordings, valid.recordings])
             fitted_on = np.arange(len(folds)) < len(train)
         if self.linear_gate is not None and not self._classifier_gate():
-            parts = [None if d is None else (d.windows[:, -self.window :].flatten(1), d.actions)
-                     for d in (train, valid)]
+            kept = [None if d is None else _every_kth(len(d), LOGISTIC_WINDOWS) for d in (train, valid)]
+            parts = [None if d is None else (d.windows[k, -self.window :].flatten(1), d.actions[k])
+                     for d, k in zip((train, valid), kept)]
             if by_recording:  # C leaving out each recording; the fit on the training part
                 both = tuple(torch.cat(pair) for pair in zip(*parts))
-                coef, intercept, self.gate_C_ = fit_logistic(both, None, len(self.classes_), Cs,
-                                                             folds=folds, fit_mask=fitted_on)
+                folds_kept = np.concatenate([train.recordings[kept[0]], valid.recordings[kept[1]]])
+                coef, intercept, self.gate_C_ = fit_logistic(
+                    both, None, len(self.classes_), Cs, folds=folds_kept,
+                    fit_mask=np.arange(len(folds_kept)) < len(parts[0][0]))
             else:
                 coef, intercept, self.gate_C_ = fit_logistic(*parts, len(self.classes_), Cs,
                                                              step_C=step_C)

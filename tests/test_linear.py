@@ -260,3 +260,28 @@ def test_the_gates_penalty_follows_the_validation(recording, small):
     grid = small("gmoe", max_epochs=1, Cs=(1.0, 0.01, 0.1)).fit(X, y)
     np.testing.assert_array_equal(by_time.gate_C_, grid.gate_C_)
     assert set(by_time.gate_C_) <= {0.01, 0.1, 1.0} and set(by_time.gate_C_) != {0.1}
+
+
+
+def test_the_logistic_path_is_fitted_on_every_kth_window_beyond_its_bound(recording, small, monkeypatch):
+    from sklearn_gmoe import estimator
+    from sklearn_gmoe.linear import fit_logistic
+
+    seen = []
+
+    def recorded(train, valid, *args, **kwargs):
+        seen.append((train[0].numpy().copy(), None if valid is None else len(valid[0])))
+        return fit_logistic(train, valid, *args, **kwargs)
+
+    monkeypatch.setattr(estimator, "fit_logistic", recorded)
+    monkeypatch.setattr(estimator, "LOGISTIC_WINDOWS", 100)
+    X, y = recording
+    est = small("gmoe", window=3, max_epochs=1, refit=False).fit(X.iloc[:600], y.iloc[:600])
+    (features, n_valid), = seen
+    # the training part, frames 0-479: windows of 3 frames ending at t = 2 ... 474 (horizon 5),
+    # 473 of them; every 5th (ceil(473 / 100)) is t = 2, 7, ..., 472
+    ends = np.arange(2, 475, 5)
+    Xs = est.units_.to_inputs(X.to_numpy()[:600])[0]
+    expected = np.stack([Xs[t - 2 : t + 1].ravel() for t in ends])
+    np.testing.assert_allclose(features, expected, rtol=1e-6, atol=1e-6)
+    assert n_valid <= 100

@@ -33,7 +33,8 @@ def test_body_mass_normalizes_inside_and_forecasts_in_newtons(recording, small):
     forecast, per_weight = inside.predict(X), outside.predict(normalized)
     np.testing.assert_allclose(forecast[..., wrench], per_weight[..., wrench] * weight, rtol=1e-12)
     np.testing.assert_array_equal(forecast[..., ~wrench], per_weight[..., ~wrench])
-    assert inside.evaluate(X, y) == outside.evaluate(normalized, y)
+    # the same metrics, to the rounding of the forecasts' conversion (as the forecasts above)
+    assert inside.evaluate(X, y) == pytest.approx(outside.evaluate(normalized, y), rel=1e-12)
 
 
 def test_a_body_mass_channel_serves_several_subjects(recording, small):

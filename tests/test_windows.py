@@ -61,8 +61,9 @@ def test_mini_batches_are_shuffled_every_epoch(recording, small):
     X, y = recording
     first = _FirstBatches()
     est = small("gmoe", callbacks=[("first", first)]).fit(X, y)
-    in_order = est.scaler_.transform(X.to_numpy()[:36]).astype(np.float32)
-    assert not np.allclose(first.batches[0].numpy()[:, -1], in_order[4:36])
+    n = est.batch_size  # the first batch in order would be the windows ending at frames 4 ...
+    in_order = est.scaler_.transform(X.to_numpy()[: 4 + n]).astype(np.float32)
+    assert not np.allclose(first.batches[0].numpy()[:, -1], in_order[4 : 4 + n])
     assert not np.allclose(first.batches[0], first.batches[1])
 
 
