@@ -31,43 +31,29 @@ Run (the machine's other work inflates the times: the header gives the load aver
 
     OMP_NUM_THREADS=1 python benchmarks/bench_fit.py                      # 10k, 30k, 100k
     OMP_NUM_THREADS=1 python benchmarks/bench_fit.py --sizes 10000,30000 --max-epochs 2
-    python benchmarks/bench_fit.py --sizes 370000                         # an hour or more
+    python benchmarks/bench_fit.py --sizes 370000                         # about 7 minutes
     python benchmarks/bench_fit.py --device cuda --threads 4
     python benchmarks/bench_fit.py --sizes 30000 --params '{"batch_size": 256, "lr": 8e-4}'
 
 Without the data the benchmark says so and exits 0; ``--device cuda`` without CUDA says so and
 exits 0.
 
-Measured output (``OMP_NUM_THREADS=1``, 1 thread, the shared 2-core machine with a load average
-of 4 to 5 from other work: every time is inflated, by about 1.7x where three of these fits ran
-at once; 10k and 30k ran at the same time, two separate invocations merged by ``--from-json``)::
+Measured output of the default (``OMP_NUM_THREADS=1 python benchmarks/bench_fit.py --sizes
+370000``, 1 thread, the 2-core development machine, load average about 1)::
 
-    reference: 1,226 s for 100k frames (6 people, best epoch 6); target: 370k frames under 600 s, peak < 4 GB
-      frames sess  windows  epochs    fit s  s/epoch spread ep  peak MB  growth g/epoch
-       10299    1    10245  31(31)    370.6     11.1         9     1009
-       28955    3    28838    6(1)    335.1     30.2        13     1979   -0.10    0.97
+    reference: 1,226 s for 100k frames (6 people, best epoch 6), over an hour for 370k; target: 370k frames under 600 s, peak < 4 GB
+      frames sess  windows  epochs    fit s    cpu s  s/epoch spread ep  peak MB  growth g/epoch
+      365252   41   363653  29(24)    406.5    405.5      9.6        22     3258
 
-    share of the fit               10k (370.6 s)   30k (335.1 s)   growth 10k->30k
-    training epochs                 85.2 %          45.8 %          linear per epoch (0.97)
-    validation passes                7.7 %           8.3 %          linear per epoch
-    fit_spread (after training)      2.1 %          33.5 %          2.57
-      of it, spread inputs           0.5 %          17.3 %          3.27
-    fit_logistic (before + refit)    3.8 %           7.7 %          0.58 (refit alone 1.90)
-    calibrate                        0.1 %           1.2 %          2.15
-    _choose_window (ridge folds)     0.0 %           0.9 %          (only with 2+ sessions)
-    data loading (batches)           2.5 %           1.6 %          linear
+    share of the fit (406.5 s)
+      training epochs                58.0 %     validation passes            10.2 %
+      fit_spread (after training)    12.6 %     fit_logistic (before + refit) 10.4 %
+      _choose_window (ridge folds)    4.1 %     data loading (batches)        1.7 %
 
-The fit time itself does not grow with the frames here (exponent -0.10): 10k (one session,
-validated in time) trained 31 epochs, 30k (three sessions, the last one held out) stopped after
-6 (best epoch 1). What grows faster than the frames is outside the epochs: the spreads (their
-inputs are the LSTMs over the 15-frame window the linear path chose with two or more sessions,
-3 frames at 10k) and the peak memory (+1.0 GB for 2.8x the frames). Levers through parameters, at
-30k, run three at a time (about 1.7x slower than the table): ``--params '{"batch_size": 256,
-"lr": 8e-4, "gate_lr": 2.4e-3}'`` 678 s, 7(2) epochs of 33.3 s, but the spreads' batches of 2048
-ran their 40 epochs (fit_spread 402 s); ``--params '{"linear_window": 3}'`` 596 s, spread inputs
-21 s instead of 58 s (3 % of the fit instead of 17 %), peak 1152 MB instead of 1979 MB.
-100k (11 sessions, 97,472 frames), run beside those two: stopped unfinished after 1,261 s
-(806 s of CPU, load 4.3), its VmHWM already 2.06 GB.
+The same fit before the logistic path's bound of 50,000 windows (the rest as above, a load of 2
+to 4): 842.5 s, 393 s of it the two logistic fits. Before ``epoch_windows`` and the batch of 128
+(batch 32, every window an epoch; a load of 4 to 5 from other work): 10k frames 370.6 s (31
+epochs), 30k 335.1 s (6 epochs, best 1), 100k stopped unfinished after 1,261 s.
 """
 
 import argparse
@@ -80,8 +66,8 @@ import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-REFERENCE = ("reference: 1,226 s for 100k frames (6 people, best epoch 6); "
-             "target: 370k frames under 600 s, peak < 4 GB")
+REFERENCE = ("reference: 1,226 s for 100k frames (6 people, best epoch 6), over an hour for "
+             "370k; target: 370k frames under 600 s, peak < 4 GB")
 DEFAULT_SIZES = "10000,30000,100000"
 RESULT = "BENCH_FIT_RESULT "
 LEGEND = ("epochs: run (best); cpu s: the fit's CPU time, all threads (a busy machine inflates "
@@ -379,7 +365,7 @@ def _growth_table(results):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", default=DEFAULT_SIZES,
-                        help="frames per fit, comma separated (370000: all 20 people, an hour or more)")
+                        help="frames per fit, comma separated (370000: all 20 people, about 7 minutes)")
     parser.add_argument("--max-epochs", type=int, default=None, help="cap on the epochs (default: the estimator's)")
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
     parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
