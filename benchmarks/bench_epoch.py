@@ -13,10 +13,12 @@ Run::
     python benchmarks/bench_epoch.py                                 # this checkout alone
     python benchmarks/bench_epoch.py --baseline /tmp/before --repeats 3
 
-Measured output (2-core machine, one thread, the baseline the commit before ``epoch_windows``;
-other work on the machine inflates both columns alike, the ratio less)::
+Measured output (the 2-core development machine, one thread, load average about 1; the
+baseline the package before the batch of 128)::
 
-    see the user guide, "Performance"
+    model            baseline s         this s   ratio  target
+    default          5.53 (b 32)     3.52 (b128)    0.65  <= 0.7
+    PAPER_GMOE       5.51 (b 32)     5.70 (b 32)    1.03  recipe unchanged
 """
 
 import argparse
@@ -93,8 +95,8 @@ def main(argv=None):
                                       for b, t in zip(runs["baseline"], runs["this"]))
             line += f" {ratio:7.2f}  " + (f"<= {TARGET}" if model == "default" else "recipe unchanged")
         print(line)
-    print("b: batch size; every run trained on "
-          f"{runs['this'][0]['default']['windows']} windows an epoch")
+    print(f"b: batch size; every run trained on {runs['this'][0]['default']['windows']:,} windows "
+          "an epoch")
     return 0
 
 
