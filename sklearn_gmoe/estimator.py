@@ -38,8 +38,8 @@ _TIME_CS, _RECORDINGS_CS = (0.01, 0.1, 1.0), (0.1,)
 #: (k the smallest that keeps at most this many), which bounds its memory and fitting time.
 GATE_WINDOWS = 20000
 #: Most windows the gate network's logistic path (``linear_gate``) is fitted on, every k-th as
-#: for :data:`GATE_WINDOWS`: on 20 people's 355,000 training windows its two fits took half of
-#: the default's fit and most of its memory.
+#: for :data:`GATE_WINDOWS`: on 20 people's 355,000 training windows its two fits, on all of
+#: them, took half of the default's fit.
 LOGISTIC_WINDOWS = 50000
 #: Contiguous time blocks of the training windows that a classifier ``gate``'s out-of-fold
 #: probabilities leave out in turn when ``fit`` gets a single recording.

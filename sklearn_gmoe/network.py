@@ -272,6 +272,11 @@ class ClassifierGate(nn.Module):
         """Log-weights of the experts ``(batch, horizon, experts)`` from the windows ``x``,
         ``(batch, frames, channels + horizon * classes)``."""
         log_proba = x[:, -1, self.n_channels :].reshape(x.shape[0], self.horizon, self.n_classes)
+        return self.expert_log_weights(log_proba)
+
+    def expert_log_weights(self, log_proba):
+        """The experts' log-weights from the classifier's action log-probabilities ``(batch,
+        horizon, n_classes)``: each action's probability split evenly among its experts."""
         log_proba = torch.log_softmax(log_proba, dim=-1)  # sums to 1 whatever the input's floor
         k = self.experts_per_action
         return log_proba if k == 1 else log_proba.repeat_interleave(k, dim=-1) - math.log(k)

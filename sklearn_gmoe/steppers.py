@@ -230,9 +230,7 @@ class GMoEStepper(WindowStepper):
         ``start``."""
         if self.gate_log_proba is not None:  # the classifier, split evenly among the experts
             log_proba = self.gate_log_proba(self._frames[None, start : start + self.window])
-            proba = torch.softmax(torch.from_numpy(log_proba[0]), dim=-1)
-            k = self.n_experts // self.n_classes
-            return (proba if k == 1 else proba.repeat_interleave(k, dim=-1) / k).numpy()
+            return self.module.gate.expert_log_weights(torch.from_numpy(log_proba))[0].exp().numpy()
         # The gate network: logits of the experts at each horizon step.
         x = self._windows[start]
         for (weight, bias, relu), out in zip(self.gate, self.gate_out):
