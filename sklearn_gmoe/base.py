@@ -402,11 +402,12 @@ class ForecastNet(NeuralNet):
                               f"validation_fraction={self.validation_fraction}, "
                               f"{int(part.sum())} of {n_frames} frames)")
 
-        Xs = self._fit_gate(Xs, codes[future_rows], past_rows, train, recording)
+        gate = self._fit_gate(Xs, codes[future_rows], past_rows, train, recording)
 
         def dataset(mask):
             actions, motion = self._targets(Xs, codes, future_rows, mask)
-            return WindowDataset(Xs[past_rows[mask]], actions, motion, recordings=recording[mask])
+            return WindowDataset(Xs[past_rows[mask]], actions, motion, recordings=recording[mask],
+                                 gate=None if gate is None else gate[mask])
 
         datasets = (dataset(train), dataset(valid) if valid.any() else None)
         seed = None
@@ -503,13 +504,15 @@ class ForecastNet(NeuralNet):
     def _fit_gate(self, Xs, actions, past_rows, train, recording):
         """Fit an action model outside the network on the standardized frames ``Xs``, each
         frame's future ``actions`` (codes) and window rows, the mask of the ``train`` frames
-        and their ``recording``; return the network's input per frame: ``Xs`` here (see
-        :meth:`_gate_inputs`)."""
-        return Xs
+        and their ``recording``; return what it gives the network with each frame's window
+        (:class:`~sklearn_gmoe.windows.WindowDataset`'s ``gate``, see :meth:`_gate_inputs`):
+        None here."""
+        return None
 
-    def _gate_inputs(self, Xs, rows):
-        """The network's input per frame from the standardized frames ``Xs`` and the rows of
-        each frame's window: ``Xs`` here (a classifier gate adds its log-probabilities)."""
+    def _gate_inputs(self, Xs, rows, groups=None):
+        """The network's input per frame from the standardized frames ``Xs``, the rows of each
+        frame's window and the recording of each frame (``groups``): ``Xs`` here (a classifier
+        gate adds its log-probabilities)."""
         return Xs
 
     def _initialize_from_data(self, train, valid):
@@ -528,7 +531,7 @@ class ForecastNet(NeuralNet):
         Xs, weight = units.to_inputs(check_frames(self, X, reset=False))
         groups = check_groups(groups, len(Xs))
         rows, _ = SlidingWindows(self._input_window()).window_indices(len(Xs), groups)
-        return self._gate_inputs(Xs, rows), units, weight, rows
+        return self._gate_inputs(Xs, rows, groups), units, weight, rows
 
     def _check_frame_rate(self, X):
         """Warn where X's time index gives a rate other than the one the model was trained at
@@ -756,7 +759,7 @@ class ForecastNet(NeuralNet):
                 stacklevel=2,
             )
         past_rows, future_rows, samples = self._samples(len(Xs), groups)
-        Xs = self._gate_inputs(Xs, past_rows)
+        Xs = self._gate_inputs(Xs, past_rows, groups)
         # Sums per horizon step, chunk by chunk: memory bounded by a chunk, not the recording.
         sums = None
         frames = np.flatnonzero(samples)

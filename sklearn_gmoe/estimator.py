@@ -12,19 +12,22 @@ import numbers
 import numpy as np
 import torch
 from sklearn.base import clone
+from sklearn.ensemble import ExtraTreesClassifier
 from sklearn.multioutput import MultiOutputClassifier
+from sklearn.pipeline import make_pipeline
 from sklearn.utils import get_tags
 from sklearn.utils._param_validation import Interval, StrOptions
 
 from .base import ForecastNet
 from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features, ridge_fold_errors
-from .preprocessing import forecast_windows
+from .preprocessing import RunningStandardizer, WindowSummary, forecast_windows
 from .network import GMoENetwork, LSTMNetwork, input_window
 from .windows import PREDICT_CHUNK, WindowDataset
 from .uncertainty import SPREAD_BATCH, SPREAD_LR, calibrate, fit_spread, initialize_spread
 
 __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "LINEAR_WINDOWS",
-           "GATE_WINDOWS", "GATE_FOLDS", "LOGISTIC_WINDOWS"]
+           "GATE_WINDOWS", "GATE_FOLDS", "LOGISTIC_WINDOWS", "FOREST_LEAF", "FOREST_TREES",
+           "FOREST_WINDOW"]
 
 #: The longer windows ``linear_window="auto"`` tries for the linear path, beside ``window``,
 #: when held-out recordings can judge them: up to 0.6 s at 25 Hz.
@@ -41,9 +44,16 @@ GATE_WINDOWS = 20000
 #: for :data:`GATE_WINDOWS`: on 20 people's 355,000 training windows its two fits, on all of
 #: them, took half of the default's fit.
 LOGISTIC_WINDOWS = 50000
-#: Contiguous time blocks of the training windows that a classifier ``gate``'s out-of-fold
-#: probabilities leave out in turn when ``fit`` gets a single recording.
+#: Folds that a classifier ``gate``'s out-of-fold probabilities leave out in turn: groups of
+#: whole recordings (consecutive in row order), or contiguous time blocks of the training
+#: windows when ``fit`` gets a single recording.
 GATE_FOLDS = 5
+#: ``gate="forest"``: extra trees of at least this many training windows a leaf, ...
+FOREST_LEAF = 5
+#: ... this many trees, ...
+FOREST_TREES = 30
+#: ... on the summaries of this many frames where ``gate_window`` is None (1 s at 25 Hz).
+FOREST_WINDOW = 25
 # A classifier gate's probabilities are floored at this before their logarithm (a KNeighbors
 # vote of 0 would otherwise be an infinite loss).
 _GATE_FLOOR = 1e-7
@@ -236,36 +246,54 @@ class GMoERegressorClassifier(ForecastNet):
         LSTM units of each expert (its last state goes through BatchNorm and a dense layer).
     dropout : float, default=0.4
         Dropout rate of the gate.
-    gate : "network" or classifier, default="network"
+    gate : "network", "forest" or classifier, default="network"
         The action model, which gives the experts their weights. "network": the gate network
         of the paper (``gate_hidden``, ``dropout``, ``linear_gate``, ``gate_lr``), trained with
-        the experts. A scikit-learn classifier with ``predict_proba`` (``KNeighborsClassifier(15)``,
-        ``ExtraTreesClassifier()``, a Pipeline, e.g. with
-        :class:`~sklearn_gmoe.preprocessing.WindowSummary`): a clone of it is fitted, before the
-        network trains, on the training windows (the last ``gate_window`` standardized frames,
-        flattened frame by frame, oldest first) and the action at every horizon step, as one
-        multi-output fit where the classifier supports it, else through
-        :class:`~sklearn.multioutput.MultiOutputClassifier`; at most :data:`GATE_WINDOWS`
-        windows (every k-th). Its probabilities (floored at 1e-7, columns in ``classes_``
-        order even where its training windows lack an action) are those of
-        :meth:`predict_proba` and :meth:`predict_action_proba` and the mixture's weights, each
-        action's split evenly among its ``experts_per_action`` experts; the gate network's
-        parameters then play no part, nor does anything correct the classifier. The experts
-        train on out-of-fold probabilities, as prediction will see them: those of each
-        recording's training windows from a classifier fitted without that recording (with a
-        single recording, without each of :data:`GATE_FOLDS` contiguous time blocks); the
-        validation part's from the classifier fitted on all training windows, the one kept
-        (``gate_classifier_``). Its parameters are reached as ``gate__<name>``
-        (``gate__n_neighbors`` in a grid search). A model file stores the classifier's
-        parameters and training windows and fits it again when loaded (the same classifier
-        for a deterministic one, or one with an int ``random_state``); the ONNX export
-        refuses it.
+        the experts. "forest": extra trees (:data:`FOREST_TREES` trees, at least
+        :data:`FOREST_LEAF` windows a leaf, seeded by ``random_state``) on each channel's
+        summary over the last ``gate_window`` frames
+        (:class:`~sklearn_gmoe.preprocessing.WindowSummary`; :data:`FOREST_WINDOW` frames
+        where ``gate_window`` is None). A scikit-learn classifier with ``predict_proba``
+        (``KNeighborsClassifier(15)``, ``ExtraTreesClassifier()``, a Pipeline, e.g. with
+        :class:`~sklearn_gmoe.preprocessing.WindowSummary`): a clone of it is fitted, before
+        the network trains, on the training windows (the last ``gate_window`` frames as
+        ``gate_standardize`` gives them, flattened frame by frame, oldest first) and the
+        action at every horizon step, as one multi-output fit where the classifier supports
+        it, else through :class:`~sklearn.multioutput.MultiOutputClassifier`; at most
+        :data:`GATE_WINDOWS` windows (every k-th). Its probabilities (floored at 1e-7,
+        columns in ``classes_`` order even where its training windows lack an action), each
+        action's split evenly among its ``experts_per_action`` experts, are where the gate
+        starts: the gate network's dense layers (``gate_hidden``, ``dropout``, ``gate_lr``;
+        their last layer started at zero) add corrections to them as the network trains, and
+        the result is the mixture's weights and what :meth:`predict_proba` and
+        :meth:`predict_action_proba` return. The experts and the corrections train on
+        out-of-fold probabilities, as prediction will see them: those of each recording's
+        training windows from a classifier fitted without that recording (the recordings in
+        :data:`GATE_FOLDS` groups; with a single recording, without each of as many
+        contiguous time blocks); the validation part's from the classifier fitted on all
+        training windows, the one kept (``gate_classifier_``). Its parameters are reached as
+        ``gate__<name>`` (``gate__n_neighbors`` in a grid search). A model file stores the
+        classifier's parameters and training windows and fits it again when loaded (the same
+        classifier for a deterministic one, or one with an int ``random_state``); the ONNX
+        export refuses it. Online, a forest (alone or after a ``WindowSummary``) descends its
+        trees in numpy (:class:`~sklearn_gmoe.steppers.FoldedForest`); any other classifier's
+        ``predict_proba`` is called each frame.
     gate_window : int or None, default=None
-        Frames a classifier ``gate`` reads; None: ``window``. The network's input (and the
+        Frames a classifier ``gate`` reads; None: ``window`` (:data:`FOREST_WINDOW` for
+        ``gate="forest"``). The network's input (and the
         frames the online predictor keeps) is then the longest of ``window``, the linear
         path's and this (``input_window_``). Ignored by ``gate="network"``. On real people, extra
         trees on the summaries of the last 25 frames told the next action better than on the
         last 3 raw frames (0.661 against 0.597).
+    gate_standardize : {{"fit", "recording"}}, default="fit"
+        What a classifier ``gate`` reads of each frame. "fit": the frame standardized by the
+        fit's statistics, as the experts read it. "recording": standardized again by its own
+        recording's statistics so far (:class:`~sklearn_gmoe.preprocessing.RunningStandardizer`,
+        the fit's statistics weighing 250 frames at its start), so that a new wearer is
+        calibrated as they start; batch predictions take each recording of
+        ``groups`` from its first frame, and :class:`~sklearn_gmoe.online.OnlinePredictor` from
+        its first frame or :meth:`~sklearn_gmoe.online.OnlinePredictor.reset`. Needs a
+        classifier ``gate``.
     residual : bool, default=True
         The experts forecast the change of each target channel from the last frame of the
         window; their output layers start at zero, so that before training the forecast is
@@ -415,6 +443,7 @@ class GMoERegressorClassifier(ForecastNet):
         **ForecastNet._parameter_constraints,
         "gate": "no_validation",  # _check_params, in words of its own
         "gate_window": [Interval(numbers.Integral, 1, None, closed="left"), None],
+        "gate_standardize": [StrOptions({"fit", "recording"})],
         "experts_per_action": [Interval(numbers.Integral, 1, None, closed="left")],
         "gate_hidden": [tuple, list],
         "expert_hidden": [Interval(numbers.Integral, 1, None, closed="left")],
@@ -449,6 +478,7 @@ class GMoERegressorClassifier(ForecastNet):
         dropout=0.4,
         gate="network",
         gate_window=None,
+        gate_standardize="fit",
         residual=True,
         linear_path="ridge",
         alphas=(3e3, 1e4, 3e4, 1e5),
@@ -506,6 +536,7 @@ class GMoERegressorClassifier(ForecastNet):
         self.dropout = dropout
         self.gate = gate
         self.gate_window = gate_window
+        self.gate_standardize = gate_standardize
         self.residual = residual
         self.linear_path = linear_path
         self.alphas = alphas
@@ -532,14 +563,20 @@ class GMoERegressorClassifier(ForecastNet):
 
     def _check_params(self):
         super()._check_params()
-        if self._classifier_gate() and (isinstance(self.gate, str)
-                                        or not hasattr(self.gate, "predict_proba")):
+        named = isinstance(self.gate, str) and self.gate in ("network", "forest")
+        if not named and (isinstance(self.gate, str) or not hasattr(self.gate, "predict_proba")):
             what = (f"{self.gate!r}" if isinstance(self.gate, str)
                     else f"{type(self.gate).__name__}, which has no predict_proba")
             raise ValueError(
-                f"gate must be \"network\" (the gate network) or a scikit-learn classifier with "
-                f"predict_proba (KNeighborsClassifier(15), ExtraTreesClassifier(), a Pipeline "
-                f"ending in one); got {what}.")
+                f"gate must be \"network\" (the gate network), \"forest\" (extra trees on the "
+                f"window's summaries) or a scikit-learn classifier with predict_proba "
+                f"(KNeighborsClassifier(15), ExtraTreesClassifier(), a Pipeline ending in one); "
+                f"got {what}.")
+        if self.gate_standardize != "fit" and not self._classifier_gate():
+            raise ValueError(
+                f"gate_standardize={self.gate_standardize!r} standardizes what a classifier gate "
+                f"reads; the gate network reads the fit's standardization: pass a scikit-learn "
+                f"classifier as gate, or gate_standardize='fit'.")
         if self.linear_path is not None and not self.residual:
             raise ValueError(
                 f"linear_path={self.linear_path!r} forecasts the change from the last frame: it "
@@ -572,7 +609,18 @@ class GMoERegressorClassifier(ForecastNet):
         return not (isinstance(self.gate, str) and self.gate == "network")
 
     def _gate_window(self):
-        return self.window if self.gate_window is None else self.gate_window
+        if self.gate_window is not None:
+            return self.gate_window
+        return FOREST_WINDOW if isinstance(self.gate, str) and self.gate == "forest" else self.window
+
+    def _gate_prototype(self):
+        """The classifier a classifier gate fits clones of: ``gate``, or for ``"forest"`` the
+        extra trees on the window's summaries (see the parameter)."""
+        if not (isinstance(self.gate, str) and self.gate == "forest"):
+            return self.gate
+        seed = self.random_state if isinstance(self.random_state, numbers.Integral) else None
+        return make_pipeline(WindowSummary(self.n_features_in_), ExtraTreesClassifier(
+            FOREST_TREES, min_samples_leaf=FOREST_LEAF, random_state=seed))
 
     def set_params(self, **params):
         """Set parameters; ``gate__<name>`` sets those of a classifier ``gate`` (skorch would
@@ -604,7 +652,7 @@ class GMoERegressorClassifier(ForecastNet):
     def _fit_gate_classifier(self, features, actions):
         """A clone of ``gate`` fitted on ``features`` and their ``actions`` ``(n, horizon)``:
         one multi-output fit where the classifier supports it."""
-        classifier = clone(self.gate)
+        classifier = clone(self._gate_prototype())
         if actions.shape[1] == 1:
             return classifier.fit(features, actions[:, 0])
         if not get_tags(classifier).target_tags.multi_output:
@@ -644,19 +692,31 @@ class GMoERegressorClassifier(ForecastNet):
             out[held] = self._gate_columns(classifier, Xs, rows[held])
         return out
 
+    def _gate_frames(self, Xs, groups):
+        """The frames a classifier gate reads: ``Xs``, or with ``gate_standardize="recording"``
+        each recording of ``groups`` standardized by its running statistics (float32)."""
+        if self.gate_standardize == "fit":
+            return Xs
+        return RunningStandardizer().transform(Xs, groups).astype(np.float32)
+
     def _fit_gate(self, Xs, actions, past_rows, train, recording):
         """With a classifier ``gate``: ``gate_classifier_`` fitted on (at most
-        :data:`GATE_WINDOWS` of) the training windows, and the network's input per frame, the
-        frames with their window's log-probabilities: out of fold for the training windows
-        (see the parameter), the fitted classifier's for the others."""
+        :data:`GATE_WINDOWS` of) the training windows, and its log-probabilities of each
+        frame's window ``(n_frames, horizon * n_classes)``, which go to the network beside the
+        window: out of fold for the training windows (see the parameter), the fitted
+        classifier's for the others."""
         self.gate_classifier_ = self.gate_windows_ = self.gate_actions_ = None
         if not self._classifier_gate():
-            return Xs
+            return None
+        Xs = self._gate_frames(Xs, recording)
         frames = np.flatnonzero(train)
         fitted = np.zeros(len(frames), dtype=bool)
         fitted[_every_kth(len(frames), GATE_WINDOWS)] = True
-        folds = recording[frames]
-        if len(np.unique(folds)) < 2:  # contiguous time blocks
+        # at most GATE_FOLDS folds: of whole recordings, in order; with one, of time blocks
+        recordings, folds = np.unique(recording[frames], return_inverse=True)
+        if len(recordings) >= 2:
+            folds = folds * min(GATE_FOLDS, len(recordings)) // len(recordings)
+        else:
             folds = np.arange(len(frames)) * GATE_FOLDS // len(frames)
         inputs = np.zeros((len(Xs), self.horizon * len(self.classes_)), np.float32)
         inputs[frames] = self._gate_out_of_fold(Xs, actions[frames], past_rows[frames], folds, fitted)
@@ -665,17 +725,21 @@ class GMoERegressorClassifier(ForecastNet):
         self.gate_classifier_ = self._fit_gate_classifier(self.gate_windows_, self.gate_actions_)
         others = np.flatnonzero(~train)
         inputs[others] = self._gate_columns(self.gate_classifier_, Xs, past_rows[others])
-        return np.concatenate([Xs, inputs], axis=1)
+        return inputs
 
-    def _gate_inputs(self, Xs, rows):
+    def _gate_inputs(self, Xs, rows, groups=None):
         if not self._classifier_gate():
             return Xs
-        return np.concatenate([Xs, self._gate_columns(self.gate_classifier_, Xs, rows)], axis=1)
+        columns = self._gate_columns(self.gate_classifier_, self._gate_frames(Xs, groups), rows)
+        return np.concatenate([Xs, columns], axis=1)
 
-    def _gate_window_log_proba(self, window):
+    def _gate_window_log_proba(self, window, classifier=None):
         """The fitted classifier gate's action log-probabilities ``(1, horizon, n_classes)``
-        of one standardized ``window`` ``(1, frames, channels)`` (the online predictor's)."""
-        return self._gate_log_proba(self.gate_classifier_, self._gate_features(window))
+        of one ``window`` ``(1, frames, channels)`` of the frames it reads (the online
+        predictor's; see :meth:`_gate_frames`), from ``gate_classifier_`` or the same
+        ``classifier`` in another form (:class:`~sklearn_gmoe.steppers.FoldedForest`)."""
+        classifier = self.gate_classifier_ if classifier is None else classifier
+        return self._gate_log_proba(classifier, self._gate_features(window))
 
     def _choose_window(self, Xs, groups, validation):
         """``linear_window_``: ``linear_window``, or "auto" resolved (see the parameter); a
@@ -718,7 +782,7 @@ class GMoERegressorClassifier(ForecastNet):
         """Optimizer arguments, the gate's parameters in a group of their own at ``gate_lr``."""
         named = list(named_parameters)
         args, kwargs = super().get_params_for_optimizer(prefix, named)
-        if prefix != "optimizer" or self.gate_lr is None or self._classifier_gate():
+        if prefix != "optimizer" or self.gate_lr is None or not hasattr(self.module_.gate, "dense"):
             return args, kwargs
         gate = {id(param) for param in self.module_.gate.dense.parameters()}
         groups = []

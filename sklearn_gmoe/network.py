@@ -20,7 +20,7 @@ from typing import NamedTuple, Optional
 import torch
 from torch import nn
 
-__all__ = ["GMoENetwork", "Gate", "ClassifierGate", "Experts", "LinearPath", "Forecast",
+__all__ = ["GMoENetwork", "Gate", "Experts", "LinearPath", "Forecast",
            "LSTMNetwork", "GuidedLoss", "input_window", "mixture_moments", "spread_variance"]
 
 
@@ -181,6 +181,12 @@ class Gate(nn.Module):
     flattened window besides them (fitted by the estimator as a logistic regression), to which
     the dense layers, their last layer started at zero, add corrections.
 
+    With ``classifier``, the gate starts from the action log-probabilities of a classifier
+    fitted outside the network (the estimator's ``gate``), which come with each window:
+    ``horizon * n_classes`` columns of its last frame after its ``n_channels`` channels, step
+    by step, each action's probability split evenly among its experts. The dense layers, their
+    last layer started at zero, add corrections to those log-weights, as to the linear path's.
+
     Parameters
     ----------
     n_channels, window, horizon, n_experts : int
@@ -191,11 +197,18 @@ class Gate(nn.Module):
         Dropout rate of the dense layers.
     linear : bool
         Add the linear path, started at zero.
+    classifier : int or None, default=None
+        The number of actions of the classifier whose log-probabilities come with each window
+        (``n_experts`` a multiple of it), or None: no classifier.
     """
 
-    def __init__(self, n_channels, window, horizon, n_experts, hidden, dropout, linear):
+    def __init__(self, n_channels, window, horizon, n_experts, hidden, dropout, linear, classifier=None):
         super().__init__()
         self.window, self.horizon, self.n_experts = window, horizon, n_experts
+        self.n_channels, self.n_classes = n_channels, classifier
+        if classifier is not None and n_experts % classifier:
+            raise ValueError(f"n_experts={n_experts} must be a multiple of the classifier's "
+                             f"{classifier} actions")
         layers = [nn.Flatten()]
         width = window * n_channels
         for units in hidden:
@@ -207,18 +220,32 @@ class Gate(nn.Module):
         self.linear = None
         if linear:  # the dense layers correct the linear gate, from zero
             self.linear = nn.Linear(window * n_channels, horizon * n_experts)
-            for param in (*self.linear.parameters(), layers[-1].weight):
+            for param in self.linear.parameters():
                 nn.init.zeros_(param)
+        if linear or classifier is not None:  # ... or the classifier's, from zero
+            nn.init.zeros_(layers[-1].weight)
 
     def forward(self, x):
         """Log-weights of the experts ``(batch, horizon, experts)`` from the windows ``x``,
-        ``(batch, frames, channels)``, of which the gate reads the last ``window`` frames."""
-        x = x[:, -self.window :]
-        logits = self.dense(x)  # (batch, horizon * experts)
+        ``(batch, frames, channels)``, of which the gate reads the last ``window`` frames (and
+        the first ``n_channels`` channels; with ``classifier``, the classifier's columns of
+        the last frame follow them)."""
+        window = x[:, -self.window :, : self.n_channels]
+        logits = self.dense(window)  # (batch, horizon * experts)
         if self.linear is not None:
-            logits = logits + self.linear(x.flatten(1))
+            logits = logits + self.linear(window.flatten(1))
         logits = logits.reshape(x.shape[0], self.horizon, self.n_experts)
+        if self.n_classes is not None:
+            log_proba = x[:, -1, self.n_channels :].reshape(x.shape[0], self.horizon, self.n_classes)
+            logits = logits + self.expert_log_weights(log_proba)
         return torch.log_softmax(logits, dim=-1)
+
+    def expert_log_weights(self, log_proba):
+        """The experts' log-weights from the classifier's action log-probabilities ``(batch,
+        horizon, n_classes)``: each action's probability split evenly among its experts."""
+        log_proba = torch.log_softmax(log_proba, dim=-1)  # sums to 1 whatever the input's floor
+        k = self.n_experts // self.n_classes
+        return log_proba if k == 1 else log_proba.repeat_interleave(k, dim=-1) - math.log(k)
 
     def fold(self):
         """The gate at inference, for one window at a time: ``(layers, linear)``, ``layers``
@@ -245,41 +272,6 @@ class Gate(nn.Module):
         if pending is not None or not layers:
             return None
         return [tuple(layer) for layer in layers], None if self.linear is None else _transposed(self.linear)
-
-
-class ClassifierGate(nn.Module):
-    """The action model of a :class:`GMoENetwork` fitted outside the network (the estimator's
-    ``gate``, a scikit-learn classifier): the log-weights of the experts at each horizon step
-    from the action log-probabilities that come with each window.
-
-    Those log-probabilities are an input, precomputed per window like the linear paths' fits:
-    columns of the window's last frame after its ``n_channels`` channels, ``horizon *
-    n_classes`` of them, step by step. Each action's probability is split evenly among its
-    experts. The gate has no parameters: the network neither trains nor corrects it.
-
-    Parameters
-    ----------
-    n_channels, horizon, n_classes, experts_per_action : int
-        As in :class:`GMoENetwork`.
-    """
-
-    def __init__(self, n_channels, horizon, n_classes, experts_per_action):
-        super().__init__()
-        self.n_channels, self.horizon = n_channels, horizon
-        self.n_classes, self.experts_per_action = n_classes, experts_per_action
-
-    def forward(self, x):
-        """Log-weights of the experts ``(batch, horizon, experts)`` from the windows ``x``,
-        ``(batch, frames, channels + horizon * classes)``."""
-        log_proba = x[:, -1, self.n_channels :].reshape(x.shape[0], self.horizon, self.n_classes)
-        return self.expert_log_weights(log_proba)
-
-    def expert_log_weights(self, log_proba):
-        """The experts' log-weights from the classifier's action log-probabilities ``(batch,
-        horizon, n_classes)``: each action's probability split evenly among its experts."""
-        log_proba = torch.log_softmax(log_proba, dim=-1)  # sums to 1 whatever the input's floor
-        k = self.experts_per_action
-        return log_proba if k == 1 else log_proba.repeat_interleave(k, dim=-1) - math.log(k)
 
 
 class Experts(nn.Module):
@@ -492,10 +484,10 @@ class GMoENetwork(nn.Module):
     spread : {"laplace", "gaussian"} or None, default=None
         The distribution of each expert's forecast (see above); None: no spread (the paper).
     classifier_gate : bool, default=False
-        The gate is a :class:`ClassifierGate`: the action log-probabilities of a classifier
-        fitted outside the network come with each window, as ``horizon * n_classes`` columns
-        of its last frame after the ``n_channels`` channels; ``gate_hidden``, ``dropout`` and
-        ``linear_gate`` then play no part.
+        The gate starts from the action log-probabilities of a classifier fitted outside the
+        network, which come with each window as ``horizon * n_classes`` columns of its last
+        frame after the ``n_channels`` channels; its dense layers correct them, from zero
+        (:class:`Gate` with ``classifier``), and ``linear_gate`` plays no part.
     """
 
     def __init__(
@@ -536,10 +528,8 @@ class GMoENetwork(nn.Module):
                 raise ValueError("a residual GMoENetwork needs the n_targets target_indices")
             self.register_buffer("target_indices", torch.as_tensor(target_indices, dtype=torch.int64))
         # Built in this order, the parts draw their initial weights as the network always has.
-        if classifier_gate:
-            self.gate = ClassifierGate(n_channels, horizon, n_classes, experts_per_action)
-        else:
-            self.gate = Gate(n_channels, window, horizon, n_experts, gate_hidden, dropout, linear_gate)
+        self.gate = Gate(n_channels, window, horizon, n_experts, gate_hidden, dropout,
+                         linear_gate and not classifier_gate, n_classes if classifier_gate else None)
         # An untrained residual network forecasts zero velocity.
         self.experts = Experts(n_channels, window, horizon, n_experts, n_targets, expert_hidden,
                                zero=residual, spread=spread is not None)

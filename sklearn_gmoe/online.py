@@ -18,8 +18,8 @@ import pandas as pd
 import torch
 
 from .adaptation import AdaptiveForecast, AdaptiveIntervals, fresh_adapter
-from .preprocessing import split_pipeline
-from .steppers import GMoEStepper, WindowStepper
+from .preprocessing import RunningStandardizer, split_pipeline
+from .steppers import FoldedForest, GMoEStepper, WindowStepper
 
 __all__ = ["Forecast", "OnlinePredictor"]
 
@@ -195,9 +195,18 @@ class OnlinePredictor:
         self._channels_out = getattr(net, "feature_names_in_", None)
         self.classes, self.target_names = net.classes_, net.target_names_
         n_channels = net.n_features_in_
-        # a classifier gate runs on the current window each frame
-        gate = (net._gate_window_log_proba if getattr(net, "gate_classifier_", None) is not None
-                else None)
+        # a classifier gate runs on the current window each frame: the stepper's, or with
+        # gate_standardize="recording" the window of the frames standardized by the recording's
+        # (a forest descends all its trees at once: FoldedForest)
+        self._running = gate = None
+        classifier = getattr(net, "gate_classifier_", None)
+        if classifier is not None:
+            classifier = FoldedForest.build(classifier) or classifier
+            gate = lambda window: net._gate_window_log_proba(window, classifier)  # noqa: E731
+            if getattr(net, "gate_standardize", "fit") == "recording":
+                self._running = RunningStandardizer()
+                self._gate_frames = np.zeros((1, self.window, n_channels), np.float32)
+                gate = lambda window: net._gate_window_log_proba(self._gate_frames, classifier)  # noqa: E731
         self._stepper = (GMoEStepper.build(net.module_, self.window, n_channels, gate)
                          or WindowStepper(net.module_, self.window, n_channels, gate_log_proba=gate))
         self.adapter = fresh_adapter(adapt, AdaptiveIntervals, "adapt")
@@ -224,6 +233,8 @@ class OnlinePredictor:
     def reset(self):
         """Forget the past frames: the next frame starts a new recording."""
         self._stepper.reset()
+        if self._running is not None:
+            self._running.reset()
         self.n_frames = 0
         for adapter in self._adapters:
             adapter.reset()
@@ -257,6 +268,13 @@ class OnlinePredictor:
         if self._transformers is not None:
             values = self._transform(values)
         inputs, weight = self._units.to_inputs(values[None])
+        if self._running is not None:  # the recording's standardization, the window shifted
+            frame = self._running.push(inputs[0])
+            if self.n_frames:
+                self._gate_frames[0, :-1] = self._gate_frames[0, 1:]
+                self._gate_frames[0, -1] = frame
+            else:  # the first frame fills the window, as batch predictions pad it
+                self._gate_frames[0] = frame
         with torch.inference_mode():
             proba, motion, variance = self._stepper.push(inputs[0])
         self.n_frames += 1

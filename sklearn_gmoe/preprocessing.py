@@ -17,8 +17,8 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .channels import CHANNELS, PAPER_TARGETS, WRENCHES
 from .validation import check_groups
 
-__all__ = ["SlidingWindows", "BodyWeightNormalizer", "WindowSummary", "forecast_windows",
-           "segment_starts", "recording_numbers", "split_pipeline"]
+__all__ = ["SlidingWindows", "BodyWeightNormalizer", "WindowSummary", "RunningStandardizer",
+           "forecast_windows", "segment_starts", "recording_numbers", "split_pipeline"]
 
 
 def forecast_windows(n_frames, groups, window, horizon, what="X"):
@@ -224,6 +224,78 @@ class WindowSummary(TransformerMixin, BaseEstimator):
         frames = X.reshape(len(X), -1, self.n_channels)
         return np.concatenate([frames.mean(1), frames.std(1), frames.min(1), frames.max(1),
                                frames[:, -1]], axis=1)
+
+
+class RunningStandardizer:
+    """Each frame standardized by its recording's statistics so far: a new wearer is
+    calibrated as they start, and no frame reads a later one.
+
+    Frame ``i`` of a recording (from 0), of standardized values ``x_0 .. x_i``, becomes
+    ``(x_i - m_i) / s_i`` with ``m_i`` and ``s_i ** 2`` the mean and variance of the frames so
+    far, started from those of the fit (0 and 1) with the weight of ``prior`` frames::
+
+        m_i = (x_0 + ... + x_i) / (prior + i + 1)
+        s_i ** 2 = (prior + x_0 ** 2 + ... + x_i ** 2) / (prior + i + 1) - m_i ** 2
+
+    (each variance at least ``floor``). :meth:`transform` does it for whole recordings,
+    :meth:`push` for one frame at a time (online), with the same result.
+
+    Parameters
+    ----------
+    prior : int, default=250
+        Weight of the fit's statistics, in frames (250: 10 s at 25 Hz).
+    floor : float, default=0.01
+        Least variance, in the fit's standardized units.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklearn_gmoe.preprocessing import RunningStandardizer
+    >>> x = np.array([[2.0], [2.0], [4.0]])
+    >>> RunningStandardizer(prior=1).transform(x).round(3).ravel().tolist()
+    [0.816, 0.603, 1.333]
+    >>> online = RunningStandardizer(prior=1)
+    >>> [round(float(online.push(frame)[0]), 3) for frame in x]
+    [0.816, 0.603, 1.333]
+    """
+
+    def __init__(self, prior=250, floor=0.01):
+        self.prior = prior
+        self.floor = floor
+        self.reset()
+
+    def transform(self, values, groups=None):
+        """``values`` ``(n_frames, n_channels)``, each recording of ``groups`` (None: one)
+        standardized by its own running statistics, float64."""
+        values = np.asarray(values, dtype=np.float64)
+        starts, _ = segment_starts(len(values), groups)
+        # sums from each recording's first frame: cumulative sums less those before its start
+        total = np.cumsum(values, axis=0)
+        squares = np.cumsum(values ** 2, axis=0)
+        before = starts - 1
+        has = (before >= 0)[:, None]
+        total = total - np.where(has, total[np.maximum(before, 0)], 0.0)
+        squares = squares - np.where(has, squares[np.maximum(before, 0)], 0.0)
+        count = (self.prior + np.arange(len(values)) - starts + 1)[:, None]
+        return self._standardize(values, total, squares, count)
+
+    def _standardize(self, values, total, squares, count):
+        mean = total / count
+        variance = np.maximum((self.prior + squares) / count - mean ** 2, self.floor)
+        return (values - mean) / np.sqrt(variance)
+
+    def reset(self):
+        """Forget the frames so far: the next frame starts a recording."""
+        self._total = self._squares = 0.0
+        self._count = self.prior
+
+    def push(self, frame):
+        """The newest ``frame`` ``(n_channels,)`` of the recording, standardized (float64)."""
+        frame = np.asarray(frame, dtype=np.float64)
+        self._total = self._total + frame
+        self._squares = self._squares + frame ** 2
+        self._count += 1
+        return self._standardize(frame, self._total, self._squares, self._count)
 
 
 class SlidingWindows(TransformerMixin, BaseEstimator):

@@ -14,9 +14,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import torch
 
-from .network import ClassifierGate, GMoENetwork
+from .network import GMoENetwork
 
-__all__ = ["WindowStepper", "GMoEStepper"]
+__all__ = ["WindowStepper", "GMoEStepper", "FoldedForest"]
 
 
 class WindowStepper:
@@ -29,7 +29,8 @@ class WindowStepper:
     The ring buffer is on the CPU; each window goes to ``device`` (None: that of the module's
     parameters, where the estimator fitted it) and the outputs come back.
 
-    A network with a :class:`~sklearn_gmoe.network.ClassifierGate` needs ``gate_log_proba``:
+    A network whose :class:`~sklearn_gmoe.network.Gate` starts from a classifier needs
+    ``gate_log_proba``:
     the classifier's action log-probabilities ``(1, horizon, n_classes)`` of the window
     ``(1, window, n_channels)``, called each frame; they go to the network with the window, as
     in the estimator's batch predictions.
@@ -112,9 +113,9 @@ class GMoEStepper(WindowStepper):
     The folded forms and the buffers are on the CPU, whatever the network's device (a network
     fitted on a GPU steps on the CPU, with the same weights).
 
-    A :class:`~sklearn_gmoe.network.ClassifierGate` is the classifier itself, called each
-    frame on the current window (``gate_log_proba``, as in :class:`WindowStepper`), its
-    probabilities split evenly among each action's experts.
+    A gate that starts from a classifier calls it each frame on the current window
+    (``gate_log_proba``, as in :class:`WindowStepper`), splits its probabilities evenly among
+    each action's experts and adds the dense layers' corrections.
 
     :meth:`build` returns None for a network it does not know, or whose gate has no folded
     form (or is a classifier without ``gate_log_proba``), which then runs as it is
@@ -125,12 +126,10 @@ class GMoEStepper(WindowStepper):
     def build(cls, module, window, n_channels, gate_log_proba=None):
         if type(module) is not GMoENetwork:
             return None
-        if isinstance(module.gate, ClassifierGate):
-            if gate_log_proba is None:
-                return None
-            return cls(module, window, n_channels, ((), None), gate_log_proba)
         gate = module.gate.fold()
-        return None if gate is None else cls(module, window, n_channels, gate)
+        if gate is None or (module.gate.n_classes is not None and gate_log_proba is None):
+            return None
+        return cls(module, window, n_channels, gate, gate_log_proba)
 
     def __init__(self, module, window, n_channels, gate, gate_log_proba=None):
         super().__init__(module, window, n_channels, device="cpu", gate_log_proba=gate_log_proba)
@@ -228,9 +227,10 @@ class GMoEStepper(WindowStepper):
     def _gate_weights(self, start):
         """The experts' weights ``(horizon, experts)`` of the window starting at ring index
         ``start``."""
+        prior = None
         if self.gate_log_proba is not None:  # the classifier, split evenly among the experts
             log_proba = self.gate_log_proba(self._frames[None, start : start + self.window])
-            return self.module.gate.expert_log_weights(torch.from_numpy(log_proba))[0].exp().numpy()
+            prior = self.module.gate.expert_log_weights(torch.from_numpy(log_proba))[0]
         # The gate network: logits of the experts at each horizon step.
         x = self._windows[start]
         for (weight, bias, relu), out in zip(self.gate, self.gate_out):
@@ -240,7 +240,10 @@ class GMoEStepper(WindowStepper):
         if self.linear_gate is not None:
             x += torch.addmm(self.linear_gate[1], self._windows[start], self.linear_gate[0],
                              out=self.gate_linear_out)
-        return torch.softmax(x.view(self.horizon, self.n_experts), dim=-1).numpy()
+        logits = x.view(self.horizon, self.n_experts)
+        if prior is not None:  # the dense layers' corrections to the classifier's
+            logits = logits + prior
+        return torch.softmax(logits, dim=-1).numpy()
 
     def _forward(self, start):
         # Gate: mixture weights and actions.
@@ -305,3 +308,92 @@ def _worker():
     if _WORKER[0] != os.getpid():
         _WORKER = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="gmoe-stepper"))
     return _WORKER[1]
+
+
+class FoldedForest:
+    """A fitted scikit-learn forest of classification trees (``ExtraTreesClassifier``,
+    ``RandomForestClassifier``; one output or several), optionally after a
+    :class:`~sklearn_gmoe.preprocessing.WindowSummary` in a Pipeline, for one window at a time:
+    the classifier gate of the online predictor.
+
+    The forest's ``predict_proba`` costs milliseconds for one sample (its checks and a call
+    per tree); here every tree descends at once, one level per step, through arrays of all
+    their nodes (a leaf leads to itself), and the probabilities are the mean of the leaves'
+    as scikit-learn computes them: the same to float32 rounding. The summary is computed in
+    numpy, as :meth:`~sklearn_gmoe.preprocessing.WindowSummary.transform` does.
+
+    :meth:`build` returns None for any other classifier (the online predictor then calls its
+    ``predict_proba``).
+    """
+
+    @classmethod
+    def build(cls, classifier):
+        from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
+        from sklearn.pipeline import Pipeline
+
+        from .preprocessing import WindowSummary
+
+        summary = None
+        if isinstance(classifier, Pipeline):
+            steps = [step for _, step in classifier.steps if step != "passthrough"]
+            if len(steps) == 2 and type(steps[0]) is WindowSummary:
+                summary, classifier = steps[0].n_channels, steps[1]
+            elif len(steps) == 1:
+                classifier = steps[0]
+            else:
+                return None
+        if type(classifier) not in (ExtraTreesClassifier, RandomForestClassifier):
+            return None
+        return cls(classifier, summary)
+
+    def __init__(self, forest, summary=None):
+        self.summary = summary
+        self.classes_ = forest.classes_
+        self.n_outputs = forest.n_outputs_
+        self.n_classes = np.atleast_1d(forest.n_classes_)
+        trees = [estimator.tree_ for estimator in forest.estimators_]
+        n_nodes = max(tree.node_count for tree in trees)
+        self.n_trees, self.depth = len(trees), max(tree.max_depth for tree in trees)
+        total = self.n_trees * n_nodes
+        # flat arrays over every tree's nodes: tree k's node i at k * n_nodes + i
+        self.left = np.arange(total)  # padding and leaves lead to themselves
+        self.right = np.arange(total)
+        self.feature = np.zeros(total, np.intp)
+        self.threshold = np.full(total, np.inf)
+        leaves, values = [], []
+        for k, tree in enumerate(trees):
+            offset = k * n_nodes
+            split = tree.children_left >= 0
+            nodes = offset + np.flatnonzero(split)
+            self.left[nodes] = offset + tree.children_left[split]
+            self.right[nodes] = offset + tree.children_right[split]
+            self.feature[nodes] = tree.feature[split]
+            self.threshold[nodes] = tree.threshold[split]
+            leaves.append(offset + np.flatnonzero(~split))
+            values.append(tree.value[~split])
+        leaves = np.concatenate(leaves)
+        # the leaves' probabilities (n_leaves, outputs, classes), as each tree predicts them
+        value = np.concatenate(values).astype(np.float64)
+        total_value = value.sum(-1, keepdims=True)
+        self.value = (value / np.where(total_value > 0, total_value, 1.0)).astype(np.float32)
+        self.leaf = np.zeros(total, np.intp)
+        self.leaf[leaves] = np.arange(len(leaves))
+        self._roots = np.arange(self.n_trees) * n_nodes
+
+    def _features(self, window):
+        if self.summary is None:
+            return window
+        frames = window.reshape(-1, self.summary)
+        return np.concatenate([frames.mean(0), frames.std(0), frames.min(0), frames.max(0), frames[-1]])
+
+    def predict_proba(self, X):
+        """The forest's probabilities of the one row of ``X`` ``(1, n_features)``: as
+        ``predict_proba`` gives them, one array ``(1, n_classes)`` per output (a list with
+        several outputs)."""
+        x = self._features(np.asarray(X, dtype=np.float64)[0]).astype(np.float32).astype(np.float64)
+        node = self._roots
+        for _ in range(self.depth):
+            node = np.where(x[self.feature[node]] <= self.threshold[node], self.left[node], self.right[node])
+        proba = self.value[self.leaf[node]].mean(axis=0, dtype=np.float64)  # (outputs, classes)
+        out = [proba[k : k + 1, : self.n_classes[k]] for k in range(self.n_outputs)]
+        return out if self.n_outputs > 1 else out[0]

@@ -18,7 +18,7 @@ from torch import nn
 
 from .callbacks import EarlyStopping
 from .network import GuidedLoss
-from .windows import PREDICT_CHUNK, WindowDataset, forward_chunks
+from .windows import PREDICT_CHUNK
 
 __all__ = ["LEVELS", "SPREAD_LR", "SPREAD_BATCH", "has_spread", "initialize_spread", "fit_spread", "calibrate", "half_width"]
 
@@ -68,7 +68,7 @@ def _spread_inputs(module, dataset, device):
     states, log_weights = [], []
     with torch.no_grad():
         for start in range(0, len(dataset), PREDICT_CHUNK):
-            x = dataset.windows[start : start + PREDICT_CHUNK].to(device)
+            x = dataset.inputs(slice(start, start + PREDICT_CHUNK)).to(device)
             states.append(module.experts.states(x))
             log_weights.append(module.gate(x))
     return torch.cat(states, dim=1), torch.cat(log_weights)
@@ -198,8 +198,7 @@ def _at_most(dataset, n):
     """``dataset``, or ``n`` of its windows drawn at random where it has more."""
     if n is None or len(dataset) <= n:
         return dataset
-    rows = torch.randperm(len(dataset))[:n].sort().values
-    return WindowDataset(dataset.windows[rows], dataset.actions[rows], dataset.motion[rows])
+    return dataset.subset(torch.randperm(len(dataset))[:n].sort().values)
 
 
 def calibrate(module, valid, device="cpu"):
@@ -217,12 +216,14 @@ def calibrate(module, valid, device="cpu"):
 
         quantiles = norm.ppf(0.5 + 0.5 * np.minimum(LEVELS, 1 - 1e-6))
         return np.ones(horizon), np.repeat(quantiles[:, None], horizon, axis=1)
-    windows = valid.windows.numpy()
-    window = windows.shape[1]
-    rows = np.arange(len(windows))[:, None] * window + np.arange(window)
     errors = []
-    for part, out in forward_chunks(module, windows.reshape(-1, windows.shape[-1]), rows, device=device):
-        errors.append((valid.motion.numpy()[part] - out.motion) / np.sqrt(out.variance))
+    module.eval()
+    for start in range(0, len(valid), PREDICT_CHUNK):
+        part = slice(start, start + PREDICT_CHUNK)
+        with torch.inference_mode():
+            out = module(valid.inputs(part).to(device))
+        errors.append((valid.motion[part].numpy() - out.motion.cpu().numpy())
+                      / np.sqrt(out.variance.cpu().numpy()))
     errors = np.concatenate(errors).astype(np.float64)  # (windows, horizon, targets)
     std_scale = np.sqrt(np.square(errors).mean(axis=(0, 2)))
     scaled = np.abs(errors) / std_scale[None, :, None]

@@ -26,6 +26,11 @@ class WindowDataset(torch.utils.data.Dataset):
         Standardized targets at each horizon step.
     recordings : array-like of shape (n,), default=None
         The recording of each window, for choices made recording by recording.
+    gate : array-like of shape (n, n_columns), default=None
+        What a classifier gate gives the network with each window (its action
+        log-probabilities): kept beside the windows, they join each window's frames as
+        columns after its channels only in :meth:`inputs` (the network's input, a batch at a
+        time), so that they take no memory per frame of the windows.
 
     Examples
     --------
@@ -37,17 +42,33 @@ class WindowDataset(torch.utils.data.Dataset):
     (4, (3, 2), torch.int64, (5, 1))
     """
 
-    def __init__(self, windows, actions, motion, recordings=None):
+    def __init__(self, windows, actions, motion, recordings=None, gate=None):
         self.windows = torch.as_tensor(windows, dtype=torch.float32)
         self.actions = torch.as_tensor(actions, dtype=torch.int64)
         self.motion = torch.as_tensor(motion, dtype=torch.float32)
         self.recordings = None if recordings is None else np.asarray(recordings)
+        self.gate = None if gate is None else torch.as_tensor(gate, dtype=torch.float32)
 
     def __len__(self):
         return len(self.windows)
 
     def __getitem__(self, i):
-        return self.windows[i], (self.actions[i], self.motion[i])
+        return self.inputs(i), (self.actions[i], self.motion[i])
+
+    def inputs(self, rows):
+        """The network's input for the windows ``rows`` (an index, slice or index array): the
+        windows, with ``gate``'s columns after the channels of each frame."""
+        windows = self.windows[rows]
+        if self.gate is None:
+            return windows
+        gate = self.gate[rows].unsqueeze(-2).expand(*windows.shape[:-1], -1)
+        return torch.cat([windows, gate], dim=-1)
+
+    def subset(self, rows):
+        """A dataset of the windows ``rows`` (an index array), with their targets."""
+        recordings = None if self.recordings is None else self.recordings[np.asarray(rows)]
+        return WindowDataset(self.windows[rows], self.actions[rows], self.motion[rows], recordings,
+                             None if self.gate is None else self.gate[rows])
 
 
 class NoSingletonBatches(torch.utils.data.Sampler):

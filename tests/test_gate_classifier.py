@@ -5,6 +5,7 @@ import os
 from copy import deepcopy
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 from sklearn.base import clone
@@ -20,7 +21,9 @@ from sklearn_gmoe.datasets import make_recording
 from sklearn_gmoe.export import export_onnx
 from sklearn_gmoe.online import OnlinePredictor
 from sklearn_gmoe.persistence import load, save
-from sklearn_gmoe.preprocessing import WindowSummary, forecast_windows
+from sklearn_gmoe.network import Gate
+from sklearn_gmoe.preprocessing import RunningStandardizer, WindowSummary, forecast_windows
+from sklearn_gmoe.windows import WindowDataset
 
 TINY = dict(gate_hidden=(16,), expert_hidden=8, window=3, horizon=4,
             targets=["l_shoe_fz", "r_shoe_fz"], max_epochs=2, random_state=0)
@@ -37,6 +40,15 @@ def recording():
 def knn_model(recording):
     X, y = recording
     return GMoERegressorClassifier(gate=KNeighborsClassifier(5), classes=CLASSES, **TINY).fit(X, y)
+
+
+@pytest.fixture(scope="module")
+def running_model(recording):
+    """Extra trees on the summaries of 6 frames standardized by their recording's statistics."""
+    X, y = recording
+    gate = make_pipeline(WindowSummary(X.shape[1]), ExtraTreesClassifier(10, random_state=0))
+    return GMoERegressorClassifier(gate=gate, gate_window=6, gate_standardize="recording",
+                                   **TINY).fit(X, y)
 
 
 @pytest.fixture(scope="module")
@@ -65,17 +77,30 @@ def _classifier_proba(est, X, frames):
     return out
 
 
-def test_probabilities_are_the_classifiers(knn_model, recording):
+def _uncorrected(est):
+    """``est`` with the gate network's corrections at zero: the classifier's gate."""
+    est = deepcopy(est)
+    with torch.no_grad():
+        est.module_.gate.dense[-1].weight.zero_()
+        est.module_.gate.dense[-1].bias.zero_()
+    return est
+
+
+def test_probabilities_are_the_classifiers_corrected(knn_model, recording):
     X, _ = recording
-    proba = knn_model.predict_action_proba(X)
     expected = _classifier_proba(knn_model, X, frames=3)
+    # the trained corrections move the classifier's probabilities ...
+    assert np.abs(knn_model.predict_action_proba(X) - expected).max() > 1e-3
+    # ... which are the gate's without them
+    est = _uncorrected(knn_model)
+    proba = est.predict_action_proba(X)
     np.testing.assert_allclose(proba, expected, atol=1e-5)
-    np.testing.assert_allclose(knn_model.predict_proba(X), expected[:, 0], atol=1e-5)
+    np.testing.assert_allclose(est.predict_proba(X), expected[:, 0], atol=1e-5)
     # columns in classes_ order, the action no window had at (about) 0
-    assert list(knn_model.classes_) == CLASSES
+    assert list(est.classes_) == CLASSES
     assert proba[..., 0].max() < 1e-5
     np.testing.assert_allclose(proba.sum(-1), 1.0, atol=1e-6)
-    assert knn_model.predict_action(X).shape == (len(X), 4)
+    assert est.predict_action(X).shape == (len(X), 4)
 
 
 def test_classifier_weights_mix_the_experts(knn_model, recording):
@@ -99,6 +124,7 @@ def test_gate_window_and_experts_per_action(summary_model, recording):
     X, _ = recording
     assert summary_model.input_window_ == 6
     assert summary_model.gate_windows_.shape[1] == 6 * X.shape[1]
+    summary_model = _uncorrected(summary_model)
     proba = summary_model.predict_action_proba(X)
     np.testing.assert_allclose(proba, _classifier_proba(summary_model, X, frames=6), atol=1e-5)
     # each action's probability split evenly between its two experts
@@ -123,10 +149,10 @@ def test_window_summary():
 
 
 def _out_of_fold(est, Xs, actions, recording):
-    """The network's per-frame inputs after ``_fit_gate``: the classifier's columns."""
+    """What ``_fit_gate`` gives the network beside each frame's window: the classifier's
+    log-probabilities."""
     past, _, complete = forecast_windows(len(Xs), recording, est._input_window(), est.horizon, None)
-    inputs = est._fit_gate(Xs, actions, past, complete, recording)
-    return inputs[:, Xs.shape[1] :], complete
+    return est._fit_gate(Xs, actions, past, complete, recording), complete
 
 
 @pytest.mark.parametrize("n_recordings", [2, 1])
@@ -171,7 +197,7 @@ def test_params_clone_and_grid_search(recording):
     assert np.isfinite(search.cv_results_["mean_test_score"]).all()
 
 
-@pytest.mark.parametrize("model", ["knn_model", "summary_model"])
+@pytest.mark.parametrize("model", ["knn_model", "summary_model", "running_model"])
 def test_model_file_round_trip(model, recording, tmp_path, request):
     est = request.getfixturevalue(model)
     X, _ = recording
@@ -183,7 +209,7 @@ def test_model_file_round_trip(model, recording, tmp_path, request):
     np.testing.assert_allclose(again.predict(X), est.predict(X), rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.parametrize("model", ["knn_model", "summary_model"])
+@pytest.mark.parametrize("model", ["knn_model", "summary_model", "running_model"])
 def test_online_equals_batch(model, recording, request):
     est = request.getfixturevalue(model)
     X, _ = recording
@@ -213,3 +239,57 @@ def test_model_file_with_an_untrusted_classifier_needs_trusted(knn_model, record
     again = load(path, trusted=[name])
     X, _ = recording
     np.testing.assert_allclose(again.predict_action_proba(X), est.predict_action_proba(X), atol=1e-6)
+
+
+def test_recording_standardization_reads_no_future_frame_and_restarts(running_model, recording):
+    X, _ = recording
+    proba = running_model.predict_action_proba(X.iloc[:600])
+    # later frames do not change the earlier frames' actions
+    changed = X.iloc[:600].copy()
+    changed.iloc[300:] *= 3.0
+    np.testing.assert_array_equal(running_model.predict_action_proba(changed)[:300], proba[:300])
+    # a recording after another starts its own statistics: as if given alone
+    both = pd.concat([X.iloc[1000:1400], X.iloc[:600]])
+    groups = np.repeat([1, 0], [400, 600])
+    np.testing.assert_allclose(running_model.predict_action_proba(both, groups)[400:], proba, atol=1e-6)
+    # ... which the fit's standardization alone would not give: it reads the recording's
+    assert not np.allclose(running_model.predict_action_proba(X.iloc[300:600]), proba[300:])
+    # the classifier's windows are the recording's standardized frames
+    Xs = (X.to_numpy() - running_model.scaler_.mean_) / running_model.scaler_.scale_
+    frames = RunningStandardizer().transform(Xs)
+    first = running_model.gate_windows_[0].reshape(6, -1)
+    assert any(np.allclose(first, frames[t - 5 : t + 1], atol=1e-5) for t in range(5, 200))
+
+
+def test_recording_standardization_needs_a_classifier_gate(recording):
+    X, y = recording
+    with pytest.raises(ValueError, match="gate_standardize='recording' standardizes what a classifier"):
+        GMoERegressorClassifier(gate_standardize="recording", **TINY).fit(X, y)
+
+
+def test_classifier_columns_travel_beside_the_windows():
+    windows, gate = np.arange(24.0).reshape(2, 3, 4), np.array([[-1.0, -2.0], [-3.0, -4.0]])
+    data = WindowDataset(windows, np.zeros((2, 5), int), np.zeros((2, 5, 1)), gate=gate)
+    assert tuple(data.windows.shape) == (2, 3, 4)  # no column per frame kept
+    x, _ = data[1]
+    np.testing.assert_array_equal(x.numpy()[:, :4], windows[1])
+    np.testing.assert_array_equal(x.numpy()[:, 4:], np.repeat(gate[1:], 3, axis=0))
+    np.testing.assert_array_equal(data.inputs(np.array([1, 0])).numpy()[1, -1], [8, 9, 10, 11, -1, -2])
+    part = data.subset(np.array([1]))
+    np.testing.assert_array_equal(part.inputs(0).numpy(), x.numpy())
+
+
+def test_an_untrained_correction_is_the_classifier():
+    """The gate network's corrections start at zero: the gate is the classifier's split."""
+    torch.manual_seed(0)
+    gate = Gate(n_channels=2, window=3, horizon=4, n_experts=6, hidden=(8,), dropout=0.0,
+                linear=False, classifier=3).eval()
+    log_proba = torch.log_softmax(torch.randn(5, 4, 3), dim=-1)
+    x = torch.cat([torch.randn(5, 3, 2), log_proba.reshape(5, 1, 12).expand(5, 3, 12)], dim=-1)
+    with torch.no_grad():
+        weights = gate(x).exp().reshape(5, 4, 3, 2)
+    np.testing.assert_allclose(weights.sum(-1), log_proba.exp(), atol=1e-6)
+    np.testing.assert_allclose(weights[..., 0], weights[..., 1], atol=1e-6)
+    with torch.no_grad():  # a correction moves it
+        gate.dense[-1].weight.normal_()
+        assert not torch.allclose(gate(x).exp().reshape(5, 4, 3, 2).sum(-1), log_proba.exp(), atol=1e-3)

@@ -6,7 +6,8 @@ import pytest
 from sklearn.utils.estimator_checks import check_estimator
 
 from sklearn_gmoe.channels import CHANNELS, WRENCHES
-from sklearn_gmoe.preprocessing import BodyWeightNormalizer, SlidingWindows, WindowSummary, segment_starts
+from sklearn_gmoe.preprocessing import (BodyWeightNormalizer, RunningStandardizer, SlidingWindows,
+                                       WindowSummary, segment_starts)
 
 
 @pytest.mark.parametrize(
@@ -131,3 +132,42 @@ def test_recordings_are_runs_of_equal_groups_numbered_in_row_order():
     assert recording_numbers(None, 3).tolist() == [0, 0, 0] and len(recording_numbers([], 0)) == 0
     with pytest.raises(ValueError, match="expected 3 values"):
         recording_numbers(["a"], 3)
+
+
+def _running_by_definition(frames, prior):
+    """Each frame standardized by the mean and variance of the frames so far with ``prior``
+    frames of mean 0 and variance 1 before them, written from the definition frame by frame."""
+    out = []
+    for i in range(len(frames)):
+        seen = frames[: i + 1]
+        count = prior + i + 1
+        mean = seen.sum(0) / count
+        variance = (prior + np.square(seen).sum(0)) / count - mean ** 2
+        out.append((frames[i] - mean) / np.sqrt(np.maximum(variance, 0.01)))
+    return np.array(out)
+
+
+def test_running_standardizer_follows_its_definition_and_restarts_each_recording():
+    rng = np.random.default_rng(0)
+    frames = rng.normal(3.0, 2.0, size=(30, 2))
+    groups = np.repeat(["a", "b"], [12, 18])
+    out = RunningStandardizer(prior=5).transform(frames, groups)
+    np.testing.assert_allclose(out[:12], _running_by_definition(frames[:12], 5), rtol=1e-12)
+    np.testing.assert_allclose(out[12:], _running_by_definition(frames[12:], 5), rtol=1e-12)
+    # a long recording ends near its own standardization
+    long = rng.normal(3.0, 2.0, size=(5000, 1))
+    last = RunningStandardizer(prior=5).transform(long)[-1000:]
+    assert abs(last.mean()) < 0.1 and abs(last.std() - 1) < 0.1
+
+
+def test_running_standardizer_online_uses_no_future_frame():
+    rng = np.random.default_rng(1)
+    frames = rng.normal(size=(40, 3))
+    batch = RunningStandardizer(prior=10).transform(frames)
+    online = RunningStandardizer(prior=10)
+    np.testing.assert_allclose([online.push(frame) for frame in frames], batch, rtol=1e-12)
+    changed = frames.copy()
+    changed[25:] += 100.0  # later frames change: the earlier ones' standardization does not
+    np.testing.assert_array_equal(RunningStandardizer(prior=10).transform(changed)[:25], batch[:25])
+    online.reset()  # a new recording
+    np.testing.assert_allclose(online.push(frames[0]), batch[0], rtol=1e-12)

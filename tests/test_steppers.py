@@ -119,3 +119,38 @@ def test_a_forked_process_computes_what_its_parents_worker_had_not(tmp_path):
 def test_the_gmoe_stepper_is_only_for_the_gmoe_network():
     _, lstm = _networks()
     assert GMoEStepper.build(lstm, 4, 6) is None
+
+
+@pytest.mark.parametrize("kind", ["extra trees, summaries, 3 outputs", "random forest, 1 output"])
+def test_folded_forest_equals_the_forests_probabilities(kind):
+    from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
+    from sklearn.pipeline import make_pipeline
+
+    from sklearn_gmoe.preprocessing import WindowSummary
+    from sklearn_gmoe.steppers import FoldedForest
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(600, 4 * 3))  # windows of 4 frames of 3 channels
+    label = (X[:, 0] > 0).astype(int) + (X[:, 4] > 1)  # 3 actions
+    if kind.startswith("extra"):
+        y = np.stack([label, np.roll(label, 1), np.where(label == 2, 1, 3)], axis=1)  # 4 codes
+        forest = make_pipeline(WindowSummary(3), ExtraTreesClassifier(7, min_samples_leaf=3, random_state=0))
+    else:
+        y = label
+        forest = RandomForestClassifier(5, random_state=0)
+    forest.fit(X, y)
+    folded = FoldedForest.build(forest)
+    assert folded is not None and FoldedForest.build(LinearRegressionLike()) is None
+    rows = rng.normal(size=(50, 12))
+    expected = forest.predict_proba(rows)
+    got = [folded.predict_proba(rows[i : i + 1]) for i in range(len(rows))]
+    if kind.startswith("extra"):
+        for step in range(3):
+            np.testing.assert_allclose(np.concatenate([g[step] for g in got]), expected[step], atol=1e-6)
+            np.testing.assert_array_equal(folded.classes_[step], forest.classes_[step])
+    else:
+        np.testing.assert_allclose(np.concatenate(got), expected, atol=1e-6)
+
+
+class LinearRegressionLike:
+    """Not a forest: FoldedForest does not know it."""
