@@ -299,6 +299,11 @@ class ForecastNet(NeuralNet):
         """Frames each forecast reads: ``window`` (the GMoE's linear path may read more)."""
         return self.window
 
+    def _network_window(self):
+        """Frames of each training window the network reads: the input window here (a
+        classifier gate's longer window goes to it as its probabilities)."""
+        return self._input_window()
+
     @property
     def input_window_(self):
         """Frames each forecast of the fitted model reads: ``window``, or the longer window
@@ -404,9 +409,10 @@ class ForecastNet(NeuralNet):
 
         gate = self._fit_gate(Xs, codes[future_rows], past_rows, train, recording)
 
-        def dataset(mask):
+        def dataset(mask):  # the frames the network reads (a gate's own come with gate)
             actions, motion = self._targets(Xs, codes, future_rows, mask)
-            return WindowDataset(Xs[past_rows[mask]], actions, motion, recordings=recording[mask],
+            rows = past_rows[mask][:, -self._network_window() :]
+            return WindowDataset(Xs[rows], actions, motion, recordings=recording[mask],
                                  gate=None if gate is None else gate[mask])
 
         datasets = (dataset(train), dataset(valid) if valid.any() else None)

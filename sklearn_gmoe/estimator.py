@@ -14,7 +14,6 @@ import torch
 from sklearn.base import clone
 from sklearn.ensemble import ExtraTreesClassifier
 from sklearn.multioutput import MultiOutputClassifier
-from sklearn.pipeline import make_pipeline
 from sklearn.utils import get_tags
 from sklearn.utils._param_validation import Interval, StrOptions
 
@@ -27,7 +26,7 @@ from .uncertainty import SPREAD_BATCH, SPREAD_LR, calibrate, fit_spread, initial
 
 __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "LINEAR_WINDOWS",
            "GATE_WINDOWS", "GATE_FOLDS", "LOGISTIC_WINDOWS", "FOREST_LEAF", "FOREST_TREES",
-           "FOREST_WINDOW"]
+           "FOREST_WINDOW", "FOREST_RECENT"]
 
 #: The longer windows ``linear_window="auto"`` tries for the linear path, beside ``window``,
 #: when held-out recordings can judge them: up to 0.6 s at 25 Hz.
@@ -52,8 +51,10 @@ GATE_FOLDS = 5
 FOREST_LEAF = 5
 #: ... this many trees, ...
 FOREST_TREES = 30
-#: ... on the summaries of this many frames where ``gate_window`` is None (1 s at 25 Hz).
-FOREST_WINDOW = 25
+#: ... on the summaries of this many frames where ``gate_window`` is None (10 s at 25 Hz) ...
+FOREST_WINDOW = 250
+#: ... and of the last this many of them (1 s).
+FOREST_RECENT = 25
 # A classifier gate's probabilities are floored at this before their logarithm (a KNeighbors
 # vote of 0 would otherwise be an infinite loss).
 _GATE_FLOOR = 1e-7
@@ -251,9 +252,9 @@ class GMoERegressorClassifier(ForecastNet):
         of the paper (``gate_hidden``, ``dropout``, ``linear_gate``, ``gate_lr``), trained with
         the experts. "forest": extra trees (:data:`FOREST_TREES` trees, at least
         :data:`FOREST_LEAF` windows a leaf, seeded by ``random_state``) on each channel's
-        summary over the last ``gate_window`` frames
-        (:class:`~sklearn_gmoe.preprocessing.WindowSummary`; :data:`FOREST_WINDOW` frames
-        where ``gate_window`` is None). A scikit-learn classifier with ``predict_proba``
+        summary over the last ``gate_window`` frames and over the last :data:`FOREST_RECENT`
+        of them (:class:`~sklearn_gmoe.preprocessing.WindowSummary`; :data:`FOREST_WINDOW`
+        frames where ``gate_window`` is None). A scikit-learn classifier with ``predict_proba``
         (``KNeighborsClassifier(15)``, ``ExtraTreesClassifier()``, a Pipeline, e.g. with
         :class:`~sklearn_gmoe.preprocessing.WindowSummary`): a clone of it is fitted, before
         the network trains, on the training windows (the last ``gate_window`` frames as
@@ -386,9 +387,9 @@ class GMoERegressorClassifier(ForecastNet):
     gate_classifier_ : classifier or None
         The fitted classifier ``gate`` (None with ``gate="network"``).
     gate_windows_, gate_actions_ : ndarray or None
-        What ``gate_classifier_`` was fitted on: the flattened windows it reads and their
-        action codes (indices in ``classes_``) at each horizon step (None with
-        ``gate="network"``).
+        What ``gate_classifier_`` was fitted on: the flattened windows it reads (for
+        ``gate="forest"``, their summaries) and their action codes (indices in ``classes_``)
+        at each horizon step (None with ``gate="network"``).
     std_scale_ : ndarray of shape (horizon,) or None
         With ``uncertainty``: the factor of the mixture's standard deviation at each horizon
         step that makes it the root mean square of the standardized errors on the validation
@@ -430,8 +431,7 @@ class GMoERegressorClassifier(ForecastNet):
     A classifier as the action model, reading the summaries of the last 10 frames:
 
     >>> from sklearn.ensemble import ExtraTreesClassifier
-    >>> from sklearn.pipeline import make_pipeline
-    >>> from sklearn_gmoe.preprocessing import WindowSummary
+    >>>     >>> from sklearn_gmoe.preprocessing import WindowSummary
     >>> gate = make_pipeline(WindowSummary(X.shape[1]), ExtraTreesClassifier(20, random_state=0))
     >>> est = GMoERegressorClassifier(horizon=10, targets=["l_shoe_fz", "r_shoe_fz"], gate=gate,
     ...                               gate_window=10, max_epochs=2, random_state=0).fit(X, y)
@@ -619,8 +619,7 @@ class GMoERegressorClassifier(ForecastNet):
         if not (isinstance(self.gate, str) and self.gate == "forest"):
             return self.gate
         seed = self.random_state if isinstance(self.random_state, numbers.Integral) else None
-        return make_pipeline(WindowSummary(self.n_features_in_), ExtraTreesClassifier(
-            FOREST_TREES, min_samples_leaf=FOREST_LEAF, random_state=seed))
+        return ExtraTreesClassifier(FOREST_TREES, min_samples_leaf=FOREST_LEAF, random_state=seed)
 
     def set_params(self, **params):
         """Set parameters; ``gate__<name>`` sets those of a classifier ``gate`` (skorch would
@@ -642,11 +641,27 @@ class GMoERegressorClassifier(ForecastNet):
         return input_window(self.window, self._linear_window() if self.linear_path is not None else None,
                             self._gate_window() if self._classifier_gate() else None)
 
+    def _network_window(self):
+        return input_window(self.window, self._linear_window() if self.linear_path is not None else None)
+
     # ------------------------------------------------------------------ classifier gate
-    def _gate_features(self, windows):
-        """What a classifier gate reads of ``windows`` ``(n, frames, channels)``: the channels
-        of the last ``gate_window`` frames, flattened frame by frame, oldest first."""
+    def _gate_features(self, Xs, rows):
+        """What a classifier gate reads of the windows ``Xs[rows]`` (``rows`` ``(n, frames)``,
+        ``Xs`` the frames it reads): :meth:`_window_features` of their last ``gate_window``
+        frames, :data:`PREDICT_CHUNK` windows at a time."""
+        rows = rows[:, -self._gate_window() :]
+        parts = [self._window_features(Xs[rows[start : start + PREDICT_CHUNK]])
+                 for start in range(0, len(rows), PREDICT_CHUNK)]
+        return np.concatenate(parts) if parts else self._window_features(Xs[rows])
+
+    def _window_features(self, windows):
+        """A classifier gate's features of ``windows`` ``(n, frames, channels)``, of which it
+        reads the last ``gate_window`` frames: flattened frame by frame, oldest first, or for
+        ``gate="forest"`` their summaries (:class:`~sklearn_gmoe.preprocessing.WindowSummary`)."""
         windows = windows[:, -self._gate_window() :, : self.n_features_in_]
+        if isinstance(self.gate, str) and self.gate == "forest":
+            summary = WindowSummary(self.n_features_in_, recent=FOREST_RECENT)
+            return summary.summarize(windows).astype(np.float32)
         return windows.reshape(len(windows), -1)
 
     def _fit_gate_classifier(self, features, actions):
@@ -678,17 +693,19 @@ class GMoERegressorClassifier(ForecastNet):
         for start in range(0, len(rows), PREDICT_CHUNK):
             part = rows[start : start + PREDICT_CHUNK]
             out[start : start + len(part)] = self._gate_log_proba(
-                classifier, self._gate_features(Xs[part])).reshape(len(part), -1)
+                classifier, self._gate_features(Xs, part)).reshape(len(part), -1)
         return out
 
-    def _gate_out_of_fold(self, Xs, actions, rows, folds, fitted):
+    def _gate_out_of_fold(self, Xs, actions, rows, folds, fitted, features):
         """Out-of-fold log-probabilities of the windows ``Xs[rows]``: each fold's from a clone
-        of ``gate`` fitted on the windows of the other folds among those ``fitted``."""
+        of ``gate`` fitted on the windows of the other folds among those ``fitted``, whose
+        ``features`` are given."""
         out = np.empty((len(rows), self.horizon * len(self.classes_)), np.float32)
+        among = np.cumsum(fitted) - 1  # the position of each fitted window in features
         for fold in np.unique(folds):
             held = folds == fold
             train = fitted & ~held
-            classifier = self._fit_gate_classifier(self._gate_features(Xs[rows[train]]), actions[train])
+            classifier = self._fit_gate_classifier(features[among[train]], actions[train])
             out[held] = self._gate_columns(classifier, Xs, rows[held])
         return out
 
@@ -718,10 +735,11 @@ class GMoERegressorClassifier(ForecastNet):
             folds = folds * min(GATE_FOLDS, len(recordings)) // len(recordings)
         else:
             folds = np.arange(len(frames)) * GATE_FOLDS // len(frames)
-        inputs = np.zeros((len(Xs), self.horizon * len(self.classes_)), np.float32)
-        inputs[frames] = self._gate_out_of_fold(Xs, actions[frames], past_rows[frames], folds, fitted)
-        self.gate_windows_ = self._gate_features(Xs[past_rows[frames[fitted]]])
+        self.gate_windows_ = self._gate_features(Xs, past_rows[frames[fitted]])
         self.gate_actions_ = actions[frames[fitted]]
+        inputs = np.zeros((len(Xs), self.horizon * len(self.classes_)), np.float32)
+        inputs[frames] = self._gate_out_of_fold(Xs, actions[frames], past_rows[frames], folds, fitted,
+                                                self.gate_windows_)
         self.gate_classifier_ = self._fit_gate_classifier(self.gate_windows_, self.gate_actions_)
         others = np.flatnonzero(~train)
         inputs[others] = self._gate_columns(self.gate_classifier_, Xs, past_rows[others])
@@ -739,7 +757,7 @@ class GMoERegressorClassifier(ForecastNet):
         predictor's; see :meth:`_gate_frames`), from ``gate_classifier_`` or the same
         ``classifier`` in another form (:class:`~sklearn_gmoe.steppers.FoldedForest`)."""
         classifier = self.gate_classifier_ if classifier is None else classifier
-        return self._gate_log_proba(classifier, self._gate_features(window))
+        return self._gate_log_proba(classifier, self._window_features(window))
 
     def _choose_window(self, Xs, groups, validation):
         """``linear_window_``: ``linear_window``, or "auto" resolved (see the parameter); a

@@ -187,6 +187,9 @@ class WindowSummary(TransformerMixin, BaseEstimator):
     ----------
     n_channels : int
         Channels per frame; a row of X holds ``frames * n_channels`` values.
+    recent : int or None, default=None
+        Also each channel's mean, standard deviation, minimum and maximum over the last
+        ``recent`` frames (a long window's summary and its last second's), after the others.
 
     Attributes
     ----------
@@ -200,12 +203,16 @@ class WindowSummary(TransformerMixin, BaseEstimator):
     >>> windows = np.array([[0.0, 10.0, 2.0, 30.0]])  # 2 frames of 2 channels
     >>> WindowSummary(2).fit_transform(windows).tolist()
     [[1.0, 20.0, 1.0, 10.0, 0.0, 10.0, 2.0, 30.0, 2.0, 30.0]]
+    >>> WindowSummary(2, recent=1).fit_transform(windows)[0, 10:].tolist()
+    [2.0, 30.0, 0.0, 0.0, 2.0, 30.0, 2.0, 30.0]
     """
 
-    _parameter_constraints = {"n_channels": [Interval(numbers.Integral, 1, None, closed="left")]}
+    _parameter_constraints = {"n_channels": [Interval(numbers.Integral, 1, None, closed="left")],
+                              "recent": [Interval(numbers.Integral, 1, None, closed="left"), None]}
 
-    def __init__(self, n_channels):
+    def __init__(self, n_channels, recent=None):
         self.n_channels = n_channels
+        self.recent = recent
 
     def fit(self, X, y=None):
         """Check that a row of X is whole frames of ``n_channels``."""
@@ -217,13 +224,21 @@ class WindowSummary(TransformerMixin, BaseEstimator):
         return self
 
     def transform(self, X):
-        """The summaries ``(n, 5 * n_channels)``: means, standard deviations, minima, maxima,
-        last values, each block channel by channel."""
+        """The summaries ``(n, 5 * n_channels)`` (``9 * n_channels`` with ``recent``): means,
+        standard deviations, minima, maxima, last values (and the last ``recent`` frames'
+        means, standard deviations, minima, maxima), each block channel by channel."""
         check_is_fitted(self)
         X = validate_data(self, X, reset=False)
-        frames = X.reshape(len(X), -1, self.n_channels)
-        return np.concatenate([frames.mean(1), frames.std(1), frames.min(1), frames.max(1),
-                               frames[:, -1]], axis=1)
+        return self.summarize(X.reshape(len(X), -1, self.n_channels))
+
+    def summarize(self, frames):
+        """The summaries of windows of ``frames`` ``(n, frames, n_channels)``, unchecked (the
+        online predictor's, one window at a time)."""
+        parts = [frames.mean(1), frames.std(1), frames.min(1), frames.max(1), frames[:, -1]]
+        if self.recent is not None:
+            last = frames[:, -self.recent :]
+            parts += [last.mean(1), last.std(1), last.min(1), last.max(1)]
+        return np.concatenate(parts, axis=1)
 
 
 class RunningStandardizer:

@@ -337,7 +337,7 @@ class FoldedForest:
         if isinstance(classifier, Pipeline):
             steps = [step for _, step in classifier.steps if step != "passthrough"]
             if len(steps) == 2 and type(steps[0]) is WindowSummary:
-                summary, classifier = steps[0].n_channels, steps[1]
+                summary, classifier = steps[0], steps[1]
             elif len(steps) == 1:
                 classifier = steps[0]
             else:
@@ -383,8 +383,7 @@ class FoldedForest:
     def _features(self, window):
         if self.summary is None:
             return window
-        frames = window.reshape(-1, self.summary)
-        return np.concatenate([frames.mean(0), frames.std(0), frames.min(0), frames.max(0), frames[-1]])
+        return self.summary.summarize(window.reshape(1, -1, self.summary.n_channels))[0]
 
     def predict_proba(self, X):
         """The forest's probabilities of the one row of ``X`` ``(1, n_features)``: as

@@ -52,6 +52,13 @@ def running_model(recording):
 
 
 @pytest.fixture(scope="module")
+def forest_model(recording):
+    """gate="forest", on frames standardized by their recording's statistics."""
+    X, y = recording
+    return GMoERegressorClassifier(gate="forest", gate_standardize="recording", **TINY).fit(X, y)
+
+
+@pytest.fixture(scope="module")
 def summary_model(recording):
     """Extra trees on the summaries of 6 frames, two experts per action."""
     X, y = recording
@@ -138,6 +145,26 @@ def test_gate_window_and_experts_per_action(summary_model, recording):
     np.testing.assert_allclose(weights.sum(-1), proba[5], atol=1e-5)
 
 
+def test_forest_gate_reads_its_long_window_and_its_last_second(forest_model, recording):
+    X, _ = recording
+    assert forest_model.input_window_ == 250  # FOREST_WINDOW frames, the network's 15
+    trees = forest_model.gate_classifier_
+    assert len(trees.estimators_) == 30 and trees.min_samples_leaf == 5
+    # its features: each channel's summary over the last 250 frames and over the last 25
+    Xs = (X.to_numpy() - forest_model.scaler_.mean_) / forest_model.scaler_.scale_
+    frames = RunningStandardizer().transform(Xs)  # gate_standardize="recording"
+    n = X.shape[1]
+    first = forest_model.gate_windows_[0]
+    assert first.shape == (9 * n,)
+    t = 249 + int(np.flatnonzero(np.isclose(frames[249:, 0], first[4 * n], atol=1e-5))[0])
+    np.testing.assert_allclose(first[:n], frames[t - 249 : t + 1].mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(first[2 * n : 3 * n], frames[t - 249 : t + 1].min(0), atol=1e-5)
+    np.testing.assert_allclose(first[5 * n : 6 * n], frames[t - 24 : t + 1].mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(first[8 * n :], frames[t - 24 : t + 1].max(0), atol=1e-5)
+    # a recording shorter than the window is padded with its first frame, as online
+    assert forest_model.predict_action_proba(X.iloc[:30]).shape == (30, 4, 3)
+
+
 def test_window_summary():
     windows = np.arange(12.0).reshape(1, 12)  # 3 frames of 4 channels
     frames = windows.reshape(3, 4)
@@ -197,7 +224,7 @@ def test_params_clone_and_grid_search(recording):
     assert np.isfinite(search.cv_results_["mean_test_score"]).all()
 
 
-@pytest.mark.parametrize("model", ["knn_model", "summary_model", "running_model"])
+@pytest.mark.parametrize("model", ["knn_model", "summary_model", "running_model", "forest_model"])
 def test_model_file_round_trip(model, recording, tmp_path, request):
     est = request.getfixturevalue(model)
     X, _ = recording
@@ -209,7 +236,7 @@ def test_model_file_round_trip(model, recording, tmp_path, request):
     np.testing.assert_allclose(again.predict(X), est.predict(X), rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.parametrize("model", ["knn_model", "summary_model", "running_model"])
+@pytest.mark.parametrize("model", ["knn_model", "summary_model", "running_model", "forest_model"])
 def test_online_equals_batch(model, recording, request):
     est = request.getfixturevalue(model)
     X, _ = recording
