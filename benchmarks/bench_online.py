@@ -13,6 +13,9 @@ Prints, each beside its reference:
   Series frames; the body-weight normalization inside, ``body_mass``; the LSTM baseline): median and p99 per step, the share of the 40 ms
   budget of a 25 Hz frame (target: median <= 1 ms; the paper reports 30 ms per step, the same
   network in Keras takes about 65 ms on this machine class);
+- on two real people of HAPT (six IMU channels, 13 actions; skipped without
+  ``../shared/data/hapt``): the default and ``gate="network"``, both adaptations, back to back
+  and paced (issue 31's budget: median <= 1.5 ms back to back, <= 4 ms paced);
 - the ways it could be done without the predictor: a plain ``module_`` forward of one window
   and ``predict`` + ``predict_action_proba`` on the last 5 frames;
 - the resident memory (RSS) before and after ``--steps`` steps (target: no growth);
@@ -98,6 +101,33 @@ def paced(predictor, frames, steps):
     return wall, cpu, 1e3 * (time.process_time() - start) / steps
 
 
+def hapt_steps(args):
+    """The default and the gate network on the six IMU channels of two real people of HAPT
+    (``../shared/data/hapt``; skipped without it), fitted for one epoch, with both
+    adaptations: back to back and paced at 25 Hz, beside the budget of issue 31."""
+    import sys
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import people  # benchmarks/people.py: its loader of the HAPT files
+
+    from sklearn_gmoe.datasets import stack_recordings
+
+    sessions = people.load_sessions(people.DATA, persons=2) if os.path.isdir(people.DATA) else []
+    if not sessions:
+        print(f"HAPT: not found at {people.DATA}, skipped\n")
+        return
+    X, y, groups = stack_recordings([(X, labels) for _, _, X, labels in sessions])
+    arrays = X.to_numpy()
+    for name, params in (("default", {}), ('gate="network"', {"gate": "network", "gate_standardize": "fit"})):
+        est = GMoERegressorClassifier(targets=people.CHANNELS, max_epochs=1, random_state=0, **params)
+        est.fit(X, y, groups)
+        both = OnlinePredictor(est, adapt=True, adapt_forecast=True)
+        report(f"HAPT {name}, both adaptations", *stepping(both, arrays, 5000), "[budget <= 1.5 ms]")
+        wall, cpu, process = paced(both, arrays, args.paced)
+        report("  paced at 25 Hz", wall, cpu, f"[budget <= 4 ms; process CPU {process:.3f} ms a frame]")
+    print()
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=100_000, help="steps of the memory run")
@@ -177,6 +207,8 @@ def main():
         f"LSTM baseline ({lstm.n_parameters_ / 1e6:.2f} M).step, network as is",
         *stepping(OnlinePredictor(lstm), arrays, 500),
     )
+
+    hapt_steps(args)
 
     # Memory and a long run.
     online.reset()

@@ -292,8 +292,15 @@ class ForecastNet(NeuralNet):
 
     # ------------------------------------------------------------------ windows
     def _samples(self, n_frames, groups, what="X"):
-        """Past and future rows of each frame, and which frames have both complete."""
-        return forecast_windows(n_frames, groups, self._input_window(), self.horizon, what)
+        """Past and future rows of each frame (its input window, padded with the recording's
+        first frame, and its horizon), and which frames have both complete: a full window of
+        the frames the network reads (a classifier gate's longer window may be padded, as in
+        prediction) and a full horizon."""
+        past, future, complete = forecast_windows(n_frames, groups, self._network_window(),
+                                                  self.horizon, what)
+        if self._input_window() > self._network_window():
+            past, _ = SlidingWindows(self._input_window()).window_indices(n_frames, groups)
+        return past, future, complete
 
     def _input_window(self):
         """Frames each forecast reads: ``window`` (the GMoE's linear path may read more)."""

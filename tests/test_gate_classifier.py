@@ -156,11 +156,13 @@ def test_forest_gate_reads_its_long_window_and_its_last_second(forest_model, rec
     n = X.shape[1]
     first = forest_model.gate_windows_[0]
     assert first.shape == (9 * n,)
-    t = 249 + int(np.flatnonzero(np.isclose(frames[249:, 0], first[4 * n], atol=1e-5))[0])
-    np.testing.assert_allclose(first[:n], frames[t - 249 : t + 1].mean(0), rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(first[2 * n : 3 * n], frames[t - 249 : t + 1].min(0), atol=1e-5)
-    np.testing.assert_allclose(first[5 * n : 6 * n], frames[t - 24 : t + 1].mean(0), rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(first[8 * n :], frames[t - 24 : t + 1].max(0), atol=1e-5)
+    t = int(np.flatnonzero(np.isclose(frames[:, 0], first[4 * n], atol=1e-5))[0])
+    assert t < 249  # the first training windows: padded with the first frame, as in prediction
+    window = frames[np.maximum(np.arange(t - 249, t + 1), 0)]
+    np.testing.assert_allclose(first[:n], window.mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(first[2 * n : 3 * n], window.min(0), atol=1e-5)
+    np.testing.assert_allclose(first[5 * n : 6 * n], window[-25:].mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(first[8 * n :], window[-25:].max(0), atol=1e-5)
     # a recording shorter than the window is padded with its first frame, as online
     assert forest_model.predict_action_proba(X.iloc[:30]).shape == (30, 4, 3)
 
@@ -285,7 +287,8 @@ def test_recording_standardization_reads_no_future_frame_and_restarts(running_mo
     Xs = (X.to_numpy() - running_model.scaler_.mean_) / running_model.scaler_.scale_
     frames = RunningStandardizer().transform(Xs)
     first = running_model.gate_windows_[0].reshape(6, -1)
-    assert any(np.allclose(first, frames[t - 5 : t + 1], atol=1e-5) for t in range(5, 200))
+    assert any(np.allclose(first, frames[np.maximum(np.arange(t - 5, t + 1), 0)], atol=1e-5)
+               for t in range(200))
 
 
 def test_recording_standardization_needs_a_classifier_gate(recording):
