@@ -247,7 +247,7 @@ class GMoERegressorClassifier(ForecastNet):
         LSTM units of each expert (its last state goes through BatchNorm and a dense layer).
     dropout : float, default=0.4
         Dropout rate of the gate.
-    gate : "network", "forest" or classifier, default="network"
+    gate : "network", "forest" or classifier, default="forest"
         The action model, which gives the experts their weights. "network": the gate network
         of the paper (``gate_hidden``, ``dropout``, ``linear_gate``, ``gate_lr``), trained with
         the experts. "forest": extra trees (:data:`FOREST_TREES` trees, at least
@@ -286,15 +286,15 @@ class GMoERegressorClassifier(ForecastNet):
         path's and this (``input_window_``). Ignored by ``gate="network"``. On real people, extra
         trees on the summaries of the last 25 frames told the next action better than on the
         last 3 raw frames (0.661 against 0.597).
-    gate_standardize : {{"fit", "recording"}}, default="fit"
+    gate_standardize : {{"fit", "recording"}}, default="recording"
         What a classifier ``gate`` reads of each frame. "fit": the frame standardized by the
         fit's statistics, as the experts read it. "recording": standardized again by its own
         recording's statistics so far (:class:`~sklearn_gmoe.preprocessing.RunningStandardizer`,
         the fit's statistics weighing 250 frames at its start), so that a new wearer is
         calibrated as they start; batch predictions take each recording of
         ``groups`` from its first frame, and :class:`~sklearn_gmoe.online.OnlinePredictor` from
-        its first frame or :meth:`~sklearn_gmoe.online.OnlinePredictor.reset`. Needs a
-        classifier ``gate``.
+        its first frame or :meth:`~sklearn_gmoe.online.OnlinePredictor.reset`. Ignored by
+        ``gate="network"``, which reads the frames as the experts do.
     residual : bool, default=True
         The experts forecast the change of each target channel from the last frame of the
         window; their output layers start at zero, so that before training the forecast is
@@ -476,9 +476,9 @@ class GMoERegressorClassifier(ForecastNet):
         gate_hidden=(1024, 512),
         expert_hidden=78,
         dropout=0.4,
-        gate="network",
+        gate="forest",
         gate_window=None,
-        gate_standardize="fit",
+        gate_standardize="recording",
         residual=True,
         linear_path="ridge",
         alphas=(3e3, 1e4, 3e4, 1e5),
@@ -572,11 +572,6 @@ class GMoERegressorClassifier(ForecastNet):
                 f"window's summaries) or a scikit-learn classifier with predict_proba "
                 f"(KNeighborsClassifier(15), ExtraTreesClassifier(), a Pipeline ending in one); "
                 f"got {what}.")
-        if self.gate_standardize != "fit" and not self._classifier_gate():
-            raise ValueError(
-                f"gate_standardize={self.gate_standardize!r} standardizes what a classifier gate "
-                f"reads; the gate network reads the fit's standardization: pass a scikit-learn "
-                f"classifier as gate, or gate_standardize='fit'.")
         if self.linear_path is not None and not self.residual:
             raise ValueError(
                 f"linear_path={self.linear_path!r} forecasts the change from the last frame: it "
@@ -712,7 +707,7 @@ class GMoERegressorClassifier(ForecastNet):
     def _gate_frames(self, Xs, groups):
         """The frames a classifier gate reads: ``Xs``, or with ``gate_standardize="recording"``
         each recording of ``groups`` standardized by its running statistics (float32)."""
-        if self.gate_standardize == "fit":
+        if self.gate_standardize == "fit" or not self._classifier_gate():
             return Xs
         return RunningStandardizer().transform(Xs, groups).astype(np.float32)
 
@@ -729,12 +724,14 @@ class GMoERegressorClassifier(ForecastNet):
         frames = np.flatnonzero(train)
         fitted = np.zeros(len(frames), dtype=bool)
         fitted[_every_kth(len(frames), GATE_WINDOWS)] = True
-        # at most GATE_FOLDS folds: of whole recordings, in order; with one, of time blocks
+        # at most GATE_FOLDS folds: of whole recordings, in order; with one, of time blocks of
+        # the gate's window taken in turn (contiguous fifths would each leave whole actions out
+        # where a recording performs its actions in blocks)
         recordings, folds = np.unique(recording[frames], return_inverse=True)
         if len(recordings) >= 2:
             folds = folds * min(GATE_FOLDS, len(recordings)) // len(recordings)
         else:
-            folds = np.arange(len(frames)) * GATE_FOLDS // len(frames)
+            folds = (np.arange(len(frames)) // self._gate_window()) % GATE_FOLDS
         self.gate_windows_ = self._gate_features(Xs, past_rows[frames[fitted]])
         self.gate_actions_ = actions[frames[fitted]]
         inputs = np.zeros((len(Xs), self.horizon * len(self.classes_)), np.float32)
@@ -916,6 +913,7 @@ class GMoERegressorClassifier(ForecastNet):
 #: at 0 as in the estimators' defaults (they forecast worse; ``l1=1e-2, l2=1e-2`` adds them).
 PAPER_GMOE = {
     "gate": "network",
+    "gate_standardize": "fit",
     "window": 5,
     "horizon": 25,
     "b1": 1.0,

@@ -39,7 +39,8 @@ def recording():
 @pytest.fixture(scope="module")
 def knn_model(recording):
     X, y = recording
-    return GMoERegressorClassifier(gate=KNeighborsClassifier(5), classes=CLASSES, **TINY).fit(X, y)
+    return GMoERegressorClassifier(gate=KNeighborsClassifier(5), gate_standardize="fit", classes=CLASSES,
+                                   **TINY).fit(X, y)
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +65,7 @@ def summary_model(recording):
     X, y = recording
     gate = make_pipeline(WindowSummary(X.shape[1]), ExtraTreesClassifier(10, random_state=0))
     return GMoERegressorClassifier(gate=gate, gate_window=6, experts_per_action=2,
-                                   **TINY).fit(X, y)
+                                   gate_standardize="fit", **TINY).fit(X, y)
 
 
 def _windows(est, X, frames):
@@ -194,8 +195,13 @@ def test_out_of_fold_probabilities_never_use_their_own_labels(n_recordings):
     est = GMoERegressorClassifier(gate=KNeighborsClassifier(5), window=2, horizon=horizon)
     est.n_features_in_, est.classes_ = 4, np.arange(3)
     before, complete = _out_of_fold(est, Xs, actions, recording)
-    # the first recording (with one: the first time block) relabelled at random
-    first = recording == 0 if n_recordings == 2 else np.arange(n) < n // 5
+    # the first recording relabelled at random; with one recording, the first of the
+    # GATE_FOLDS folds of time blocks of the gate's window (2 frames) taken in turn
+    if n_recordings == 2:
+        first = recording == 0
+    else:
+        _, _, complete = forecast_windows(n, recording, est._input_window(), horizon, None)
+        first = complete & ((np.cumsum(complete) - 1) // 2 % 5 == 0)
     relabelled = actions.copy()
     relabelled[first] = rng.integers(0, 3, size=(first.sum(), horizon))
     after, _ = _out_of_fold(est, Xs, relabelled, recording)
@@ -219,7 +225,7 @@ def test_params_clone_and_grid_search(recording):
     est.set_params(gate__n_neighbors=3)
     assert est.gate.n_neighbors == 3 and not hasattr(est, "gate__n_neighbors")
     assert clone(est).gate.n_neighbors == 3 and clone(est).gate is not est.gate
-    assert PAPER_GMOE["gate"] == "network" and GMoERegressorClassifier().gate == "network"
+    assert PAPER_GMOE["gate"] == "network" and GMoERegressorClassifier().gate == "forest"
     split = [(np.arange(1000), np.arange(1000, 1500))]
     search = GridSearchCV(est, {"gate__n_neighbors": [1, 15]}, cv=split, refit=False).fit(X, y)
     assert [p["gate__n_neighbors"] for p in search.cv_results_["params"]] == [1, 15]
@@ -291,10 +297,13 @@ def test_recording_standardization_reads_no_future_frame_and_restarts(running_mo
                for t in range(200))
 
 
-def test_recording_standardization_needs_a_classifier_gate(recording):
+def test_the_gate_network_reads_the_fits_standardization(recording):
     X, y = recording
-    with pytest.raises(ValueError, match="gate_standardize='recording' standardizes what a classifier"):
-        GMoERegressorClassifier(gate_standardize="recording", **TINY).fit(X, y)
+    params = {**TINY, "max_epochs": 1, "gate": "network"}
+    a = GMoERegressorClassifier(**params).fit(X, y)  # gate_standardize="recording", the default
+    b = GMoERegressorClassifier(gate_standardize="fit", **params).fit(X, y)
+    np.testing.assert_array_equal(a.predict_action_proba(X.iloc[:300]), b.predict_action_proba(X.iloc[:300]))
+    assert a.gate_classifier_ is None and OnlinePredictor(a)._running is None
 
 
 def test_classifier_columns_travel_beside_the_windows():
