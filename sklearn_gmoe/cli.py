@@ -41,6 +41,7 @@ QUICK = {
 #: as its help shows them (the estimator's module imports torch, which ``--help`` does not wait
 #: for; the tests check them against the estimator). An option not given is not passed.
 TRAIN_DEFAULTS = {
+    "gate": "forest",
     "window": 3,
     "horizon": 25,
     "gate_hidden": (1024, 512),
@@ -693,6 +694,10 @@ def _parser():
                             "79): the shoe wrenches are divided by the body weight inside the "
                             "model, which forecasts them in N and N m all the same")
     defaults = TRAIN_DEFAULTS
+    train.add_argument("--gate", choices=("forest", "network"),
+                       help=f"the action model: extra trees on summaries of the last 10 s, or "
+                            f"the gate network, which the ONNX export takes (default: the "
+                            f"estimator's, {defaults['gate']})")
     train.add_argument("--window", type=_positive_int, metavar="N",
                        help=f"past frames (default: the estimator's, {defaults['window']})")
     train.add_argument("--horizon", type=_positive_int, metavar="N",

@@ -730,8 +730,9 @@ class GMoERegressorClassifier(ForecastNet):
         recordings, folds = np.unique(recording[frames], return_inverse=True)
         if len(recordings) >= 2:
             folds = folds * min(GATE_FOLDS, len(recordings)) // len(recordings)
-        else:
-            folds = (np.arange(len(frames)) // self._gate_window()) % GATE_FOLDS
+        else:  # at least two blocks a fold
+            block = max(1, min(self._gate_window(), len(frames) // (2 * GATE_FOLDS)))
+            folds = (np.arange(len(frames)) // block) % GATE_FOLDS
         self.gate_windows_ = self._gate_features(Xs, past_rows[frames[fitted]])
         self.gate_actions_ = actions[frames[fitted]]
         inputs = np.zeros((len(Xs), self.horizon * len(self.classes_)), np.float32)

@@ -92,7 +92,7 @@ def export_onnx(estimator, path, *, opset=17):
     >>> from sklearn_gmoe.datasets import make_recording
     >>> from sklearn_gmoe.export import export_onnx
     >>> X, y = make_recording(duration=20.0, random_state=0)
-    >>> est = GMoERegressorClassifier(horizon=5, targets=["l_shoe_fz", "r_shoe_fz"],
+    >>> est = GMoERegressorClassifier(gate="network", horizon=5, targets=["l_shoe_fz", "r_shoe_fz"],
     ...                               gate_hidden=(32,), expert_hidden=8, max_epochs=1,
     ...                               random_state=0).fit(X, y)
     >>> path = export_onnx(est, os.path.join(tempfile.mkdtemp(), "gmoe.onnx"))
@@ -115,12 +115,12 @@ def export_onnx(estimator, path, *, opset=17):
     """
     transformers, net = split_pipeline(estimator)
     if getattr(net, "gate_classifier_", None) is not None:
+        gate = repr(net.gate) if isinstance(net.gate, str) else f"{type(net.gate).__name__}(...)"
         raise ValueError(
-            f"Cannot export a model whose action model is a classifier (gate="
-            f"{type(net.gate).__name__}(...)): the ONNX model holds the network only, and "
-            f"the classifier gate runs outside it. Export a model fitted with gate=\"network\" "
-            f"(the default), or run this one in Python (sklearn_gmoe.online.OnlinePredictor)."
-        )
+            f"Cannot export a model whose action model is a classifier (gate={gate}): the ONNX "
+            f"model holds the network only, and the classifier gate runs outside it. Export a "
+            f"model fitted with gate=\"network\", or run this one in Python "
+            f"(sklearn_gmoe.online.OnlinePredictor).")
     import onnx  # the ``export`` extra
 
     steps = transformers.steps if transformers is not None else []

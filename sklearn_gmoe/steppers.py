@@ -13,8 +13,11 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
+from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
+from sklearn.pipeline import Pipeline
 
 from .network import GMoENetwork
+from .preprocessing import WindowSummary
 
 __all__ = ["WindowStepper", "GMoEStepper", "FoldedForest"]
 
@@ -328,11 +331,6 @@ class FoldedForest:
 
     @classmethod
     def build(cls, classifier):
-        from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
-        from sklearn.pipeline import Pipeline
-
-        from .preprocessing import WindowSummary
-
         summary = None
         if isinstance(classifier, Pipeline):
             steps = [step for _, step in classifier.steps if step != "passthrough"]

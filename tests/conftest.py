@@ -58,7 +58,9 @@ def experiment_result(experiment_recording):
 
 #: The channels the online, export and replay tests forecast.
 ONLINE_TARGETS = ["jRightKnee_roty_val", "jLeftHip_roty_vel", "l_shoe_fz", "r_shoe_tx"]
-_ONLINE_TINY = dict(window=5, horizon=5, targets=ONLINE_TARGETS, max_epochs=2, random_state=0)
+#: The gate network (the models the ONNX export takes); "gmoe-forest" is the default's gate.
+_ONLINE_TINY = dict(window=5, horizon=5, targets=ONLINE_TARGETS, max_epochs=2, random_state=0,
+                    gate="network")
 
 
 def _online_frames_for(model, X):
@@ -119,6 +121,9 @@ def online_models(online_recording):
         "gmoe-absolute": GMoERegressorClassifier(
             gate_hidden=(32,), expert_hidden=8, residual=False, linear_path=None, **tiny
         ).fit(X, y),
+        # The default's action model: the forest on recording-standardized frames.
+        "gmoe-forest": GMoERegressorClassifier(
+            gate_hidden=(32,), expert_hidden=8, **{**tiny, "gate": "forest"}).fit(X, y),
         # Two gate layers (two batch norms to fold) and two experts per action.
         "gmoe-2x2": GMoERegressorClassifier(
             gate_hidden=(32, 16), expert_hidden=8, experts_per_action=2, **tiny
@@ -129,7 +134,8 @@ def online_models(online_recording):
         ).fit(X, y),
         # Fitted on an array: frames without channel names.
         "lstm-array": LSTMRegressorClassifier(
-            action_hidden=(16, 8), motion_hidden=(16, 8), **{**tiny, "targets": target_positions}
+            action_hidden=(16, 8), motion_hidden=(16, 8),
+            **{**{k: v for k, v in tiny.items() if k != "gate"}, "targets": target_positions}
         ).fit(X.to_numpy(), y.to_numpy()),
         # The body-weight normalization inside: one mass, or a channel with each frame's.
         "body-mass": GMoERegressorClassifier(gate_hidden=(32,), expert_hidden=8, body_mass=79.0,
@@ -146,11 +152,13 @@ def online_models(online_recording):
 # test_windows, test_units): one recording, one small fitted GMoE, and small estimators.
 class _SmallEstimators:
     """``small(kind, **params)``: a small GMoE (``"gmoe"``) or LSTM (``"lstm"``) of window 5 and
-    horizon 5 on four of the recording's channels, 2 epochs, seed 0."""
+    horizon 5 on four of the recording's channels, 2 epochs, seed 0. The GMoE's gate is the
+    gate network, whose training these tests follow (``test_gate_classifier`` tests the
+    classifier gates, ``"forest"`` among them)."""
 
     targets = ["jRightKnee_roty_val", "jLeftHip_roty_val", "l_shoe_fz", "r_shoe_fz"]
     params = dict(window=5, horizon=5, targets=targets, max_epochs=2, random_state=0)
-    gmoe = dict(params, gate_hidden=(16,), expert_hidden=8)
+    gmoe = dict(params, gate_hidden=(16,), expert_hidden=8, gate="network")
     lstm = dict(params, action_hidden=(16, 8), motion_hidden=(16, 8))
 
     def __call__(self, kind, **kwargs):

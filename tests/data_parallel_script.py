@@ -26,7 +26,7 @@ from sklearn_gmoe.datasets import make_recording, stack_recordings
 
 #: The small network and training of the test (and of the estimator it is compared with); the
 #: training's rates pinned, so that the tolerances measured with them hold whatever the defaults.
-PARAMS = dict(gate_hidden=(8,), expert_hidden=4, window=3, horizon=4,
+PARAMS = dict(gate="network", gate_hidden=(8,), expert_hidden=4, window=3, horizon=4,
               targets=["l_shoe_fz", "r_shoe_fz"], max_epochs=2, batch_size=32, lr=2e-4,
               gate_lr=6e-4, ema_decay=0.98, random_state=0)
 

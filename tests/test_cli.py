@@ -24,8 +24,9 @@ from sklearn_gmoe.reporting import forecast
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 REAL_LOG = DATA / "lifting_2022_04_19_25hz.txt"
-TINY = ["--gate-hidden", "8", "--expert-hidden", "4", "--horizon", "5", "--max-epochs", "1",
-        "--quiet"]
+#: The gate network: its model file goes through the ONNX export too.
+TINY = ["--gate", "network", "--gate-hidden", "8", "--expert-hidden", "4", "--horizon", "5",
+        "--max-epochs", "1", "--quiet"]
 
 
 def write_log(path, duration, seed):
@@ -123,7 +124,7 @@ def test_train_saves_an_estimator_that_evaluate_scores(model_file, logs, capsys)
 
 
 # The parameters TINY gives, as the estimator's parameters.
-TINY_PARAMS = {"gate_hidden": (8,), "expert_hidden": 4, "horizon": 5, "max_epochs": 1}
+TINY_PARAMS = {"gate": "network", "gate_hidden": (8,), "expert_hidden": 4, "horizon": 5, "max_epochs": 1}
 
 
 def test_train_saves_the_estimators_defaults_but_the_options_given(model_file):
@@ -165,7 +166,7 @@ def test_train_help_shows_the_estimators_defaults(capsys):
         value = defaults[name]
         shown = ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
         option = "--" + name.replace("_", "-")
-        help_text = text.split(f"{option} N")[-1].split(" --")[0]  # its line, not the usage
+        help_text = text.split(f"{option} ")[-1].split(" --")[0]  # its line, not the usage
         assert f"(default: the estimator's, {shown})" in help_text, option
     assert "random_state" in text.split("--seed SEED")[-1].split(" --")[0]
 

@@ -55,8 +55,8 @@ def test_experts_per_action_multiplies_the_experts(recording, small):
 
 
 # The common checks fit on a few random rows: a window of one frame and a horizon of one, so
-# that the frames are enough (with larger windows the order and subset checks fail by design:
-# a forecast depends on the frames before it).
+# that the frames are enough (with larger windows, or a gate standardized by its recording, the
+# order and subset checks fail by design: a forecast depends on the frames before it).
 SKORCH = "skorch's NeuralNet"
 
 
@@ -75,7 +75,9 @@ EXPECTED_FAILED_CHECKS = {
 @pytest.mark.parametrize("kind", ["gmoe", "lstm"])
 def test_sklearn_common_checks(kind):
     tiny = dict(window=1, horizon=1, max_epochs=1, validation_fraction=0.0, random_state=0)
-    est = (GMoERegressorClassifier(gate_hidden=(4,), expert_hidden=2, **tiny) if kind == "gmoe"
+    # the forest gate of one frame, standardized by the fit: a frame's forecast reads it alone
+    est = (GMoERegressorClassifier(gate_hidden=(4,), expert_hidden=2, gate_window=1,
+                                   gate_standardize="fit", **tiny) if kind == "gmoe"
            else LSTMRegressorClassifier(action_hidden=(4,), motion_hidden=(4,), **tiny))
     check_estimator(est, expected_failed_checks=EXPECTED_FAILED_CHECKS)
 

@@ -198,7 +198,7 @@ def test_linear_window_auto_is_chosen_by_held_out_recordings_only():
 
     X, y, groups = _delayed_recordings()
     params = dict(window=3, horizon=5, targets=["b"], gate_hidden=(8,), expert_hidden=4, max_epochs=1,
-                  alphas=(1.0,), uncertainty=False, random_state=0)
+                  alphas=(1.0,), uncertainty=False, random_state=0, gate="network")  # its window: 3
     by_recording = GMoERegressorClassifier(**params).fit(X, y, groups=groups)
     assert by_recording.validation_ == "recordings"
     assert by_recording.linear_window_ in (10, 15) and {10, 15} <= set(LINEAR_WINDOWS)

@@ -34,7 +34,7 @@ def _step_all(predictor, X):
 
 
 @pytest.mark.parametrize(
-    "model", ["gmoe", "gmoe-2x2", "gmoe-long-linear", "gmoe-absolute", "lstm-array", "body-mass",
+    "model", ["gmoe", "gmoe-forest", "gmoe-2x2", "gmoe-long-linear", "gmoe-absolute", "lstm-array", "body-mass",
               "body-mass-channel", "pipeline-generic"]
 )
 def test_online_equals_batch_on_every_frame(models, recording, model, frames_for, batch_outputs):

@@ -436,7 +436,7 @@ def assert_same_value(got, expected, name):
 
 #: What skorch builds again on load (the network, its loss and optimizer, its bookkeeping): the
 #: same objects, not the same values; the weights are the predictions' test.
-REBUILT = {"module_", "criterion_", "optimizer_", "callbacks_", "prefixes_",
+REBUILT = {"module_", "criterion_", "optimizer_", "callbacks_", "prefixes_", "gate_classifier_",
            "cuda_dependent_attributes_", "init_context_", "initialized_", "virtual_params_"}
 
 

@@ -144,7 +144,8 @@ def _regimes(n, seed):
 
 def test_intervals_cover_known_noise():
     X, y, _ = _regimes(3000, seed=0)
-    est = GMoERegressorClassifier(window=2, horizon=1, targets=["z"], gate_hidden=(8,),
+    # the gate network: the spread of each expert, where the gate is sure of the block
+    est = GMoERegressorClassifier(gate="network", window=2, horizon=1, targets=["z"], gate_hidden=(8,),
                                   expert_hidden=8, motion_loss="mse", max_epochs=15,
                                   random_state=0).fit(X, y)
     X_new, _, sigma = _regimes(2000, seed=1)  # held out: another draw of the noise
