@@ -142,11 +142,12 @@ def main():
         f"torch {torch.__version__}, {torch.get_num_threads()} thread; "
         f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
     )
-    gmoe = GMoERegressorClassifier(targets=targets, max_epochs=1, random_state=0).fit(X, y)
+    # the gate network here (the module alone, the ONNX export); the default's forest below
+    gmoe = GMoERegressorClassifier(targets=targets, gate="network", max_epochs=1, random_state=0).fit(X, y)
     print(
-        f"GMoE: {gmoe.n_parameters_ / 1e6:.2f} M parameters, {gmoe.n_features_in_} channels, "
-        f"{len(gmoe.classes_)} actions, {len(targets)} targets, window {gmoe.window}, "
-        f"horizon {gmoe.horizon}\n"
+        f"GMoE (gate=\"network\"): {gmoe.n_parameters_ / 1e6:.2f} M parameters, "
+        f"{gmoe.n_features_in_} channels, {len(gmoe.classes_)} actions, {len(targets)} targets, "
+        f"window {gmoe.window}, horizon {gmoe.horizon}\n"
     )
     arrays = X.to_numpy()
     series = [X.iloc[t] for t in range(200)]
@@ -167,16 +168,21 @@ def main():
 
     online = OnlinePredictor(gmoe)
     report("OnlinePredictor.step, array frame", *stepping(online, arrays, 5000), REFERENCES)
+    forest = GMoERegressorClassifier(targets=targets, max_epochs=1, random_state=0).fit(X, y)
+    report('the default (gate="forest"), both adaptations',
+           *stepping(OnlinePredictor(forest, adapt=True, adapt_forecast=True), arrays, 5000),
+           "[issue 31: <= 1.5 ms]")
     adapting = OnlinePredictor(gmoe, adapt=True)
     report("OnlinePredictor(adapt=True).step, array", *stepping(adapting, arrays, 5000), REFERENCES)
     both = OnlinePredictor(gmoe, adapt=True, adapt_forecast=True)
     report("  and adapt_forecast=True", *stepping(both, arrays, 5000), REFERENCES)
-    longer = GMoERegressorClassifier(targets=targets, linear_window=15, max_epochs=1, random_state=0)
+    longer = GMoERegressorClassifier(targets=targets, gate="network", linear_window=15, max_epochs=1,
+                                     random_state=0)
     longer.fit(X, y)
     report("GMoE(linear_window=15), both adaptations",
            *stepping(OnlinePredictor(longer, adapt=True, adapt_forecast=True), arrays, 5000),
            "[the window held-out subjects chose]")
-    for name, model in (("default", gmoe), ("linear_window=15", longer)):
+    for name, model in (("gate=\"network\"", gmoe), ("default", forest), ("linear_window=15", longer)):
         wall, cpu, process = paced(OnlinePredictor(model, adapt=True, adapt_forecast=True), arrays,
                                    args.paced)
         report(f"  paced at 25 Hz, {name}", wall, cpu,

@@ -21,8 +21,10 @@ Rows (``--models``, substrings of the names):
 - ``GMoE (default)``: ``GMoERegressorClassifier(targets=[the six channels], horizon=25,
   random_state=seed)``, fitted with ``groups``; its own ``validation="auto"`` holds out the last
   training session (early stopping, penalties, linear window, interval calibration).
-  With ``--gate extra-trees`` (or ``nearest-neighbours``) its gate is that scikit-learn
-  classifier (``GATES``; the estimator's ``gate``), and ``--params`` adds other parameters.
+  Its gate is the default's (``gate="forest"`` on recording-standardized frames); ``--gate
+  network`` (the gate network on the fit's standardization), ``extra-trees`` or
+  ``nearest-neighbours`` puts another in its place (``GATES``; the estimator's ``gate``), and
+  ``--params`` adds other parameters.
 - ``zero velocity``: the last frame repeated.
 - ``ridge on the change``: the package's closed form (``sklearn_gmoe.linear``: ``ridge_features``,
   ``ridge_fold_errors``, ``fit_ridge``; the default GMoE's linear path alone), forecasting the
@@ -69,17 +71,16 @@ horizon in the session):
 
 Run: ``OMP_NUM_THREADS=1 python benchmarks/people.py`` runs everything at full size: 20 persons,
 5 folds, the GMoE to its own early stopping (up to 40 epochs). Each GMoE epoch trains on at most
-20,000 windows (``epoch_windows``): one took 18 s on the 2-core machine on 2 persons' sessions (37,000 frames),
-and ``benchmarks/bench_fit.py`` times a fit on all 20. Bounds: ``--persons N`` (the first N persons),
-``--folds K``, ``--max-epochs E``, ``--settings``, ``--models``, ``--seed``; ``--csv PATH`` saves
-the rows.
+20,000 windows (``epoch_windows``). On the 2-core machine, the GMoE's fit on 16 persons (290,000
+frames) took 7 to 10 minutes a fold, about 45 minutes for the GMoE's rows of both settings
+(``--models GMoE``); the references' choices grow faster with the people (the logistic
+regression's alone took 8 minutes in the first fold), and all of them at full size take hours.
+Bounds: ``--persons N`` (the first N persons), ``--folds K``, ``--max-epochs E``, ``--settings``,
+``--models``, ``--seed``; ``--csv PATH`` saves the rows.
 
 A small configuration: ``OMP_NUM_THREADS=1 python benchmarks/people.py --persons 4 --folds 2
---max-epochs 2`` (two folds of 2 persons; ``sessions``: 4 first sessions, 4 second ones) took
-1,140 s (19 minutes) on the shared 2-core machine (load 4 to 5); the GMoE's fits took 137 s
-(the mean of the two folds) and 199 s (the sessions). ``--persons 8 --folds 2 --max-epochs 3`` fits on 4
-persons (72,000 frames) each time: about 30 minutes there, by the small run's fit times (not
-measured).
+--max-epochs 2`` (two folds of 2 persons; ``sessions``: 4 first sessions, 4 second ones), every
+row, took about 20 minutes on the shared 2-core machine.
 """
 
 import argparse
@@ -123,10 +124,13 @@ PARAMS = {}  # --params: other parameters of the GMoE's row
 
 #: --gate: a scikit-learn classifier as the GMoE's gate (its parameters, by the seed).
 GATES = {
+    # the paper's gate network, reading the frames as the experts do
+    "network": lambda seed: {"gate": "network", "gate_standardize": "fit"},
     # extra trees on each channel's mean, std, min, max and last value over 25 frames (1 s)
-    "extra-trees": lambda seed: {"gate_window": 25, "gate": make_pipeline(
+    "extra-trees": lambda seed: {"gate_window": 25, "gate_standardize": "fit", "gate": make_pipeline(
         WindowSummary(len(CHANNELS)), ExtraTreesClassifier(min_samples_leaf=5, random_state=seed))},
-    "nearest-neighbours": lambda seed: {"gate_window": 3, "gate": KNeighborsClassifier(15)},
+    "nearest-neighbours": lambda seed: {"gate_window": 3, "gate": KNeighborsClassifier(15),
+                                        "gate_standardize": "fit"},
 }
 CLASSIFIER_WINDOWS = (1, 3, 10)
 # the longest window any model reads (the GMoE's linear path may take 15 frames): every model

@@ -278,7 +278,11 @@ class GMoERegressorClassifier(ForecastNet):
         classifier for a deterministic one, or one with an int ``random_state``); the ONNX
         export refuses it. Online, a forest (alone or after a ``WindowSummary``) descends its
         trees in numpy (:class:`~sklearn_gmoe.steppers.FoldedForest`); any other classifier's
-        ``predict_proba`` is called each frame.
+        ``predict_proba`` is called each frame. It costs more than the gate network: on two
+        real people's six channels (``benchmarks/bench_online.py``, both adaptations, one
+        thread of the 2-core development machine) a step of ``"forest"`` took 1.6 to 2.1 ms
+        back to back and 2.9 to 4.9 ms paced at 25 Hz, against 0.7 to 1.0 and 2.1 to 2.3 ms
+        with ``"network"``.
     gate_window : int or None, default=None
         Frames a classifier ``gate`` reads; None: ``window`` (:data:`FOREST_WINDOW` for
         ``gate="forest"``). The network's input (and the
@@ -755,7 +759,11 @@ class GMoERegressorClassifier(ForecastNet):
         predictor's; see :meth:`_gate_frames`), from ``gate_classifier_`` or the same
         ``classifier`` in another form (:class:`~sklearn_gmoe.steppers.FoldedForest`)."""
         classifier = self.gate_classifier_ if classifier is None else classifier
-        return self._gate_log_proba(classifier, self._window_features(window))
+        features = self._window_features(window)
+        proba = getattr(classifier, "mapped_proba", lambda *_: None)(features, len(self.classes_))
+        if proba is not None and proba.shape[0] == self.horizon:  # FoldedForest: no loop
+            return np.log(np.maximum(proba, _GATE_FLOOR)).astype(np.float32)[None]
+        return self._gate_log_proba(classifier, features)
 
     def _choose_window(self, Xs, groups, validation):
         """``linear_window_``: ``linear_window``, or "auto" resolved (see the parameter); a

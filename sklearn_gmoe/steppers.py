@@ -377,20 +377,42 @@ class FoldedForest:
         self.leaf = np.zeros(total, np.intp)
         self.leaf[leaves] = np.arange(len(leaves))
         self._roots = np.arange(self.n_trees) * n_nodes
+        # mapped_proba: each output's probability j goes to the column of its class code
+        classes = self.classes_ if self.n_outputs > 1 else [self.classes_]
+        self._scatter = None
+        if all(np.asarray(c).dtype.kind in "iu" for c in classes):
+            self._scatter = tuple(np.concatenate(parts) for parts in zip(*[
+                (np.full(len(c), k), np.arange(len(c)), np.asarray(c, np.intp))
+                for k, c in enumerate(classes)]))
 
     def _features(self, window):
         if self.summary is None:
             return window
         return self.summary.summarize(window.reshape(1, -1, self.summary.n_channels))[0]
 
-    def predict_proba(self, X):
-        """The forest's probabilities of the one row of ``X`` ``(1, n_features)``: as
-        ``predict_proba`` gives them, one array ``(1, n_classes)`` per output (a list with
-        several outputs)."""
+    def _proba(self, X):
+        """The mean of the trees' leaves for the one row of ``X``: ``(outputs, classes)``."""
         x = self._features(np.asarray(X, dtype=np.float64)[0]).astype(np.float32).astype(np.float64)
         node = self._roots
         for _ in range(self.depth):
             node = np.where(x[self.feature[node]] <= self.threshold[node], self.left[node], self.right[node])
-        proba = self.value[self.leaf[node]].mean(axis=0, dtype=np.float64)  # (outputs, classes)
+        return self.value[self.leaf[node]].mean(axis=0, dtype=np.float64)
+
+    def predict_proba(self, X):
+        """The forest's probabilities of the one row of ``X`` ``(1, n_features)``: as
+        ``predict_proba`` gives them, one array ``(1, n_classes)`` per output (a list with
+        several outputs)."""
+        proba = self._proba(X)
         out = [proba[k : k + 1, : self.n_classes[k]] for k in range(self.n_outputs)]
         return out if self.n_outputs > 1 else out[0]
+
+    def mapped_proba(self, X, n_classes):
+        """:meth:`predict_proba` of the one row of ``X`` as one array ``(outputs, n_classes)``
+        whose column ``c`` is class ``c`` (classes that are integer codes below ``n_classes``;
+        a class an output lacks: 0); None for other classes."""
+        if self._scatter is None:
+            return None
+        outputs, positions, codes = self._scatter
+        out = np.zeros((self.n_outputs, n_classes))
+        out[outputs, codes] = self._proba(X)[outputs, positions]
+        return out

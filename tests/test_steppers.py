@@ -148,6 +148,10 @@ def test_folded_forest_equals_the_forests_probabilities(kind):
         for step in range(3):
             np.testing.assert_allclose(np.concatenate([g[step] for g in got]), expected[step], atol=1e-6)
             np.testing.assert_array_equal(folded.classes_[step], forest.classes_[step])
+            # one array, a column per class code (5 codes: code 4 is no output's, 0 is not step 2's)
+            mapped = np.stack([folded.mapped_proba(rows[i : i + 1], 5)[step] for i in range(len(rows))])
+            np.testing.assert_allclose(mapped[:, forest.classes_[step]], expected[step], atol=1e-6)
+            assert (np.delete(mapped, forest.classes_[step], axis=1) == 0).all()
     else:
         np.testing.assert_allclose(np.concatenate(got), expected, atol=1e-6)
 
