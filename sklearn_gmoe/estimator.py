@@ -280,8 +280,9 @@ class GMoERegressorClassifier(ForecastNet):
         trees in numpy (:class:`~sklearn_gmoe.steppers.FoldedForest`); any other classifier's
         ``predict_proba`` is called each frame. It costs more than the gate network: on two
         real people's six channels (``benchmarks/bench_online.py``, both adaptations, one
-        thread of the 2-core development machine) a step of ``"forest"`` took 1.6 to 2.1 ms
-        back to back and 2.9 to 4.9 ms paced at 25 Hz, against 0.7 to 1.0 and 2.1 to 2.3 ms
+        thread of the 2-core development machine) a step of ``"forest"`` took 1.4 to 2.1 ms
+        back to back and 2.7 to 4.9 ms paced at 25 Hz (the higher figures with other work on
+        the machine), against 0.7 to 1.0 and 2.1 to 2.3 ms
         with ``"network"``.
     gate_window : int or None, default=None
         Frames a classifier ``gate`` reads; None: ``window`` (:data:`FOREST_WINDOW` for
@@ -435,7 +436,8 @@ class GMoERegressorClassifier(ForecastNet):
     A classifier as the action model, reading the summaries of the last 10 frames:
 
     >>> from sklearn.ensemble import ExtraTreesClassifier
-    >>>     >>> from sklearn_gmoe.preprocessing import WindowSummary
+    >>> from sklearn.pipeline import make_pipeline
+    >>> from sklearn_gmoe.preprocessing import WindowSummary
     >>> gate = make_pipeline(WindowSummary(X.shape[1]), ExtraTreesClassifier(20, random_state=0))
     >>> est = GMoERegressorClassifier(horizon=10, targets=["l_shoe_fz", "r_shoe_fz"], gate=gate,
     ...                               gate_window=10, max_epochs=2, random_state=0).fit(X, y)
