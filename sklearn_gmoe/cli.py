@@ -283,7 +283,9 @@ def _demo(args):
         "Notes: total loss = b1 x cross-entropy + b2 x MSE, whatever error each network trains "
         "on; '—': the model does not predict that; epochs: mean epochs run / cap; fit time: "
         "wall seconds per fit.",
-        "  GMoE: the package's default (residual experts on a ridge linear path, window 3); "
+        "  GMoE: the package's default (an extra-trees gate on 10 s of recording-standardized "
+        "frames, corrected by the gate network; residual experts on a ridge linear path, "
+        "window 3); "
         "GMoE (paper): sklearn_gmoe.PAPER_GMOE, the paper's network and training.",
         "  ridge + logistic regression: linear models on the flattened window (ridge for the "
         "motion, one logistic regression per horizon step for the actions; "
