@@ -44,8 +44,8 @@ GATE_WINDOWS = 20000
 #: them, took half of the default's fit.
 LOGISTIC_WINDOWS = 50000
 #: Folds that a classifier ``gate``'s out-of-fold probabilities leave out in turn: groups of
-#: whole recordings (consecutive in row order), or contiguous time blocks of the training
-#: windows when ``fit`` gets a single recording.
+#: whole recordings (consecutive in row order), or when ``fit`` gets a single recording, time
+#: blocks of the gate's window (at least two a fold) taken in turn.
 GATE_FOLDS = 5
 #: ``gate="forest"``: extra trees of at least this many training windows a leaf, ...
 FOREST_LEAF = 5
@@ -270,8 +270,9 @@ class GMoERegressorClassifier(ForecastNet):
         :meth:`predict_action_proba` return. The experts and the corrections train on
         out-of-fold probabilities, as prediction will see them: those of each recording's
         training windows from a classifier fitted without that recording (the recordings in
-        :data:`GATE_FOLDS` groups; with a single recording, without each of as many
-        contiguous time blocks); the validation part's from the classifier fitted on all
+        :data:`GATE_FOLDS` groups; with a single recording, without each of as many folds of
+        time blocks of the gate's window, taken in turn); the validation part's from the
+        classifier fitted on all
         training windows, the one kept (``gate_classifier_``). Its parameters are reached as
         ``gate__<name>`` (``gate__n_neighbors`` in a grid search). A model file stores the
         classifier's parameters and training windows and fits it again when loaded (the same
