@@ -538,13 +538,14 @@ class ForecastNet(NeuralNet):
 
     def _frames(self, X, groups=None):
         """The network's inputs, their units (:attr:`units_`), the body weight of each frame
-        (or None) and the rows of each frame's window."""
+        (or None) and the rows of each frame's window, the frames the network reads (a
+        classifier gate's longer window gives it the gate's columns)."""
         units = self.units_
         self._check_frame_rate(X)
         Xs, weight = units.to_inputs(check_frames(self, X, reset=False))
         groups = check_groups(groups, len(Xs))
         rows, _ = SlidingWindows(self._input_window()).window_indices(len(Xs), groups)
-        return self._gate_inputs(Xs, rows, groups), units, weight, rows
+        return self._gate_inputs(Xs, rows, groups), units, weight, rows[:, -self._network_window() :]
 
     def _check_frame_rate(self, X):
         """Warn where X's time index gives a rate other than the one the model was trained at
@@ -777,7 +778,8 @@ class ForecastNet(NeuralNet):
         sums = None
         frames = np.flatnonzero(samples)
         spread = has_spread(self)
-        for part, chunk in forward_chunks(self.module_, Xs, past_rows[frames], device=self.device):
+        network_rows = past_rows[frames][:, -self._network_window() :]
+        for part, chunk in forward_chunks(self.module_, Xs, network_rows, device=self.device):
             log_proba, predicted, variance = chunk.log_proba, chunk.motion, chunk.variance
             made = frames[part]  # the frame each forecast is made at, whose body weight it takes
             chunk_weight = None if weight is None else weight[made]
