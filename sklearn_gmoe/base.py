@@ -423,6 +423,7 @@ class ForecastNet(NeuralNet):
                                  gate=None if gate is None else gate[mask])
 
         datasets = (dataset(train), dataset(valid) if valid.any() else None)
+        del gate  # the datasets hold their parts of it
         seed = None
         if self.random_state is not None:
             seed = int(check_random_state(self.random_state).randint(np.iinfo(np.int32).max))

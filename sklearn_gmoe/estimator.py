@@ -698,18 +698,17 @@ class GMoERegressorClassifier(ForecastNet):
                 classifier, self._gate_features(Xs, part)).reshape(len(part), -1)
         return out
 
-    def _gate_out_of_fold(self, Xs, actions, rows, folds, fitted, features):
-        """Out-of-fold log-probabilities of the windows ``Xs[rows]``: each fold's from a clone
-        of ``gate`` fitted on the windows of the other folds among those ``fitted``, whose
-        ``features`` are given."""
-        out = np.empty((len(rows), self.horizon * len(self.classes_)), np.float32)
+    def _gate_out_of_fold(self, Xs, actions, rows, folds, fitted, features, out, at):
+        """Write the out-of-fold log-probabilities of the windows ``Xs[rows]`` into the rows
+        ``at`` of ``out``: each fold's from a clone of ``gate`` fitted on the windows of the
+        other folds among those ``fitted``, whose ``features`` are given."""
         among = np.cumsum(fitted) - 1  # the position of each fitted window in features
         for fold in np.unique(folds):
-            held = folds == fold
-            train = fitted & ~held
+            held = np.flatnonzero(folds == fold)
+            train = fitted.copy()
+            train[held] = False
             classifier = self._fit_gate_classifier(features[among[train]], actions[train])
-            out[held] = self._gate_columns(classifier, Xs, rows[held])
-        return out
+            out[at[held]] = self._gate_columns(classifier, Xs, rows[held])
 
     def _gate_frames(self, Xs, groups):
         """The frames a classifier gate reads: ``Xs``, or with ``gate_standardize="recording"``
@@ -743,8 +742,8 @@ class GMoERegressorClassifier(ForecastNet):
         self.gate_windows_ = self._gate_features(Xs, past_rows[frames[fitted]])
         self.gate_actions_ = actions[frames[fitted]]
         inputs = np.zeros((len(Xs), self.horizon * len(self.classes_)), np.float32)
-        inputs[frames] = self._gate_out_of_fold(Xs, actions[frames], past_rows[frames], folds, fitted,
-                                                self.gate_windows_)
+        self._gate_out_of_fold(Xs, actions[frames], past_rows[frames], folds, fitted,
+                               self.gate_windows_, inputs, frames)
         self.gate_classifier_ = self._fit_gate_classifier(self.gate_windows_, self.gate_actions_)
         others = np.flatnonzero(~train)
         inputs[others] = self._gate_columns(self.gate_classifier_, Xs, past_rows[others])
