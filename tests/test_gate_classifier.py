@@ -17,7 +17,6 @@ from sklearn.pipeline import make_pipeline
 from sklearn.tree import DecisionTreeClassifier
 
 from sklearn_gmoe import PAPER_GMOE, GMoERegressorClassifier
-from sklearn_gmoe.datasets import make_recording
 from sklearn_gmoe.export import export_onnx
 from sklearn_gmoe.online import OnlinePredictor
 from sklearn_gmoe.persistence import load, save
@@ -29,11 +28,6 @@ TINY = dict(gate_hidden=(16,), expert_hidden=8, window=3, horizon=4,
             targets=["l_shoe_fz", "r_shoe_fz"], max_epochs=2, random_state=0)
 #: Declared up front: "jumping" is in no frame, so no classifier fit sees it.
 CLASSES = ["jumping", "rotating", "standing", "walking"]
-
-
-@pytest.fixture(scope="module")
-def recording():
-    return make_recording(duration=60.0, random_state=0)
 
 
 @pytest.fixture(scope="module")
