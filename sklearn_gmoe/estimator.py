@@ -713,7 +713,7 @@ class GMoERegressorClassifier(ForecastNet):
     def _gate_frames(self, Xs, groups):
         """The frames a classifier gate reads: ``Xs``, or with ``gate_standardize="recording"``
         each recording of ``groups`` standardized by its running statistics (float32)."""
-        if self.gate_standardize == "fit" or not self._classifier_gate():
+        if self.gate_standardize == "fit":
             return Xs
         return RunningStandardizer().transform(Xs, groups).astype(np.float32)
 
@@ -808,7 +808,7 @@ class GMoERegressorClassifier(ForecastNet):
         """Optimizer arguments, the gate's parameters in a group of their own at ``gate_lr``."""
         named = list(named_parameters)
         args, kwargs = super().get_params_for_optimizer(prefix, named)
-        if prefix != "optimizer" or self.gate_lr is None or not hasattr(self.module_.gate, "dense"):
+        if prefix != "optimizer" or self.gate_lr is None:
             return args, kwargs
         gate = {id(param) for param in self.module_.gate.dense.parameters()}
         groups = []
