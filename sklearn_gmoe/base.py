@@ -292,15 +292,10 @@ class ForecastNet(NeuralNet):
 
     # ------------------------------------------------------------------ windows
     def _samples(self, n_frames, groups, what="X"):
-        """Past and future rows of each frame (its input window, padded with the recording's
-        first frame, and its horizon), and which frames have both complete: a full window of
-        the frames the network reads (a classifier gate's longer window may be padded, as in
-        prediction) and a full horizon."""
-        past, future, complete = forecast_windows(n_frames, groups, self._network_window(),
-                                                  self.horizon, what)
-        if self._input_window() > self._network_window():
-            past, _ = SlidingWindows(self._input_window()).window_indices(n_frames, groups)
-        return past, future, complete
+        """Past and future rows of each frame (the window the network reads, padded with the
+        recording's first frame, and its horizon), and which frames have both complete (a
+        classifier gate's longer window may be padded, as in prediction)."""
+        return forecast_windows(n_frames, groups, self._network_window(), self.horizon, what)
 
     def _input_window(self):
         """Frames each forecast reads: ``window`` (the GMoE's linear path may read more)."""
@@ -414,12 +409,11 @@ class ForecastNet(NeuralNet):
                               f"validation_fraction={self.validation_fraction}, "
                               f"{int(part.sum())} of {n_frames} frames)")
 
-        gate = self._fit_gate(Xs, codes[future_rows], past_rows, train, recording)
+        gate = self._fit_gate(Xs, codes[future_rows], segments, train, recording)
 
         def dataset(mask):  # the frames the network reads (a gate's own come with gate)
             actions, motion = self._targets(Xs, codes, future_rows, mask)
-            rows = past_rows[mask][:, -self._network_window() :]
-            return WindowDataset(Xs[rows], actions, motion, recordings=recording[mask],
+            return WindowDataset(Xs[past_rows[mask]], actions, motion, recordings=recording[mask],
                                  gate=None if gate is None else gate[mask])
 
         datasets = (dataset(train), dataset(valid) if valid.any() else None)
@@ -515,18 +509,19 @@ class ForecastNet(NeuralNet):
         check_is_fitted(self)
         return best_epoch(self.history_, self.monitor)
 
-    def _fit_gate(self, Xs, actions, past_rows, train, recording):
+    def _fit_gate(self, Xs, actions, segments, train, recording):
         """Fit an action model outside the network on the standardized frames ``Xs``, each
-        frame's future ``actions`` (codes) and window rows, the mask of the ``train`` frames
-        and their ``recording``; return what it gives the network with each frame's window
+        frame's future ``actions`` (codes), the ``segments`` no window crosses (recordings and
+        their validation parts), the mask of the ``train`` frames and their ``recording``;
+        return what it gives the network with each frame's window
         (:class:`~sklearn_gmoe.windows.WindowDataset`'s ``gate``, see :meth:`_gate_inputs`):
         None here."""
         return None
 
-    def _gate_inputs(self, Xs, rows, groups=None):
-        """The network's input per frame from the standardized frames ``Xs``, the rows of each
-        frame's window and the recording of each frame (``groups``): ``Xs`` here (a classifier
-        gate adds its log-probabilities)."""
+    def _gate_inputs(self, Xs, groups=None):
+        """The network's input per frame from the standardized frames ``Xs`` and the recording
+        of each frame (``groups``): ``Xs`` here (a classifier gate adds its log-probabilities
+        of each frame's window)."""
         return Xs
 
     def _initialize_from_data(self, train, valid):
@@ -545,8 +540,8 @@ class ForecastNet(NeuralNet):
         self._check_frame_rate(X)
         Xs, weight = units.to_inputs(check_frames(self, X, reset=False))
         groups = check_groups(groups, len(Xs))
-        rows, _ = SlidingWindows(self._input_window()).window_indices(len(Xs), groups)
-        return self._gate_inputs(Xs, rows, groups), units, weight, rows[:, -self._network_window() :]
+        rows, _ = SlidingWindows(self._network_window()).window_indices(len(Xs), groups)
+        return self._gate_inputs(Xs, groups), units, weight, rows
 
     def _check_frame_rate(self, X):
         """Warn where X's time index gives a rate other than the one the model was trained at
@@ -774,13 +769,12 @@ class ForecastNet(NeuralNet):
                 stacklevel=2,
             )
         past_rows, future_rows, samples = self._samples(len(Xs), groups)
-        Xs = self._gate_inputs(Xs, past_rows, groups)
+        Xs = self._gate_inputs(Xs, groups)
         # Sums per horizon step, chunk by chunk: memory bounded by a chunk, not the recording.
         sums = None
         frames = np.flatnonzero(samples)
         spread = has_spread(self)
-        network_rows = past_rows[frames][:, -self._network_window() :]
-        for part, chunk in forward_chunks(self.module_, Xs, network_rows, device=self.device):
+        for part, chunk in forward_chunks(self.module_, Xs, past_rows[frames], device=self.device):
             log_proba, predicted, variance = chunk.log_proba, chunk.motion, chunk.variance
             made = frames[part]  # the frame each forecast is made at, whose body weight it takes
             chunk_weight = None if weight is None else weight[made]

@@ -18,8 +18,9 @@ from sklearn.utils import get_tags
 from sklearn.utils._param_validation import Interval, StrOptions
 
 from .base import ForecastNet
-from .linear import fit_logistic, fit_ridge, fold_ridge_features, ridge_features, ridge_fold_errors
-from .preprocessing import RunningStandardizer, WindowSummary, forecast_windows
+from .linear import (fit_logistic, fit_ridge, fold_ridge_features, ridge_features, ridge_fold_errors,
+                     ridge_from_sums, ridge_sums)
+from .preprocessing import RunningStandardizer, WindowSummary, forecast_windows, segment_starts
 from .network import GMoENetwork, LSTMNetwork, input_window
 from .windows import PREDICT_CHUNK, WindowDataset
 from .uncertainty import SPREAD_BATCH, SPREAD_LR, calibrate, fit_spread, initialize_spread
@@ -647,14 +648,18 @@ class GMoERegressorClassifier(ForecastNet):
         return input_window(self.window, self._linear_window() if self.linear_path is not None else None)
 
     # ------------------------------------------------------------------ classifier gate
-    def _gate_features(self, Xs, rows):
-        """What a classifier gate reads of the windows ``Xs[rows]`` (``rows`` ``(n, frames)``,
-        ``Xs`` the frames it reads): :meth:`_window_features` of their last ``gate_window``
-        frames, :data:`PREDICT_CHUNK` windows at a time."""
-        rows = rows[:, -self._gate_window() :]
-        parts = [self._window_features(Xs[rows[start : start + PREDICT_CHUNK]])
-                 for start in range(0, len(rows), PREDICT_CHUNK)]
-        return np.concatenate(parts) if parts else self._window_features(Xs[rows])
+    def _gate_features(self, Xs, frames, starts):
+        """What a classifier gate reads of the windows of ``frames`` (rows of ``Xs``, the
+        frames it reads; ``starts``: the first row of each frame's recording, the padding):
+        :meth:`_window_features`, :data:`PREDICT_CHUNK` windows at a time (the rows of every
+        window at once would be ``gate_window`` integers a frame)."""
+        offsets = np.arange(1 - self._gate_window(), 1)
+        parts = []
+        for start in range(0, len(frames), PREDICT_CHUNK):
+            part = frames[start : start + PREDICT_CHUNK]
+            parts.append(self._window_features(Xs[np.maximum(part[:, None] + offsets,
+                                                              starts[part, None])]))
+        return np.concatenate(parts) if parts else self._window_features(Xs[np.zeros((0, len(offsets)), np.intp)])
 
     def _window_features(self, windows):
         """A classifier gate's features of ``windows`` ``(n, frames, channels)``, of which it
@@ -688,27 +693,29 @@ class GMoERegressorClassifier(ForecastNet):
             out[:, step, np.asarray(step_classes, dtype=np.int64)] = step_proba
         return np.log(np.maximum(out, _GATE_FLOOR)).astype(np.float32)
 
-    def _gate_columns(self, classifier, Xs, rows):
-        """A classifier gate's log-probabilities of the windows ``Xs[rows]``, flattened
-        ``(len(rows), horizon * n_classes)``, :data:`PREDICT_CHUNK` windows at a time."""
-        out = np.empty((len(rows), self.horizon * len(self.classes_)), np.float32)
-        for start in range(0, len(rows), PREDICT_CHUNK):
-            part = rows[start : start + PREDICT_CHUNK]
+    def _gate_columns(self, classifier, Xs, frames, starts):
+        """A classifier gate's log-probabilities of the windows of ``frames`` (see
+        :meth:`_gate_features`), flattened ``(len(frames), horizon * n_classes)``,
+        :data:`PREDICT_CHUNK` windows at a time."""
+        out = np.empty((len(frames), self.horizon * len(self.classes_)), np.float32)
+        for start in range(0, len(frames), PREDICT_CHUNK):
+            part = frames[start : start + PREDICT_CHUNK]
             out[start : start + len(part)] = self._gate_log_proba(
-                classifier, self._gate_features(Xs, part)).reshape(len(part), -1)
+                classifier, self._gate_features(Xs, part, starts)).reshape(len(part), -1)
         return out
 
-    def _gate_out_of_fold(self, Xs, actions, rows, folds, fitted, features, out, at):
-        """Write the out-of-fold log-probabilities of the windows ``Xs[rows]`` into the rows
-        ``at`` of ``out``: each fold's from a clone of ``gate`` fitted on the windows of the
-        other folds among those ``fitted``, whose ``features`` are given."""
+    def _gate_out_of_fold(self, Xs, starts, actions, frames, folds, fitted, features, out):
+        """Write into ``out`` the out-of-fold log-probabilities of the windows of ``frames``
+        (see :meth:`_gate_features`): each fold's from a clone of ``gate`` fitted on the
+        windows of the other folds among those ``fitted``, whose ``features`` are given, and
+        their ``actions``."""
         among = np.cumsum(fitted) - 1  # the position of each fitted window in features
         for fold in np.unique(folds):
             held = np.flatnonzero(folds == fold)
             train = fitted.copy()
             train[held] = False
-            classifier = self._fit_gate_classifier(features[among[train]], actions[train])
-            out[at[held]] = self._gate_columns(classifier, Xs, rows[held])
+            classifier = self._fit_gate_classifier(features[among[train]], actions[frames[train]])
+            out[frames[held]] = self._gate_columns(classifier, Xs, frames[held], starts)
 
     def _gate_frames(self, Xs, groups):
         """The frames a classifier gate reads: ``Xs``, or with ``gate_standardize="recording"``
@@ -717,7 +724,7 @@ class GMoERegressorClassifier(ForecastNet):
             return Xs
         return RunningStandardizer().transform(Xs, groups).astype(np.float32)
 
-    def _fit_gate(self, Xs, actions, past_rows, train, recording):
+    def _fit_gate(self, Xs, actions, segments, train, recording):
         """With a classifier ``gate``: ``gate_classifier_`` fitted on (at most
         :data:`GATE_WINDOWS` of) the training windows, and its log-probabilities of each
         frame's window ``(n_frames, horizon * n_classes)``, which go to the network beside the
@@ -727,6 +734,7 @@ class GMoERegressorClassifier(ForecastNet):
         if not self._classifier_gate():
             return None
         Xs = self._gate_frames(Xs, recording)
+        starts, _ = segment_starts(len(Xs), segments)
         frames = np.flatnonzero(train)
         fitted = np.zeros(len(frames), dtype=bool)
         fitted[_every_kth(len(frames), GATE_WINDOWS)] = True
@@ -739,20 +747,21 @@ class GMoERegressorClassifier(ForecastNet):
         else:  # at least two blocks a fold
             block = max(1, min(self._gate_window(), len(frames) // (2 * GATE_FOLDS)))
             folds = (np.arange(len(frames)) // block) % GATE_FOLDS
-        self.gate_windows_ = self._gate_features(Xs, past_rows[frames[fitted]])
+        self.gate_windows_ = self._gate_features(Xs, frames[fitted], starts)
         self.gate_actions_ = actions[frames[fitted]]
         inputs = np.zeros((len(Xs), self.horizon * len(self.classes_)), np.float32)
-        self._gate_out_of_fold(Xs, actions[frames], past_rows[frames], folds, fitted,
-                               self.gate_windows_, inputs, frames)
+        self._gate_out_of_fold(Xs, starts, actions, frames, folds, fitted, self.gate_windows_, inputs)
         self.gate_classifier_ = self._fit_gate_classifier(self.gate_windows_, self.gate_actions_)
         others = np.flatnonzero(~train)
-        inputs[others] = self._gate_columns(self.gate_classifier_, Xs, past_rows[others])
+        inputs[others] = self._gate_columns(self.gate_classifier_, Xs, others, starts)
         return inputs
 
-    def _gate_inputs(self, Xs, rows, groups=None):
+    def _gate_inputs(self, Xs, groups=None):
         if not self._classifier_gate():
             return Xs
-        columns = self._gate_columns(self.gate_classifier_, self._gate_frames(Xs, groups), rows)
+        starts, _ = segment_starts(len(Xs), groups)
+        columns = self._gate_columns(self.gate_classifier_, self._gate_frames(Xs, groups),
+                                     np.arange(len(Xs)), starts)
         return np.concatenate([Xs, columns], axis=1)
 
     def _gate_window_log_proba(self, window, classifier=None):
@@ -874,12 +883,16 @@ class GMoERegressorClassifier(ForecastNet):
         if self.linear_path is not None:
             targets = self.target_indices_
 
-            def samples(dataset):  # the windows and future motion the network trains on
-                windows = dataset.windows.numpy()[:, -self._linear_window() :, : self.n_features_in_]
-                windows = windows.astype(np.float64)
-                return self._ridge_samples(windows, dataset.motion.numpy())
+            def samples(dataset, part=slice(None)):  # the windows and motion the network trains on
+                windows = dataset.windows[part].numpy()[:, -self._linear_window() :, : self.n_features_in_]
+                return self._ridge_samples(windows.astype(np.float64), dataset.motion[part].numpy())
 
-            if by_recording:
+            if len(alphas) == 1:  # no choice: the fit on train, from its sums chunk by chunk
+                sums = [ridge_sums(*samples(train, slice(start, start + PREDICT_CHUNK)))
+                        for start in range(0, len(train), PREDICT_CHUNK)]
+                coef, intercept = ridge_from_sums([sum(terms) for terms in zip(*sums)], alphas[0])
+                self.linear_alpha_ = alphas[0]
+            elif by_recording:
                 features, change = (np.concatenate(pair) for pair in zip(samples(train), samples(valid)))
                 coef, intercept, self.linear_alpha_ = fit_ridge(features, change, None, alphas,
                                                                 folds=folds, fit_mask=fitted_on)

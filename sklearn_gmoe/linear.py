@@ -9,7 +9,8 @@ import numpy as np
 import torch
 from sklearn.linear_model import RidgeCV
 
-__all__ = ["ridge_features", "fold_ridge_features", "ridge_fold_errors", "fit_ridge", "fit_logistic"]
+__all__ = ["ridge_features", "fold_ridge_features", "ridge_sums", "ridge_from_sums", "ridge_fold_errors",
+           "fit_ridge", "fit_logistic"]
 
 
 def ridge_features(windows, targets):
@@ -55,30 +56,49 @@ def _ridge_path(features, change, alphas):
         yield alpha, coef, change_mean - feature_mean @ coef
 
 
+def ridge_sums(features, change):
+    """The sums a ridge regression of ``change`` on ``features`` is computed from: ``[count,
+    feature sums, F'F, F'D, change sums]``. Those of several chunks of samples add up, term by
+    term, to those of all of them (memory bounded by a chunk)."""
+    return [len(features), features.sum(axis=0), features.T @ features, features.T @ change,
+            change.sum(axis=0)]
+
+
+def _ridge_eigen_sums(sums):
+    """:func:`_ridge_eigen` from :func:`ridge_sums`: the centered ``F'F`` and ``F'D`` are the
+    sums less ``n`` times the outer products of the means."""
+    n, f_sum, gram, cross, d_sum = sums
+    feature_mean, change_mean = f_sum / n, d_sum / n
+    eigenvalues, vectors = np.linalg.eigh(gram - n * np.outer(feature_mean, feature_mean))
+    projected = vectors.T @ (cross - n * np.outer(feature_mean, change_mean))
+    return np.maximum(eigenvalues, 0.0), vectors, projected, feature_mean, change_mean
+
+
+def ridge_from_sums(sums, alpha):
+    """The ridge regression of one ``alpha`` from :func:`ridge_sums`: ``(coef (out, in),
+    intercept (out,))``."""
+    eigenvalues, vectors, projected, feature_mean, change_mean = _ridge_eigen_sums(sums)
+    coef = vectors @ (projected / (eigenvalues + float(alpha))[:, None])  # (in, out)
+    return coef.T, change_mean - feature_mean @ coef
+
+
 def ridge_fold_errors(features, change, alphas, folds):
     """The absolute error of the ridge regression of each alpha on each fold of ``folds`` (the
     fold, e.g. the recording, of each sample) by the fit on the others, summed over the folds:
     ``(len(alphas),)``.
 
-    The sums of each fold (count, features, ``F'F``, ``F'D``, change) are computed once; the
-    fit without a fold subtracts its sums from the totals, so that leaving out each of many
-    folds costs one pass over the samples, not one per fold.
+    The sums of each fold (:func:`ridge_sums`) are computed once; the fit without a fold
+    subtracts its sums from the totals, so that leaving out each of many folds costs one pass
+    over the samples, not one per fold.
     """
     alphas = [float(a) for a in alphas]
     errors = np.zeros(len(alphas))
     labels = np.unique(folds)
-    sums = []
-    for fold in labels:
-        f, d = features[folds == fold], change[folds == fold]
-        sums.append((len(f), f.sum(axis=0), f.T @ f, f.T @ d, d.sum(axis=0)))
+    sums = [ridge_sums(features[folds == fold], change[folds == fold]) for fold in labels]
     total = [sum(parts) for parts in zip(*sums)]
     for fold, held_sums in zip(labels, sums):
-        n, f_sum, gram, cross, d_sum = (t - h for t, h in zip(total, held_sums))
-        feature_mean, change_mean = f_sum / n, d_sum / n
-        # the centered F'F and F'D of the other folds
-        eigenvalues, vectors = np.linalg.eigh(gram - n * np.outer(feature_mean, feature_mean))
-        eigenvalues = np.maximum(eigenvalues, 0.0)
-        projected = vectors.T @ (cross - n * np.outer(feature_mean, change_mean))
+        eigenvalues, vectors, projected, feature_mean, change_mean = _ridge_eigen_sums(
+            [t - h for t, h in zip(total, held_sums)])  # the other folds'
         held = folds == fold
         # the held-out forecasts in the eigenbasis: no coefficients to form for each alpha
         rotated, residual = (features[held] - feature_mean) @ vectors, change[held] - change_mean

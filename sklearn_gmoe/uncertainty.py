@@ -48,13 +48,14 @@ def initialize_spread(module, train, spread, target_indices):
     if module.experts.spread is None:
         return
     device = next(module.parameters()).device
-    with torch.no_grad():  # in float64, the shared forecast as the network makes it (or 0), by chunks
-        parts = [module.shared_forecast(train.windows[start : start + PREDICT_CHUNK].double().to(device))
-                 for start in range(0, len(train), PREDICT_CHUNK)]
-    forecast = torch.cat(parts).cpu().numpy() if torch.is_tensor(parts[0]) else 0.0
-    error = train.motion.numpy().astype(np.float64) - forecast
-    scale = (np.abs(error).mean(axis=0) if spread == "laplace"
-             else np.sqrt(np.square(error).mean(axis=0)))
+    total = 0.0  # of the absolute or squared errors, in float64, chunk by chunk
+    with torch.no_grad():  # the shared forecast as the network makes it (or 0)
+        for start in range(0, len(train), PREDICT_CHUNK):
+            part = slice(start, start + PREDICT_CHUNK)
+            forecast = module.shared_forecast(train.windows[part].double().to(device))
+            error = train.motion[part].double() - (forecast.cpu() if torch.is_tensor(forecast) else 0.0)
+            total = total + (error.abs() if spread == "laplace" else error.square()).sum(0).numpy()
+    scale = total / len(train) if spread == "laplace" else np.sqrt(total / len(train))
     with torch.no_grad():
         module.experts.spread.bias.copy_(torch.as_tensor(np.log(np.maximum(scale, 1e-3))).reshape(1, -1))
 

@@ -175,8 +175,8 @@ def test_window_summary():
 def _out_of_fold(est, Xs, actions, recording):
     """What ``_fit_gate`` gives the network beside each frame's window: the classifier's
     log-probabilities."""
-    past, _, complete = forecast_windows(len(Xs), recording, est._input_window(), est.horizon, None)
-    return est._fit_gate(Xs, actions, past, complete, recording), complete
+    _, _, complete = forecast_windows(len(Xs), recording, est._input_window(), est.horizon, None)
+    return est._fit_gate(Xs, actions, recording, complete, recording), complete
 
 
 @pytest.mark.parametrize("n_recordings", [2, 1])

@@ -102,6 +102,22 @@ def test_fit_ridge_is_scikit_learns_ridge_for_the_alpha_of_the_best_validation_m
     assert alpha == RidgeCV(alphas=alphas).fit(*train).alpha_
 
 
+def test_the_ridge_from_the_sums_of_chunks_is_scikit_learns_ridge_on_all_samples():
+    from sklearn.linear_model import Ridge
+
+    from sklearn_gmoe.linear import ridge_from_sums, ridge_sums
+
+    rng = np.random.default_rng(3)
+    # features far from zero on average: the centering from sums must still be exact
+    features = rng.normal(size=(150, 5)) + 4.0
+    targets = features @ rng.normal(size=(5, 2)) - 1.0 + rng.normal(size=(150, 2))
+    chunks = [ridge_sums(features[a:b], targets[a:b]) for a, b in ((0, 64), (64, 128), (128, 150))]
+    coef, intercept = ridge_from_sums([sum(terms) for terms in zip(*chunks)], 3.0)
+    ridge = Ridge(alpha=3.0).fit(features, targets)
+    np.testing.assert_allclose(coef, ridge.coef_, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(intercept, ridge.intercept_, rtol=1e-8)
+
+
 def test_the_folded_weights_are_the_same_linear_map_of_the_window():
     from sklearn_gmoe.linear import fold_ridge_features, ridge_features
 
