@@ -234,11 +234,28 @@ class WindowSummary(TransformerMixin, BaseEstimator):
     def summarize(self, frames):
         """The summaries of windows of ``frames`` ``(n, frames, n_channels)``, unchecked (the
         online predictor's, one window at a time)."""
-        parts = [frames.mean(1), frames.std(1), frames.min(1), frames.max(1), frames[:, -1]]
+        parts = [*_mean_std(frames), frames.min(1), frames.max(1), frames[:, -1]]
         if self.recent is not None:
             last = frames[:, -self.recent :]
-            parts += [last.mean(1), last.std(1), last.min(1), last.max(1)]
+            parts += [*_mean_std(last), last.min(1), last.max(1)]
         return np.concatenate(parts, axis=1)
+
+
+def _mean_std(frames):
+    """``frames.mean(1)`` and ``frames.std(1)`` to the bit, the mean computed once: numpy's
+    own steps (``numpy/_core/_methods.py``) without their Python overhead, which was most of
+    the summary's time for one window online (other dtypes, whose sums numpy takes in
+    another, go through numpy's own)."""
+    if frames.dtype not in (np.float32, np.float64):
+        return frames.mean(1), frames.std(1)
+    count = np.intp(frames.shape[1])
+    mean = np.add.reduce(frames, axis=1, keepdims=True)
+    np.true_divide(mean, count, out=mean, casting="unsafe")
+    deviation = frames - mean
+    np.multiply(deviation, deviation, out=deviation)
+    std = np.add.reduce(deviation, axis=1)
+    np.true_divide(std, count, out=std, casting="unsafe")
+    return mean[:, 0], np.sqrt(std, out=std)
 
 
 class RunningStandardizer:

@@ -376,6 +376,7 @@ class FoldedForest:
         self.value = (value / np.where(total_value > 0, total_value, 1.0)).astype(np.float32)
         self.leaf = np.zeros(total, np.intp)
         self.leaf[leaves] = np.arange(len(leaves))
+        self.is_leaf = self.left == np.arange(total)  # leaves and padding lead to themselves
         self._roots = np.arange(self.n_trees) * n_nodes
         # mapped_proba: each output's probability j goes to the column of its class code
         classes = self.classes_ if self.n_outputs > 1 else [self.classes_]
@@ -394,8 +395,12 @@ class FoldedForest:
         """The mean of the trees' leaves for the one row of ``X``: ``(outputs, classes)``."""
         x = self._features(np.asarray(X, dtype=np.float64)[0]).astype(np.float32).astype(np.float64)
         node = self._roots
-        for _ in range(self.depth):
+        for level in range(self.depth):
             node = np.where(x[self.feature[node]] <= self.threshold[node], self.left[node], self.right[node])
+            # most windows reach every tree's leaf well before the deepest (on 20 HAPT people:
+            # 21 levels of 35 in the median); a look every 4 levels costs less than it saves
+            if level % 4 == 3 and self.is_leaf[node].all():
+                break
         return self.value[self.leaf[node]].mean(axis=0, dtype=np.float64)
 
     def predict_proba(self, X):

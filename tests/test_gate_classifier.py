@@ -172,6 +172,17 @@ def test_window_summary():
         WindowSummary(5).fit(windows)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_window_summary_means_and_deviations_are_numpys_to_the_bit(dtype):
+    # the forest's splits compare these features with thresholds: a last bit that differs
+    # between the batch summaries and the online ones could send a window down another branch
+    frames = (np.random.default_rng(0).normal(size=(7, 250, 3)) * 40 + 900).astype(dtype)
+    summary = WindowSummary(3, recent=25).summarize(frames)
+    for block, expected in ((0, frames.mean(1)), (1, frames.std(1)),
+                            (5, frames[:, -25:].mean(1)), (6, frames[:, -25:].std(1))):
+        np.testing.assert_array_equal(summary[:, 3 * block : 3 * block + 3], expected)
+
+
 def _out_of_fold(est, Xs, actions, recording):
     """What ``_fit_gate`` gives the network beside each frame's window: the classifier's
     log-probabilities."""
