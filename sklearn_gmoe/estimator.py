@@ -655,11 +655,11 @@ class GMoERegressorClassifier(ForecastNet):
         window at once would be ``gate_window`` integers a frame)."""
         offsets = np.arange(1 - self._gate_window(), 1)
         parts = []
-        for start in range(0, len(frames), PREDICT_CHUNK):
+        for start in range(0, max(len(frames), 1), PREDICT_CHUNK):  # no frames: one empty part
             part = frames[start : start + PREDICT_CHUNK]
             parts.append(self._window_features(Xs[np.maximum(part[:, None] + offsets,
                                                               starts[part, None])]))
-        return np.concatenate(parts) if parts else self._window_features(Xs[np.zeros((0, len(offsets)), np.intp)])
+        return np.concatenate(parts)
 
     def _window_features(self, windows):
         """A classifier gate's features of ``windows`` ``(n, frames, channels)``, of which it
