@@ -39,9 +39,21 @@ Rows (``--models``, substrings of the names):
   persons, then refitted on all.
 - ``current action continues``: the current label over the horizon (an oracle: it reads the label
   of the frame it forecasts from, which no model sees).
-- darts' N-HiTS, TiDE, DLinear: not run (``darts`` is an optional benchmark dependency; the line
-  at the top says whether it is importable; forecasting every frame with darts'
-  ``historical_forecasts`` is not wired in).
+- ``N-HiTS``, ``TiDE``, ``DLinear``: darts' forecasters (skipped where ``darts`` is not
+  importable: an optional benchmark dependency, not the package's), on the standardized
+  channels, forecasting the 25 steps from the last 10 (N-HiTS) or 25 frames (TiDE, DLinear; a
+  session's first frames padded with its first, as the GMoE pads them), as issue 31's
+  hidden-people comparison ran them; darts' default architectures, batches of 256, at most 20
+  epochs, stopped after 3 without a better loss on the validation series (the classifiers'
+  held-out training persons, not trained on) and the best epoch's weights kept; every test
+  frame forecast by ``historical_forecasts`` without retraining. Install it beside the package
+  in an environment of its own, with the scikit-learn you have pinned, so that pip takes a
+  darts release that accepts it (measured with darts 0.39.0)::
+
+      python -m venv --system-site-packages ../venv-darts
+      ../venv-darts/bin/python -m pip install -c constraints.txt "u8darts[torch]" "scikit-learn==$(
+          python -c 'import sklearn; print(sklearn.__version__)')"
+      OMP_NUM_THREADS=1 ../venv-darts/bin/python benchmarks/people.py --models N-HiTS,TiDE,DLinear
 
 Choices of the references never see the test persons: the classifiers' held-out part is the
 last ``max(1, round(0.2 * n))`` of the ``n`` training persons (in ``sessions``, their first
@@ -89,7 +101,9 @@ import importlib.util
 import json
 import os
 import re
+import shutil
 import sys
+import tempfile
 import time
 import warnings
 
@@ -360,6 +374,74 @@ def forest(kind):
     return make
 
 
+#: darts forecasters (``--models N-HiTS`` etc.; skipped where darts is not installed): the
+#: frames each reads, as the hidden-people comparison of issue 31 ran them, and their class.
+DARTS = {"N-HiTS": (10, "NHiTSModel"), "TiDE": (25, "TiDEModel"), "DLinear": (25, "DLinearModel")}
+DARTS_EPOCHS, DARTS_PATIENCE, DARTS_BATCH = 20, 3, 256
+
+
+def _series(stack, pad=0):
+    """darts ``TimeSeries`` of each session of ``stack``, standardized, each preceded by ``pad``
+    copies of its first frame (as the GMoE pads a window at a session's start)."""
+    from darts import TimeSeries
+
+    first, _ = segment_starts(len(stack.Z), stack.groups)
+    out = []
+    for start in np.unique(first):
+        values = stack.Z[first == start].astype(np.float32)
+        out.append(TimeSeries.from_values(np.concatenate([np.repeat(values[:1], pad, 0), values])))
+    return out
+
+
+def darts_row(name, train, test_stack, test, seed):
+    """A darts forecaster on the standardized channels: fitted on the training persons but the
+    classifiers' held-out ones, which are its validation series (early stopping on their
+    loss); then forecasting every test frame from its last frames (``historical_forecasts``
+    without retraining)."""
+    import logging
+
+    import darts.models
+    from pytorch_lightning.callbacks import EarlyStopping
+
+    logging.getLogger("pytorch_lightning").setLevel(logging.ERROR)
+    window, kind = DARTS[name]
+    tic = time.perf_counter()
+    units, unit = choice_units(train, np.arange(len(train.Z)))
+    held_units = np.unique(units)[-max(1, round(HELD_SHARE * len(np.unique(units)))):]
+    held = np.isin(units, held_units)
+    fit_part, valid_part = (_Part(train, ~held), _Part(train, held))
+    work = tempfile.mkdtemp(prefix="people-darts-")
+    model = getattr(darts.models, kind)(
+        input_chunk_length=window, output_chunk_length=HORIZON, n_epochs=DARTS_EPOCHS,
+        batch_size=DARTS_BATCH, random_state=seed, save_checkpoints=True, work_dir=work,
+        model_name=name, force_reset=True,
+        pl_trainer_kwargs={"accelerator": "cpu", "enable_progress_bar": False, "logger": False,
+                           "enable_model_summary": False,
+                           "callbacks": [EarlyStopping("val_loss", patience=DARTS_PATIENCE)]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model.fit(_series(fit_part), val_series=_series(valid_part), verbose=False)
+        epochs = model.epochs_trained
+        # the weights of the best validation loss, as the GMoE's early stopping keeps them
+        model = type(model).load_from_checkpoint(name, work_dir=work, best=True)
+        shutil.rmtree(work, ignore_errors=True)
+        pad = max(0, window - LONGEST)  # test frames have LONGEST frames of history
+        forecasts = model.historical_forecasts(
+            _series(test_stack, pad), start=LONGEST + pad, start_format="position",
+            forecast_horizon=HORIZON, stride=1, retrain=False, last_points_only=False, verbose=False)
+    motion = np.stack([f.values() for session in forecasts for f in session])
+    return (row_scores(test, motion, fit_s=time.perf_counter() - tic),
+            f"{window} frames, {epochs} epochs (best kept); validated on training {unit}(s) "
+            f"{', '.join(map(str, held_units))}")
+
+
+class _Part:
+    """The frames of ``stack`` in ``mask`` (whole sessions), as ``_series`` reads them."""
+
+    def __init__(self, stack, mask):
+        self.Z, self.groups = stack.Z[mask], stack.groups[mask]
+
+
 def evaluate(train_sessions, test_sessions, args):
     """Every chosen model fitted on ``train_sessions``, scored on ``test_sessions``:
     ``{row: (scores, note)}``."""
@@ -385,6 +467,9 @@ def evaluate(train_sessions, test_sessions, args):
     run("extra trees", classifier_row, forest(ExtraTreesClassifier), ("min_samples_leaf", (5, 50)),
         train, test_stack, test, args.seed)
     run("k-nearest neighbours", knn_row, train, test_stack, test)
+    if importlib.util.find_spec("darts") is not None:
+        for name in DARTS:
+            run(name, darts_row, name, train, test_stack, test, args.seed)
     if args.use("current action continues"):
         rows["current action continues"] = (
             row_scores(test, actions=np.repeat(test["current"][:, None], HORIZON, axis=1)),
@@ -502,7 +587,11 @@ def main(argv=None):
     if "persons" in settings and not 2 <= args.folds <= len(persons):
         parser.error(f"--folds must be between 2 and the number of persons ({len(persons)})")
     torch.set_num_threads(1)
-    darts = importlib.util.find_spec("darts") is not None
+    darts_version = None
+    if importlib.util.find_spec("darts") is not None:
+        import darts
+
+        darts_version = f"darts {darts.__version__}"
     print(f"people: {len(persons)} persons ({persons[0]}-{persons[-1]}), {len(sessions)} sessions, "
           f"{sum(len(s[2]) for s in sessions)} frames from {os.path.normpath(args.data)}")
     print(f"settings: {', '.join(settings)}; folds: {args.folds if 'persons' in settings else '—'}; GMoE max_epochs: "
@@ -511,7 +600,7 @@ def main(argv=None):
           f"{args.models or 'all'}; references on every {STRIDE}th training frame; test frames with "
           f"{LONGEST} frames of history and the {HORIZON}-frame horizon in their session")
     print(f"adaptation: {'sklearn_gmoe.adaptation.backtest' if generalization.ADAPTATION else 'not installed (—)'}; "
-          f"darts (N-HiTS, TiDE, DLinear): {'importable but not wired in' if darts else 'not installed'}, skipped; "
+          f"darts (N-HiTS, TiDE, DLinear): {darts_version or 'not installed, skipped'}; "
           f"torch threads: {torch.get_num_threads()}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
     run = {"persons": leave_persons_out, "sessions": other_sessions}
     records, start = [], time.perf_counter()
