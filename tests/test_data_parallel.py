@@ -80,6 +80,20 @@ def test_one_process_trains_as_the_estimator(one_thread, one_process):
         save(est, "model.safetensors")
 
 
+def test_one_process_with_the_forest_gate_trains_as_the_estimator(one_thread):
+    # the default's action model: fitted outside the network, its log-probabilities travel
+    # beside the windows through the accelerated data loader
+    pytest.importorskip("accelerate")
+    (X, y, groups), (X_test, _) = recordings()
+    params = {**PARAMS, "gate": "forest", "gate_window": 50}
+    est = AcceleratedGMoERegressorClassifier(**params).fit(X, y, groups)
+    plain = GMoERegressorClassifier(**params).fit(X, y, groups)
+    for a, b in zip(est.predict(X_test, return_std=True), plain.predict(X_test, return_std=True)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(est.predict_proba(X_test), plain.predict_proba(X_test))
+    np.testing.assert_array_equal(est.to_estimator().predict_proba(X_test), plain.predict_proba(X_test))
+
+
 def test_two_processes_run(launched):
     reports, _, _ = launched
     assert sorted(report["process_index"] for report in reports) == [0, 1]
