@@ -85,14 +85,16 @@ Run: ``OMP_NUM_THREADS=1 python benchmarks/people.py`` runs everything at full s
 5 folds, the GMoE to its own early stopping (up to 40 epochs). Each GMoE epoch trains on at most
 20,000 windows (``epoch_windows``). On the 2-core machine, the GMoE's fit on 16 persons (290,000
 frames) took 7 to 10 minutes a fold, about 45 minutes for the GMoE's rows of both settings
-(``--models GMoE``); the references' choices grow faster with the people (the logistic
-regression's alone took 8 minutes in the first fold), and all of them at full size take hours.
+(``--models GMoE``); the classifiers' choices and fits about 12 minutes a fold and 7 minutes
+for ``sessions``; darts' three forecasters 11 to 15 minutes a fold and 8 minutes for
+``sessions``: everything at full size takes about 4 hours (one setting at a time, or
+``--models``, on both cores).
 Bounds: ``--persons N`` (the first N persons), ``--folds K``, ``--max-epochs E``, ``--settings``,
 ``--models``, ``--seed``; ``--csv PATH`` saves the rows.
 
 A small configuration: ``OMP_NUM_THREADS=1 python benchmarks/people.py --persons 4 --folds 2
 --max-epochs 2`` (two folds of 2 persons; ``sessions``: 4 first sessions, 4 second ones), every
-row, took about 20 minutes on the shared 2-core machine.
+row, took about 20 minutes on the shared 2-core machine, and darts' rows 4 minutes more.
 """
 
 import argparse
