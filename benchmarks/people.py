@@ -234,14 +234,20 @@ def choice_units(train, frames):
     return train.sessions[frames], "session"
 
 
+def held_units(units):
+    """The units (persons or sessions) that the choices hold out: the last ``HELD_SHARE`` of
+    them, at least one."""
+    kept = np.unique(units)
+    return kept[-max(1, round(HELD_SHARE * len(kept))):]
+
+
 def held_out(train):
     """The training samples of the classifiers' choices (every ``STRIDE``-th usable frame), which
     of them are held out (the last training persons, or the last session of the one training
     person) and a note naming those."""
     frames = train.frames[::STRIDE]
     units, name = choice_units(train, frames)
-    kept = np.unique(units)
-    held = kept[-max(1, round(HELD_SHARE * len(kept))):]
+    held = held_units(units)
     return frames, np.isin(units, held), f"chosen on {name}(s) {', '.join(map(str, held))}"
 
 
@@ -409,8 +415,8 @@ def darts_row(name, train, test_stack, test, seed):
     window, kind = DARTS[name]
     tic = time.perf_counter()
     units, unit = choice_units(train, np.arange(len(train.Z)))
-    held_units = np.unique(units)[-max(1, round(HELD_SHARE * len(np.unique(units)))):]
-    held = np.isin(units, held_units)
+    validation = held_units(units)  # the classifiers' held-out persons
+    held = np.isin(units, validation)
     fit_part, valid_part = (_Part(train, ~held), _Part(train, held))
     work = tempfile.mkdtemp(prefix="people-darts-")
     model = getattr(darts.models, kind)(
@@ -434,7 +440,7 @@ def darts_row(name, train, test_stack, test, seed):
     motion = np.stack([f.values() for session in forecasts for f in session])
     return (row_scores(test, motion, fit_s=time.perf_counter() - tic),
             f"{window} frames, {epochs} epochs (best kept); validated on training {unit}(s) "
-            f"{', '.join(map(str, held_units))}")
+            f"{', '.join(map(str, validation))}")
 
 
 class _Part:
