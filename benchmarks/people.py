@@ -71,7 +71,14 @@ horizon in the session):
 - ``bal acc``: ``balanced_accuracy_score`` at t+1 over the labelled frames (an action the
   training persons lack counts, always missed);
 - ``antic``: anticipation, the accuracy at t+k over the forecasts whose true action at t+k differs
-  from the one at t, the mean over k = 1 .. 25 (0 for "current action continues");
+  from the one at t, the mean over k = 1 .. 25 (0 for "current action continues"): the recall
+  of the changes;
+- ``prec``: the precision of the changes, the accuracy at t+k over the forecasts whose predicted
+  action at t+k differs from the true one at t, the mean over the steps with such forecasts;
+  ``F1``: the mean over k of each step's harmonic mean of ``antic`` and ``prec`` (0 at a step
+  without predicted changes). ``antic`` alone counts only the frames where the action does
+  change: a model that often predicts an action other than the current one, right or wrong,
+  gains on it; ``prec`` counts those errors;
 - ``1 s MAE``: the motion's mean absolute error over the 25 steps and the six channels, and
   ``>zv``: how many of the 25 steps are worse than zero velocity. UNIT: each channel's standard
   deviation over all the frames given to the GMoE's ``fit`` (its ``error_scale_``; the
@@ -155,7 +162,7 @@ LONGEST = max(max(RIDGE_WINDOWS), max(CLASSIFIER_WINDOWS), max(LINEAR_WINDOWS))
 STRIDE = 5  # the references train on every 5th frame (0.2 s apart)
 HELD_SHARE = 0.2  # the share of the training persons the classifiers' choices hold out
 SETTINGS = ("persons", "sessions")
-COLUMNS = ("acc", "acc_lab", "bal_acc", "antic", "mae", "zv", "ad90", "fit_s")
+COLUMNS = ("acc", "acc_lab", "bal_acc", "antic", "prec", "f1", "mae", "zv", "ad90", "fit_s")
 
 
 def load_sessions(directory, persons=None):
@@ -215,8 +222,9 @@ def row_scores(test, motion=None, actions=None, ad90=None, fit_s=0.0):
     accuracy over all frames and the anticipation."""
     base = generalization.scores(test, motion, actions)
     out = {"mae": base["mae"], "acc": base["accuracy"], "antic": base["anticipation"],
-           "ad90": ad90, "fit_s": fit_s, "acc_lab": None, "bal_acc": None}
+           "ad90": ad90, "fit_s": fit_s, "acc_lab": None, "bal_acc": None, "prec": None, "f1": None}
     if actions is not None:
+        out["prec"], out["f1"] = change_precision(test, actions)
         labelled = test["labelled"]
         truth, guess = test["actions"][labelled, 0], actions[labelled, 0]
         out["acc_lab"] = float(np.mean(truth == guess))
@@ -224,6 +232,23 @@ def row_scores(test, motion=None, actions=None, ad90=None, fit_s=0.0):
             warnings.simplefilter("ignore")
             out["bal_acc"] = float(balanced_accuracy_score(truth, guess))
     return out
+
+
+def change_precision(test, actions):
+    """The ``prec`` and ``F1`` columns of ``actions`` (n, horizon): the accuracy over the
+    forecasts of another action than the true current one, and the harmonic mean of that and
+    the accuracy over the true changes, each the mean over the steps (see the columns)."""
+    truth, current = test["actions"], test["current"][:, None]
+    right, changed, predicted = actions == truth, truth != current, actions != current
+    precision, f1 = [], []
+    for k in range(truth.shape[1]):
+        p = right[predicted[:, k], k].mean() if predicted[:, k].any() else None
+        r = right[changed[:, k], k].mean() if changed[:, k].any() else None
+        if p is not None:
+            precision.append(p)
+        if r is not None:
+            f1.append(0.0 if p is None or p + r == 0 else 2 * p * r / (p + r))
+    return (float(np.mean(precision)) if precision else None), (float(np.mean(f1)) if f1 else None)
 
 
 def choice_units(train, frames):
@@ -505,7 +530,8 @@ def mean_rows(folds):
 def print_table(title, rows):
     print(f"\n{title}")
     print("Errors in each channel's SD over all the frames given to fit (the GMoE's error_scale_).")
-    header = (f"{'model':26s} {'acc':>6s} {'acc lab':>7s} {'bal acc':>7s} {'antic':>6s} {'1 s MAE':>7s} "
+    header = (f"{'model':26s} {'acc':>6s} {'acc lab':>7s} {'bal acc':>7s} {'antic':>6s} {'prec':>6s} "
+              f"{'F1':>6s} {'1 s MAE':>7s} "
               f"{'>zv':>3s} {'ad90':>6s} {'fit s':>7s}  note")
     print(header + "\n" + "-" * len(header))
     for label, (r, note) in rows.items():
@@ -514,7 +540,7 @@ def print_table(title, rows):
             return f"{'—':>{width}s}" if value is None else f"{form.format(value):>{width}s}"
         mae = None if r["mae"] is None else float(np.mean(r["mae"]))
         print(f"{label:26s} {cell('acc', 6)} {cell('acc_lab', 7)} {cell('bal_acc', 7)} {cell('antic', 6)} "
-              f"{'—' if mae is None else f'{mae:.3f}':>7s} {cell('zv', 3, '{:d}')} {cell('ad90', 6)} "
+              f"{cell('prec', 6)} {cell('f1', 6)} {'—' if mae is None else f'{mae:.3f}':>7s} {cell('zv', 3, '{:d}')} {cell('ad90', 6)} "
               f"{cell('fit_s', 7, '{:.0f}')}  {note}", flush=True)
 
 
@@ -572,7 +598,7 @@ def main(argv=None):
     parser.add_argument("--params", default=None,
                         help="other parameters of the default GMoE, JSON (a lever to compare)")
     parser.add_argument("--gate", choices=sorted(GATES), default=None,
-                        help="the GMoE's gate: a classifier of GATES (default: its gate network)")
+                        help="another gate for the GMoE (default: its own, gate=\"forest\")")
     args = parser.parse_args(argv)
     PARAMS.clear()
     PARAMS.update(json.loads(args.params or "{}"))

@@ -61,3 +61,18 @@ def test_loader_reads_a_real_session():
     (person, session, X, labels), *_ = people.load_sessions(people.DATA, persons=1)
     assert (person, session) == (1, 1) and list(X.columns) == people.CHANNELS
     assert X.index.name == "time" and len(X) == len(labels) and "None" in set(labels)
+
+
+def test_change_precision_counts_the_predicted_changes_and_f1_the_true_ones():
+    # three forecasts of two steps, all in action 0 at t
+    test = {"current": np.array([0, 0, 0]), "actions": np.array([[0, 0], [1, 1], [0, 2]])}
+    guess = np.array([[1, 0],   # step 1: a change predicted where none comes (wrong)
+                      [1, 0],   # step 1: the change foreseen; step 2: missed
+                      [0, 1]])  # step 2: a change predicted, to the wrong action
+    precision, f1 = people.change_precision(test, guess)
+    # step 1: 2 predicted changes, 1 right (1/2); step 2: 1 predicted, wrong (0)
+    assert precision == pytest.approx((0.5 + 0.0) / 2)
+    # step 1: recall 1/1, precision 1/2 -> F1 2/3; step 2: recall 0/2, precision 0 -> 0
+    assert f1 == pytest.approx((2 / 3 + 0.0) / 2)
+    precision, f1 = people.change_precision(test, np.zeros((3, 2), dtype=int))  # "continues"
+    assert precision is None and f1 == 0.0
