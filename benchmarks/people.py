@@ -63,8 +63,9 @@ duplicates, and the forests and neighbours would cost 5 times more) and see ever
 standardized by a ``StandardScaler`` over all the training frames.
 
 Columns (every model scored on the same test frames: each frame of a test session with
-``LONGEST`` = 15 frames of history, the longest window any model reads, and its whole 25-frame
-horizon in the session):
+``LONGEST`` = 15 frames of history and its whole 25-frame horizon in the session; a longer
+window, the ridge's, the GMoE's linear path's or darts', is padded at a session's start with its
+first frame, as the GMoE pads it):
 
 - ``acc``: next-action (t+1) accuracy over all these frames (``None`` is a class, as for the
   GMoE); ``acc lab``: over the frames whose action at t+1 is labelled (not ``None``);
@@ -133,7 +134,6 @@ import quality  # noqa: E402  (benchmarks/quality.py: the references' grids)
 from sklearn_gmoe import GMoERegressorClassifier  # noqa: E402
 from sklearn_gmoe.datasets import stack_recordings  # noqa: E402
 from sklearn_gmoe.preprocessing import WindowSummary, segment_starts  # noqa: E402
-from sklearn_gmoe.estimator import LINEAR_WINDOWS  # noqa: E402
 from sklearn_gmoe.linear import fit_logistic, fit_ridge, ridge_features, ridge_fold_errors  # noqa: E402
 from sklearn_gmoe.metrics import action_codes  # noqa: E402
 
@@ -142,7 +142,7 @@ CHANNELS = ["acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z"]
 UNLABELLED = "None"
 HORIZON = quality.HORIZON  # 25 frames, 1 s
 BURN_IN = generalization.BURN_IN  # 10 s at 25 Hz
-RIDGE_WINDOWS = (1, 3, 5, 10, 15)
+RIDGE_WINDOWS = (1, 3, 5, 10, 15, 25)
 PARAMS = {}  # --params: other parameters of the GMoE's row
 
 #: --gate: a scikit-learn classifier as the GMoE's gate (its parameters, by the seed).
@@ -156,9 +156,9 @@ GATES = {
                                         "gate_standardize": "fit"},
 }
 CLASSIFIER_WINDOWS = (1, 3, 10)
-# the longest window any model reads (the GMoE's linear path may take 15 frames): every model
-# forecasts from the same frames
-LONGEST = max(max(RIDGE_WINDOWS), max(CLASSIFIER_WINDOWS), max(LINEAR_WINDOWS))
+# every model forecasts from the same frames: those with this many frames of history in their
+# session (0.6 s); a longer window is padded with the session's first frame
+LONGEST = 15
 STRIDE = 5  # the references train on every 5th frame (0.2 s apart)
 HELD_SHARE = 0.2  # the share of the training persons the classifiers' choices hold out
 SETTINGS = ("persons", "sessions")
@@ -206,12 +206,14 @@ class Stack:
         first, stop = segment_starts(len(values), self.groups)  # of each frame's session
         position, left = np.arange(len(values)) - first, stop - np.arange(len(values))
         self.frames = np.flatnonzero((position >= LONGEST - 1) & (left > HORIZON))
+        self.first = first
 
     def samples(self, window, frames=None):
         """Windows of ``window`` frames, the last frame, the 25 future frames and actions and
-        the current action of ``frames`` (by default every usable frame), standardized."""
+        the current action of ``frames`` (by default every usable frame), standardized; a
+        window longer than a frame's history padded with its session's first frame."""
         t = self.frames if frames is None else frames
-        windows = self.Z[t[:, None] + np.arange(1 - window, 1)]
+        windows = self.Z[np.maximum(t[:, None] + np.arange(1 - window, 1), self.first[t, None])]
         future = t[:, None] + np.arange(1, HORIZON + 1)
         return {"windows": windows, "flat": windows.reshape(len(t), -1), "last": self.Z[t],
                 "motion": self.Z[future], "actions": self.codes[future], "current": self.codes[t]}

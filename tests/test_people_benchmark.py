@@ -76,3 +76,12 @@ def test_change_precision_counts_the_predicted_changes_and_f1_the_true_ones():
     assert f1 == pytest.approx((2 / 3 + 0.0) / 2)
     precision, f1 = people.change_precision(test, np.zeros((3, 2), dtype=int))  # "continues"
     assert precision is None and f1 == 0.0
+
+
+def test_a_window_longer_than_the_history_is_padded_with_the_sessions_first_frame():
+    stack = people.Stack([made_up(1, 1, 100), made_up(1, 2, 80)])
+    first = stack.frames[stack.frames >= 100][0]  # the second session's first usable frame
+    assert first == 100 + people.LONGEST - 1
+    windows = stack.samples(people.LONGEST + 5, np.array([first]))["windows"][0]
+    assert np.array_equal(windows[:6], np.repeat(stack.Z[100][None], 6, axis=0))  # not session 1's
+    assert np.array_equal(windows[5:], stack.Z[100 : first + 1])
