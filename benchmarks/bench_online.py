@@ -20,7 +20,9 @@ Prints, each beside its reference:
   and ``predict`` + ``predict_action_proba`` on the last 5 frames;
 - the resident memory (RSS) before and after ``--steps`` steps (target: no growth);
 - the ONNX export: time to export, onnxruntime latency for one window (one thread) and the
-  largest difference to the estimator.
+  largest difference to the estimator; on HAPT, the default exported one frame at a time
+  (``form="step"``): its step in onnxruntime and its largest difference to the online
+  predictor.
 
 Wall-clock figures on a shared machine include waits for the CPU; the thread's CPU time
 (``time.thread_time``) is printed beside them and is the figure that other processes disturb
@@ -125,7 +127,42 @@ def hapt_steps(args):
         report(f"HAPT {name}, both adaptations", *stepping(both, arrays, 5000), "[budget <= 1.5 ms]")
         wall, cpu, process = paced(both, arrays, args.paced)
         report("  paced at 25 Hz", wall, cpu, f"[budget <= 4 ms; process CPU {process:.3f} ms a frame]")
+        if not params:
+            onnx_steps(est, arrays)
     print()
+
+
+def onnx_steps(est, arrays):
+    """The default exported one frame at a time (``form="step"``): onnxruntime's step on one
+    thread, the file's size and the largest difference to the online predictor."""
+    import onnxruntime as ort
+
+    with tempfile.TemporaryDirectory() as folder:
+        start = time.perf_counter()
+        path = export_onnx(est, os.path.join(folder, "default.onnx"), form="step")
+        seconds = time.perf_counter() - start
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = options.inter_op_num_threads = 1
+        session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
+        size = os.path.getsize(path) / 2**20
+    state = [np.zeros((1, int(session.get_modelmeta().custom_metadata_map["state_size"])))]
+    frames = arrays.astype(np.float32)
+
+    def step(frame):
+        *out, state[0] = session.run(None, {"frame": frame[None], "state": state[0]})
+        return out
+
+    report("  onnxruntime step (1 thread)", *timed(step, frames, 2000))
+    state[0][:] = 0.0
+    online = OnlinePredictor(est)
+    proba = motion = 0.0
+    for frame in frames[:1000]:
+        p, m, _ = step(frame)
+        forecast = online.step(frame)
+        proba = max(proba, np.abs(p[0] - forecast.action_proba).max())
+        motion = max(motion, np.abs(m[0] - forecast.motion).max())
+    print(f"  ONNX step export {seconds:.1f} s, {size:.1f} MiB; largest difference to the online "
+          f"predictor over 1,000 frames: action_proba {proba:.1e}, motion {motion:.1e} (units of X)")
 
 
 def main():

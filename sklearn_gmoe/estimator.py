@@ -666,10 +666,17 @@ class GMoERegressorClassifier(ForecastNet):
         reads the last ``gate_window`` frames: flattened frame by frame, oldest first, or for
         ``gate="forest"`` their summaries (:class:`~sklearn_gmoe.preprocessing.WindowSummary`)."""
         windows = windows[:, -self._gate_window() :, : self.n_features_in_]
-        if isinstance(self.gate, str) and self.gate == "forest":
-            summary = WindowSummary(self.n_features_in_, recent=FOREST_RECENT)
+        summary = self._gate_summary()
+        if summary is not None:
             return summary.summarize(windows).astype(np.float32)
         return windows.reshape(len(windows), -1)
+
+    def _gate_summary(self):
+        """The summary ``gate="forest"`` reads of its windows; None for another gate, which
+        reads them flattened."""
+        if isinstance(self.gate, str) and self.gate == "forest":
+            return WindowSummary(self.n_features_in_, recent=FOREST_RECENT)
+        return None
 
     def _fit_gate_classifier(self, features, actions):
         """A clone of ``gate`` fitted on ``features`` and their ``actions`` ``(n, horizon)``:

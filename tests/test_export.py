@@ -76,3 +76,63 @@ def test_a_pipeline_of_passthrough_steps_exports_its_estimator(online_models, on
     np.testing.assert_allclose(motion, estimator.predict(X)[100:110], rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(std, estimator.predict(X, return_std=True)[1][100:110],
                                rtol=1e-4, atol=1e-4)
+
+
+def _steps(session, frames, state=None):
+    """Each frame of ``frames`` ``(n, batch, channels)`` through a step model in turn, from
+    ``state`` (None: zeros, recordings starting): the outputs stacked ``(n, batch, ...)`` and
+    the last state."""
+    size = int(session.get_modelmeta().custom_metadata_map["state_size"])
+    state = np.zeros((frames.shape[1], size)) if state is None else state
+    outputs = []
+    for frame in frames:
+        *out, state = session.run(None, {"frame": frame, "state": state})
+        outputs.append(out)
+    return [np.stack(column) for column in zip(*outputs)], state
+
+
+@pytest.mark.parametrize("model", ["gmoe-forest", "gmoe-long-linear", "body-mass-channel"])
+def test_onnx_step_form_equals_the_estimator_recording_by_recording(online_models, online_recording,
+                                                                   model, tmp_path, frames_for):
+    """Two recordings side by side in the batch, then a third from a zero state: each as the
+    estimator predicts it alone (the forest's recording standardization from its own start)."""
+    ort = pytest.importorskip("onnxruntime")
+    estimator = online_models[model]
+    X = frames_for(model, online_recording[0])
+    session = ort.InferenceSession(export_onnx(estimator, tmp_path / "step.onnx", form="step"),
+                                   providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["frame", "state"]
+    parts = [X.iloc[:150], X.iloc[150:300], X.iloc[300:420]]
+    frames = np.stack([p.to_numpy(np.float32) for p in parts[:2]], axis=1)  # (150, 2, channels)
+    (proba, motion, std), state = _steps(session, frames)
+    assert np.abs(state).sum() > 0  # the state carries the frames between calls
+    (proba_3, motion_3, std_3), _ = _steps(session, parts[2].to_numpy(np.float32)[:, None])
+    for k, part in enumerate(parts):
+        p, m, s = (proba[:, k], motion[:, k], std[:, k]) if k < 2 else (proba_3[:, 0], motion_3[:, 0], std_3[:, 0])
+        np.testing.assert_allclose(p, estimator.predict_action_proba(part), rtol=0, atol=1e-4)
+        batch_motion, batch_std = estimator.predict(part, return_std=True)
+        np.testing.assert_allclose(m, batch_motion, rtol=1e-4, atol=1e-4)
+        np.testing.assert_allclose(s, batch_std, rtol=1e-4, atol=1e-4)
+
+
+def test_onnx_window_form_equals_a_forest_gate_on_the_fits_standardization(online_recording, tmp_path):
+    ort = pytest.importorskip("onnxruntime")
+    from sklearn_gmoe import GMoERegressorClassifier
+
+    X, y = online_recording
+    estimator = GMoERegressorClassifier(window=5, horizon=5, targets=["l_shoe_fz", "r_shoe_fz"],
+                                        gate_window=20, gate_standardize="fit", expert_hidden=8,
+                                        max_epochs=1, random_state=0).fit(X, y)
+    assert estimator.input_window_ == 20
+    session = ort.InferenceSession(export_onnx(estimator, tmp_path / "model.onnx"),
+                                   providers=["CPUExecutionProvider"])
+    proba, motion, _ = session.run(None, {"frames": _windows(X, 20)})
+    np.testing.assert_allclose(proba, estimator.predict_action_proba(X), rtol=0, atol=1e-4)
+    np.testing.assert_allclose(motion, estimator.predict(X), rtol=1e-4, atol=1e-4)
+
+
+def test_onnx_window_form_refuses_a_gate_on_each_recordings_standardization(online_models, tmp_path):
+    with pytest.raises(ValueError, match='gate_standardize="recording".*form="step"'):
+        export_onnx(online_models["gmoe-forest"], tmp_path / "model.onnx")
+    with pytest.raises(ValueError, match='form must be "window" or "step"'):
+        export_onnx(online_models["gmoe"], tmp_path / "model.onnx", form="steps")
