@@ -39,19 +39,19 @@ Without the data the benchmark says so and exits 0; ``--device cuda`` without CU
 exits 0.
 
 Measured output of the default (``OMP_NUM_THREADS=1 python benchmarks/bench_fit.py --sizes
-370000``, 1 thread, the 2-core development machine, load average 1.5 to 2)::
+370000``, 1 thread, the 2-core development machine, load average 2 to 2.7)::
 
     reference: 1,226 s for 100k frames (6 people, best epoch 6), over an hour for 370k; target: 370k frames under 600 s, peak < 4 GB
       frames sess  windows  epochs    fit s    cpu s  s/epoch spread ep  peak MB  growth g/epoch
-      365252   41   363653  37(32)    438.9    436.3      9.5        12     2592
+      365252   41   363243  26(21)    403.3    376.3     10.4        12     2944
 
-    share of the fit (438.9 s)
-      training epochs                67.4 %     validation passes            12.8 %
-      prepare (the forest gate)       8.5 %     fit_spread (after training)   6.5 %
-      _choose_window (ridge folds)    2.8 %     data loading (batches)        6.9 %
+    share of the fit (403.3 s; its breakdown, summed up)
+      training epochs                55.9 %     validation passes            11.3 %
+      prepare (the forest gate)       9.9 %     fit_spread (after training)  13.8 %
+      _choose_window (ridge folds)    5.6 %     data loading (batches)        6.3 %
 
-With ``--params '{"gate": "network", "gate_standardize": "fit"}'``: 389.3 s, 29 epochs (best
-24), peak 2224 MB.
+With ``--params '{"gate": "network", "gate_standardize": "fit"}'``: 545.0 s, 40 epochs (best
+37), peak 2605 MB.
 
 The same fit before the logistic path's bound of 50,000 windows (the rest as above, a load of 2
 to 4): 842.5 s, 393 s of it the two logistic fits. Before ``epoch_windows`` and the batch of 128

@@ -30,8 +30,8 @@ __all__ = ["GMoERegressorClassifier", "LSTMRegressorClassifier", "PAPER_GMOE", "
            "FOREST_WINDOW", "FOREST_RECENT"]
 
 #: The longer windows ``linear_window="auto"`` tries for the linear path, beside ``window``,
-#: when held-out recordings can judge them: up to 0.6 s at 25 Hz.
-LINEAR_WINDOWS = (5, 10, 15)
+#: when held-out recordings can judge them: up to 1 s at 25 Hz.
+LINEAR_WINDOWS = (5, 10, 15, 25)
 
 # ``Cs="auto"``: the gate's inverse penalties tried on one recording's time tail, and the one
 # used with validation by recordings (see the parameter).

@@ -318,10 +318,11 @@ def test_the_trained_model_forecasts_newtons_on_every_path(model_file, logs, tmp
     session = ort.InferenceSession(export_onnx(model, tmp_path / "m.onnx"),
                                    providers=["CPUExecutionProvider"])
     frames = X[list(model.feature_names_in_)].to_numpy(np.float32)
-    windows = np.stack([frames[t - model.input_window_ + 1 : t + 1] for t in range(20, 50)])
+    first = model.input_window_ - 1  # the first frame with a whole window behind it
+    windows = np.stack([frames[t - first : t + 1] for t in range(first, first + 30)])
     _, motion, std = session.run(None, {"frames": windows})
-    np.testing.assert_allclose(motion[..., k], batch[20:50], rtol=1e-4, atol=1e-2)
-    batch_std = model.predict(X, return_std=True)[1][20:50, :, k]
+    np.testing.assert_allclose(motion[..., k], batch[first : first + 30], rtol=1e-4, atol=1e-2)
+    batch_std = model.predict(X, return_std=True)[1][first : first + 30, :, k]
     np.testing.assert_allclose(std[..., k], batch_std, rtol=1e-4, atol=1e-2)
     assert np.median(batch_std) > 1  # newtons too
 

@@ -208,7 +208,8 @@ def _delayed_recordings(n_recordings=3, n_frames=240, delay=8, seed=0):
 
 def test_linear_window_auto_is_chosen_by_held_out_recordings_only():
     """"auto": with validation by recordings, the longer window that sees the delayed channel
-    (10 or 15 frames, of LINEAR_WINDOWS); with validation in time, or an int, no choice."""
+    (10 or 15 frames, of LINEAR_WINDOWS: 25 does no better); with validation in time, or an
+    int, no choice."""
     from sklearn_gmoe import GMoERegressorClassifier
     from sklearn_gmoe.estimator import LINEAR_WINDOWS
 
